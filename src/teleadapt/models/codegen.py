@@ -1,0 +1,85 @@
+"""Turn SymPy matrices into plain numeric Python functions.
+
+Each generated function takes 1-D float arrays (one per argument group, e.g. ``q``, ``qd``, ``p``),
+unpacks them into scalars, evaluates common subexpressions once (``sympy.cse``) with :mod:`math`
+scalar operations, and writes into a preallocated ``out`` array when one is given.  The source is kept
+on the function (``fn.source``) so that a reader can see exactly what is evaluated.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+__all__ = ["compile_function"]
+
+
+class _Printer(PythonCodePrinter):
+    def _print_Pow(self, expr, rational=False):
+        base, exp = expr.as_base_exp()
+        if exp.is_Integer and 1 < int(exp) <= 4:
+            b = self.parenthesize(base, 100)
+            return "*".join([b] * int(exp))
+        return super()._print_Pow(expr, rational=rational)
+
+
+def compile_function(
+    name: str,
+    args: Sequence[tuple[str, Sequence[sp.Symbol]]],
+    outputs: Sequence[sp.Matrix] | sp.Matrix,
+):
+    """Compile ``outputs`` (one matrix, or a stack of equally shaped matrices) into a function.
+
+    Parameters
+    ----------
+    name
+        Python name of the generated function.
+    args
+        ``(argument_name, symbols)`` pairs, in call order; each argument is a 1-D array whose entries
+        are the values of ``symbols``.
+    outputs
+        A matrix of shape ``(r, c)`` (result shape ``(r, c)``; a column vector gives shape ``(r,)``), or a
+        sequence of ``w`` such matrices (result shape ``(w, r, c)``).
+    """
+    stacked = not isinstance(outputs, sp.MatrixBase)
+    mats = list(outputs) if stacked else [outputs]
+    r, c = mats[0].shape
+    vector = (not stacked) and c == 1
+    shape = (len(mats), r, c) if stacked else ((r,) if vector else (r, c))
+
+    flat, index = [], []
+    for k, mat in enumerate(mats):
+        for i in range(r):
+            for j in range(c):
+                flat.append(mat[i, j])
+                index.append((k, i, j))
+    replacements, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_x"), optimizations="basic")
+    printer = _Printer({"fully_qualified_modules": True, "standard": "python3"})
+
+    lines = [f"def {name}({', '.join(a for a, _ in args)}, out=None):"]
+    for arg, syms in args:
+        if syms:
+            names = ", ".join(str(s) for s in syms)
+            lines.append(f"    {names}, = {arg}")
+    lines.append(f"    if out is None:\n        out = np.empty({shape})")
+    for sym, expr in replacements:
+        lines.append(f"    {sym} = {printer.doprint(expr)}")
+    for idx, expr in zip(index, reduced):
+        if stacked:
+            target = f"out[{idx[0]}, {idx[1]}, {idx[2]}]"
+        elif vector:
+            target = f"out[{idx[1]}]"
+        else:
+            target = f"out[{idx[1]}, {idx[2]}]"
+        lines.append(f"    {target} = {printer.doprint(sp.Float(expr) if expr.is_Number else expr)}")
+    lines.append("    return out")
+    source = "\n".join(lines) + "\n"
+    namespace = {"math": math, "np": np}
+    exec(compile(source, f"<teleadapt generated {name}>", "exec"), namespace)  # noqa: S102
+    fn = namespace[name]
+    fn.source = source
+    return fn

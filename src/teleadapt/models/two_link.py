@@ -1,0 +1,100 @@
+"""Example 1 of the paper: a two-link planar revolute arm with point masses.
+
+Datasheet
+---------
+=========  ===========================================  =====
+symbol     meaning                                      unit
+=========  ===========================================  =====
+l1, l2     link lengths (joint 1 to 2, joint 2 to tip)  m
+m1, m2     point masses at the distal end of each link  kg
+q1         angle of link 1 from the base x axis         rad
+q2         angle of link 2 relative to link 1           rad
+=========  ===========================================  =====
+
+Task space: the tip position ``x = [l1 c1 + l2 c12, l1 s1 + l2 s12]`` [m] (a Cartesian position sensor,
+Example 1).  Kinematic parameters ``theta_k = [l1, l2]``.  Gravity, when switched on, acts along ``-y``
+(the arm moves in a vertical plane); the paper's simulations use a horizontal plane (``g = 0``).
+
+Table 1 values are in :data:`TABLE_1`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import sympy as sp
+
+from .symbolic import ArmSymbols, Interaction, SymbolicArm, point_mass_arm
+
+__all__ = ["NAME", "TABLE_1", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
+
+NAME = "two_link_planar"
+
+#: Table 1 of the paper: robot parameters [m, kg] (master and slave are identical).
+TABLE_1 = {"l1": 0.5, "l2": 0.5, "m1": 4.6, "m2": 2.3}
+
+
+def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
+    """Derive the arm from its point masses; ``gravity`` [m/s^2] acts along ``-y``."""
+    s = ArmSymbols.make(2)
+    q1, q2 = s.q
+    l1, l2, m1, m2 = sp.symbols("l1 l2 m1 m2", positive=True)
+    elbow = sp.Matrix([l1 * sp.cos(q1), l1 * sp.sin(q1)])
+    tip = elbow + sp.Matrix([l2 * sp.cos(q1 + q2), l2 * sp.sin(q1 + q2)])
+    g = sp.nsimplify(gravity)
+    return point_mass_arm(
+        NAME,
+        s,
+        parameters=(l1, l2, m1, m2),
+        kinematic_parameters=(l1, l2),
+        masses=[(m1, elbow), (m2, tip)],
+        h=tip,
+        gravity=sp.Matrix([0, -g]),
+    )
+
+
+def paper_theta_d(arm: SymbolicArm, it: Interaction) -> list[sp.Expr]:
+    """The parameter vectors printed in Section 5.1 for this arm.
+
+    Free motion (no operator/environment terms): ``[l2^2 m2, l1 l2 m2, l1^2 (m1 + m2)]``.
+    Contact motion: ``[l2^2(m2+m), l1 l2 m2, l1 l2 m, l1 l2 b, l2^2 b, l1 l2 k, l1^2(m1+m2+m), l1^2 b]``
+    followed by ``f*_1 l1, f*_1 l2`` when the exogenous force acts along x (the master of 5.1.1).
+    """
+    l1, l2, m1, m2 = arm.parameters
+    if it.is_free:
+        return [l2**2 * m2, l1 * l2 * m2, l1**2 * (m1 + m2)]
+    m, b, k = it.m, it.b, it.k
+    theta = [
+        l2**2 * (m2 + m),
+        l1 * l2 * m2,
+        l1 * l2 * m,
+        l1 * l2 * b,
+        l2**2 * b,
+        l1 * l2 * k,
+        l1**2 * (m1 + m2 + m),
+        l1**2 * b,
+    ]
+    for f in it.f_star:
+        if isinstance(f, sp.Symbol):
+            theta += [f * l1, f * l2]
+    return theta
+
+
+def inverse_kinematics(x: float, y: float, l1: float, l2: float, elbow: str = "positive") -> tuple[float, float]:
+    """Joint angles [rad] that put the tip at ``(x, y)`` [m].
+
+    ``elbow="positive"`` picks ``q2 in (0, pi)`` (the elbow to the right of the line base-to-tip when
+    looking along it), ``"negative"`` picks ``q2 in (-pi, 0)``.
+    """
+    if elbow not in ("positive", "negative"):
+        raise ValueError(f"elbow must be 'positive' or 'negative', got {elbow!r}")
+    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    if not -1.0 <= c2 <= 1.0:
+        reach = (abs(l1 - l2), l1 + l2)
+        raise ValueError(
+            f"x0 = [{x}, {y}] is out of reach: its distance from the base must lie in "
+            f"[{reach[0]}, {reach[1]}] m, got {math.hypot(x, y):.6g} m"
+        )
+    q2 = math.acos(c2) * (1.0 if elbow == "positive" else -1.0)
+    q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+    return q1, q2
