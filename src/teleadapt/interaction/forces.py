@@ -1,0 +1,63 @@
+"""Exogenous forces ``f_h*(t)`` of the operator and ``f_e*(t)`` of the environment, (7)-(8) [N]."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ForceProfile", "ZeroForce", "ConstantForce", "RaisedCosineForce", "FORCE_KINDS"]
+
+
+class ForceProfile:
+    """A task-space force as a function of time; ``axes`` are the components that can be non-zero."""
+
+    def __call__(self, t: float) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    @property
+    def axes(self) -> tuple[int, ...]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class ZeroForce(ForceProfile):
+    dim: int
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.zeros(self.dim)
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        return ()
+
+
+@dataclass(frozen=True)
+class ConstantForce(ForceProfile):
+    value: tuple[float, ...]  # [N]
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.array(self.value, dtype=float)
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        return tuple(i for i, v in enumerate(self.value) if v != 0.0)
+
+
+@dataclass(frozen=True)
+class RaisedCosineForce(ForceProfile):
+    """``f*(t) = amplitude (1 - cos(omega t))``: rises smoothly from zero (Section 5.1.1)."""
+
+    amplitude: tuple[float, ...]  # [N]
+    omega: float  # [rad/s]
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.array(self.amplitude, dtype=float) * (1.0 - np.cos(self.omega * t))
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        return tuple(i for i, v in enumerate(self.amplitude) if v != 0.0)
+
+
+#: Names accepted by the ``force.kind`` field of a scenario.
+FORCE_KINDS = ("zero", "constant", "raised_cosine")
