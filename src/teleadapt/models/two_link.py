@@ -75,9 +75,8 @@ def paper_theta_d(arm: SymbolicArm, it: Interaction) -> list[sp.Expr]:
         l1**2 * b,
     ]
     for f in it.f_star:
-        if isinstance(f, sp.Symbol):
-            theta += [f * l1, f * l2]
-    return theta
+        theta += [f * l1, f * l2]
+    return [t for t in theta if t != 0]  # terms switched off in the scenario drop out
 
 
 def inverse_kinematics(x: float, y: float, l1: float, l2: float, elbow: str = "positive") -> tuple[float, float]:
