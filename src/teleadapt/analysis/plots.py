@@ -1,0 +1,76 @@
+"""Figures in the spirit of Figs 5-8: position tracking, force tracking, kinematic estimates, V.
+
+Each function takes results and returns a :class:`matplotlib.figure.Figure`; saving is the caller's.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["position_figure", "force_figure", "estimates_figure", "comparison_figure"]
+
+_AXES = ("x", "y")
+
+
+def position_figure(r):
+    """Master and slave task positions per axis (Figs 5a-8)."""
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True, constrained_layout=True)
+    for i, ax in enumerate(axs):
+        ax.plot(r.t, r["x_m"][:, i], label="master $x_m$")
+        ax.plot(r.t, r["x_s"][:, i], "--", label="slave $x_s$")
+        ax.set_ylabel(f"{_AXES[i]} [m]")
+        ax.grid(True, alpha=0.3)
+    axs[0].legend(loc="best")
+    axs[-1].set_xlabel("time [s]")
+    fig.suptitle(f"Position tracking — {r.meta['title']}, {r.meta['controller']}")
+    return fig
+
+
+def force_figure(r):
+    """Operator force on the master ``f_h`` and slave force on the environment ``f_e`` (Figs 5b, 6b)."""
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True, constrained_layout=True)
+    for i, ax in enumerate(axs):
+        ax.plot(r.t, r["f_h"][:, i], label="$f_h$ (operator on master)")
+        ax.plot(r.t, r["f_e"][:, i], "--", label="$f_e$ (slave on environment)")
+        ax.set_ylabel(f"{_AXES[i]} force [N]")
+        ax.grid(True, alpha=0.3)
+    axs[0].legend(loc="best")
+    axs[-1].set_xlabel("time [s]")
+    fig.suptitle(f"Force tracking — {r.meta['title']}, {r.meta['controller']}")
+    return fig
+
+
+def estimates_figure(r):
+    """Kinematic estimates and the Lyapunov function ``V`` (32)."""
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True, constrained_layout=True)
+    names = r.meta["theta_k_names"]
+    for j, name in enumerate(names):
+        axs[0].plot(r.t, r["theta_hat_mk"][:, j], label=f"master $\\hat{{{name}}}$")
+        axs[0].plot(r.t, r["theta_hat_sk"][:, j], "--", label=f"slave $\\hat{{{name}}}$")
+    axs[0].set_ylabel("kinematic estimate [m]")
+    axs[0].legend(loc="best", ncol=2)
+    axs[1].semilogy(r.t, np.maximum(r["V"][:, 0], 1e-300))
+    axs[1].set_ylabel("V [J]")
+    axs[-1].set_xlabel("time [s]")
+    for ax in axs:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Estimates — {r.meta['title']}, {r.meta['controller']}")
+    return fig
+
+
+def comparison_figure(results):
+    """``||x_m - x_s||`` of several runs of one scenario on a log scale, with the 1 mm line."""
+    fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
+    for r in results:
+        ax.semilogy(r.t, np.maximum(r.position_error, 1e-12), label=r.meta["controller"])
+    ax.axhline(1e-3, color="k", lw=0.8, ls=":", label="1 mm")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("$||x_m - x_s||$ [m]")
+    ax.grid(True, alpha=0.3, which="both")
+    ax.legend(loc="best")
+    ax.set_title(f"Position error — {results[0].meta['title']}")
+    return fig

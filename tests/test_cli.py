@@ -1,0 +1,81 @@
+"""The command line as a user runs it."""
+
+import csv
+import json
+import subprocess
+import sys
+from importlib.metadata import entry_points
+
+import pytest
+
+from teleadapt.scenarios.catalog import builtin_path
+
+REQUIRED = ["t", "x_m_1", "x_m_2", "x_s_1", "x_s_2", "f_h_1", "f_h_2", "f_e_1", "f_e_2",
+            "theta_hat_md_1", "theta_hat_mk_1", "theta_hat_sd_1", "theta_hat_sk_2", "V"]
+
+
+def _run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=600)
+
+
+def test_console_script_is_declared():
+    names = {ep.name: ep.value for ep in entry_points(group="console_scripts")}
+    assert names.get("teleadapt") == "teleadapt.cli:main"
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    proc = _run("reproduce", "--out", str(out), "--duration", "1.0")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_reproduce_writes_every_run(reproduced):
+    for scen in ("contact_motion", "free_motion"):
+        for ctrl in ("proposed", "baseline"):
+            path = reproduced / f"{scen}_{ctrl}.csv"
+            with open(path) as fh:
+                rows = list(csv.reader(fh))
+            header = rows[0]
+            assert set(REQUIRED) <= set(header)
+            assert len(rows) == 1 + 101  # 0 .. 1 s every 10 ms
+            assert float(rows[-1][0]) == pytest.approx(1.0)
+            assert (reproduced / f"{scen}_{ctrl}_position.png").stat().st_size > 10_000
+    assert (reproduced / "contact_motion_proposed_force.png").exists()
+    assert not list(reproduced.glob(".*partial*"))
+
+
+def test_reproduce_metrics_and_report(reproduced):
+    metrics = json.loads((reproduced / "metrics.json").read_text())
+    assert set(metrics) == {"contact_motion/proposed", "contact_motion/baseline",
+                            "free_motion/proposed", "free_motion/baseline"}
+    m = metrics["free_motion/proposed"]
+    for key in ("rms_position_error_m", "final_position_error_m", "settling_time_1mm_s", "peak_torque_Nm",
+                "rms_force_error_N", "force_error_sign", "lyapunov"):
+        assert key in m
+    assert m["lyapunov"]["non_increasing"] is True
+    assert m["rms_force_error_N"] == [0.0, 0.0]
+    assert metrics["contact_motion/proposed"]["rms_force_error_N"][0] > 0.0
+    report = (reproduced / "report.md").read_text()
+    assert "about 20 s" in report and "free_motion/baseline" in report
+
+
+def test_bad_scenario_fails_before_writing_anything(tmp_path):
+    text = builtin_path("free_motion").read_text().replace("m1 = 4.6", "m1 = -4.6", 1)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    out = tmp_path / "out"
+    proc = _run("reproduce", "--out", str(out), "--scenario", str(builtin_path("contact_motion")),
+                "--scenario", str(bad), "--quiet")
+    assert proc.returncode == 2
+    assert "master.parameters.m1" in proc.stderr and "must be > 0" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_non_positive_duration_is_rejected(tmp_path):
+    proc = _run("reproduce", "--out", str(tmp_path / "o"), "--duration", "0", "--quiet")
+    assert proc.returncode == 2 and "--duration" in proc.stderr
+    assert not (tmp_path / "o").exists()
