@@ -118,3 +118,22 @@ def test_unknown_force_kind_is_named():
     d = copy.deepcopy(_raw("contact_motion"))
     d["master"]["operator"]["force"] = {"kind": "sawtooth"}
     _expect(d, "master.operator.force.kind", "raised_cosine")
+
+
+def test_anchor_reading_needs_a_vector_that_holds_it():
+    """Springs at rest at x(0) add K x(0) force terms that the printed theta_md has no entries for."""
+    d = _raw("contact_motion")
+    d["master"]["operator"]["anchor"] = "initial"
+    _expect(d, "parameterization", "f_h2_star")
+
+
+def test_anchor_readings_differ_in_the_initial_force():
+    from teleadapt.sim.run import simulate
+
+    literal = load_scenario(builtin_path("contact_motion"))
+    anchored = load_scenario(builtin_path("contact_motion_anchored"))
+    f_lit = simulate(literal, "proposed", duration=0.05)["f_h"][0]
+    f_anc = simulate(anchored, "proposed", duration=0.05)["f_h"][0]
+    # K_h x_m(0) = 1000 [0.6, 0.2] N pulls the master towards the base in the literal reading
+    np.testing.assert_allclose(f_lit, -1000.0 * np.array([0.6, 0.2]), rtol=0.02)
+    assert np.linalg.norm(f_anc) < 0.01 * np.linalg.norm(f_lit)

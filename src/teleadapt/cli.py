@@ -32,12 +32,12 @@ def _reproduce(args) -> int:
     from .analysis import plots
     from .analysis.metrics import summary
     from .analysis.report import render_report
-    from .scenarios.catalog import builtin_scenarios
+    from .scenarios.catalog import builtin_scenarios, resolve
     from .scenarios.schema import ScenarioError, load_scenario
     from .sim.closed_loop import SimulationError
     from .sim.run import simulate
 
-    paths = [Path(p) for p in args.scenario] if args.scenario else builtin_scenarios()
+    paths = [resolve(p) for p in args.scenario] if args.scenario else builtin_scenarios()
     scenarios = {}
     for path in paths:  # validate everything before anything is written
         try:
@@ -108,8 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser("reproduce", help="run the paper's simulation studies and write results")
     rep.add_argument("--out", default="results", help="output folder (default: ./results)")
-    rep.add_argument("--scenario", action="append", default=[], metavar="FILE",
-                     help="scenario TOML file (repeatable; default: the paper's contact and free motion)")
+    rep.add_argument("--scenario", action="append", default=[], metavar="NAME_OR_FILE",
+                     help="a built-in scenario (contact_motion, free_motion, contact_motion_anchored) or a "
+                          "scenario TOML file; repeatable; default: the paper's contact and free motion")
     rep.add_argument("--duration", type=float, default=None, metavar="S",
                      help="override every scenario's duration [s] (for quick looks)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -61,3 +61,22 @@ class RaisedCosineForce(ForceProfile):
 
 #: Names accepted by the ``force.kind`` field of a scenario.
 FORCE_KINDS = ("zero", "constant", "raised_cosine")
+
+
+@dataclass(frozen=True)
+class OffsetForce(ForceProfile):
+    """``base(t) + offset``: how a spring anchored at ``x_r`` instead of the origin enters (7)-(8).
+
+    ``f_h = f_h* - K_h (x_m - x_r) = (f_h* + K_h x_r) - K_h x_m`` (operator, offset ``+K_h x_r``) and
+    ``f_e = f_e* + K_e (x_s - x_r) = (f_e* - K_e x_r) + K_e x_s`` (environment, offset ``-K_e x_r``).
+    """
+
+    base: ForceProfile
+    offset: tuple[float, ...]  # [N]
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.base(t) + np.array(self.offset, dtype=float)
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        return tuple(sorted(set(self.base.axes) | {i for i, v in enumerate(self.offset) if v != 0.0}))

@@ -74,8 +74,8 @@ def paper_theta_d(arm: SymbolicArm, it: Interaction) -> list[sp.Expr]:
         l1**2 * (m1 + m2 + m),
         l1**2 * b,
     ]
-    for f in it.f_star:
-        theta += [f * l1, f * l2]
+    f1 = it.f_star[0]  # the paper prints entries for a force along x only
+    theta += [f1 * l1, f1 * l2]
     return [t for t in theta if t != 0]  # terms switched off in the scenario drop out
 
 

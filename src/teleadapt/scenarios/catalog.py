@@ -5,18 +5,25 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["builtin_scenarios", "builtin_path"]
+__all__ = ["builtin_scenarios", "builtin_path", "resolve", "PAPER_SCENARIOS", "BUILTIN_SCENARIOS"]
 
-#: In the order ``teleadapt reproduce`` runs them.
+#: The paper's studies, in the order ``teleadapt reproduce`` runs them by default.
 PAPER_SCENARIOS = ("contact_motion", "free_motion")
+#: Every built-in scenario: the paper's, and variants under the other reading of an ambiguity.
+BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",)
 
 
 def builtin_path(name: str) -> Path:
     """Path of a built-in scenario file by name."""
-    if name not in PAPER_SCENARIOS:
-        raise ValueError(f"built-in scenario must be one of {list(PAPER_SCENARIOS)}, got {name!r}")
+    if name not in BUILTIN_SCENARIOS:
+        raise ValueError(f"built-in scenario must be one of {list(BUILTIN_SCENARIOS)}, got {name!r}")
     return Path(str(resources.files("teleadapt.scenarios") / "data" / f"{name}.toml"))
 
 
 def builtin_scenarios() -> list[Path]:
     return [builtin_path(n) for n in PAPER_SCENARIOS]
+
+
+def resolve(name_or_path: str) -> Path:
+    """A built-in scenario name, or a path to a scenario file."""
+    return builtin_path(name_or_path) if name_or_path in BUILTIN_SCENARIOS else Path(name_or_path)

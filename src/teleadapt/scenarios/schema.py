@@ -16,9 +16,11 @@ from typing import Any
 import numpy as np
 
 from ..control.peb import CONTROLLERS
-from ..interaction.forces import FORCE_KINDS, ConstantForce, ForceProfile, RaisedCosineForce, ZeroForce
+from ..interaction.forces import (FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce,
+                                  ZeroForce)
 from ..models import two_link
 from ..models.model import PARAMETERIZATIONS, ROBOTS
+from ..models.regressor import ParameterizationError
 from ..sim.closed_loop import PEER_ACCELERATION
 
 __all__ = ["ScenarioError", "Scenario", "SideSpec", "InteractionSpec", "SimulationSpec", "load_scenario",
@@ -26,6 +28,7 @@ __all__ = ["ScenarioError", "Scenario", "SideSpec", "InteractionSpec", "Simulati
 
 INTEGRATORS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
 _ELBOWS = ("positive", "negative")
+_ANCHORS = ("origin", "initial")
 _ROBOT_PARAMETERS = {two_link.NAME: tuple(two_link.TABLE_1)}
 
 
@@ -44,7 +47,8 @@ class InteractionSpec:
     m: float  # [kg]
     b: float  # [N s/m]
     k: float  # [N/m]
-    force: ForceProfile
+    force: ForceProfile  # f*(t) as given in the scenario
+    anchor: str  # "origin": K x as printed in (7)-(8); "initial": K (x - x(0)), the spring at rest at t = 0
 
     @property
     def active(self) -> tuple[bool, bool, bool]:
@@ -53,12 +57,24 @@ class InteractionSpec:
 
 @dataclass(frozen=True)
 class SideSpec:
+    """One robot of the scenario, with its operator (master) or environment (slave)."""
+
+    kind: str  # "operator" (master side) or "environment" (slave side)
     parameters: dict[str, float]  # true robot parameters [m, kg]
     x0: tuple[float, ...]  # initial task position [m]
     elbow: str  # inverse-kinematics branch for x0
     theta_hat_d0: tuple[float, ...]
     theta_hat_k0: tuple[float, ...]
     interaction: InteractionSpec
+
+    @property
+    def force(self) -> ForceProfile:
+        """The exogenous force the plant sees, with a spring anchored at ``x(0)`` folded in."""
+        it = self.interaction
+        if it.anchor == "origin":
+            return it.force
+        sign = 1.0 if self.kind == "operator" else -1.0
+        return OffsetForce(it.force, tuple(sign * it.k * x for x in self.x0))
 
 
 @dataclass(frozen=True)
@@ -162,15 +178,16 @@ def _force(value: Any, field: str, dim: int) -> ForceProfile:
 
 def _interaction(table: Any, field: str, dim: int) -> InteractionSpec:
     if table is None:
-        return InteractionSpec(0.0, 0.0, 0.0, ZeroForce(dim))
+        return InteractionSpec(0.0, 0.0, 0.0, ZeroForce(dim), "origin")
     if not isinstance(table, dict):
-        raise ScenarioError(field, "must be a table with fields m, b, k, force")
-    _no_extra(table, {"m", "b", "k", "force"}, field)
+        raise ScenarioError(field, "must be a table with fields m, b, k, force, anchor")
+    _no_extra(table, {"m", "b", "k", "force", "anchor"}, field)
     return InteractionSpec(
         m=_number(_take(table, "m", field, 0.0), f"{field}.m", low=0.0),
         b=_number(_take(table, "b", field, 0.0), f"{field}.b", low=0.0),
         k=_number(_take(table, "k", field, 0.0), f"{field}.k", low=0.0),
         force=_force(_take(table, "force", field, {"kind": "zero"}), f"{field}.force", dim),
+        anchor=_choice(_take(table, "anchor", field, "origin"), f"{field}.anchor", _ANCHORS),
     )
 
 
@@ -196,6 +213,7 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
     if not isinstance(th_d, list) or not th_d:
         raise ScenarioError(f"{tag}.theta_hat_d0", f"must be a non-empty list of numbers, got {th_d!r}")
     return SideSpec(
+        kind=contact,
         parameters=params,
         x0=x0,
         elbow=elbow,
@@ -267,7 +285,11 @@ def _check_parameter_counts(sc: Scenario) -> None:
     """theta_hat_d0 must match the derived parameter vector of each side (derives the models)."""
     from ..sim.build import side_models  # local import: derivation is only needed here
 
-    for tag, model in zip(("master", "slave"), side_models(sc)):
+    try:
+        models = side_models(sc)
+    except ParameterizationError as exc:
+        raise ScenarioError("parameterization", f"{exc}; 'grouped' derives a vector that fits") from None
+    for tag, model in zip(("master", "slave"), models):
         side = getattr(sc, tag)
         if len(side.theta_hat_d0) != model.p_d:
             raise ScenarioError(

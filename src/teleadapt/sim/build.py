@@ -18,7 +18,7 @@ def side_models(sc) -> tuple[SideModel, SideModel]:
     for spec, kind in ((sc.master, "operator"), (sc.slave, "environment")):
         it = spec.interaction
         out.append(side_model(sc.robot, kind, gravity=sc.gravity, active=it.active,
-                              force_axes=it.force.axes, parameterization=sc.parameterization))
+                              force_axes=spec.force.axes, parameterization=sc.parameterization))
     return out[0], out[1]
 
 
@@ -37,7 +37,7 @@ def build_loop(sc, controller: str) -> tuple[ClosedLoop, np.ndarray]:
         names = {"operator": ("m_h", "b_h", "k_h"), "environment": ("m_e", "b_e", "k_e")}[model.kind]
         values.update(zip(names, (it.m, it.b, it.k)))
         gains = PEBGains(alpha=g["alpha"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
-        sides.append(Side(model=model, p=model.parameter_vector(values), force=it.force,
+        sides.append(Side(model=model, p=model.parameter_vector(values), force=spec.force,
                           impedance=(it.m, it.b, it.k), controller=make_controller(controller, model, gains)))
         q0[tag] = two_link.inverse_kinematics(*spec.x0, spec.parameters["l1"], spec.parameters["l2"], spec.elbow)
     loop = ClosedLoop(sides[0], sides[1], peer_acceleration=sc.simulation.peer_acceleration,
