@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rms_position_error", "final_position_error", "settling_time", "peak_torque", "rms_force_error",
+__all__ = ["rms_position_error", "final_position_error", "settling_time", "decay_rate", "peak_torque", "rms_force_error",
            "lyapunov_check", "summary"]
 
 
@@ -32,6 +32,17 @@ def settling_time(r, threshold: float = 1e-3) -> float | None:
     if last == r.t.size - 1:
         return None
     return float(r.t[last + 1])
+
+
+def decay_rate(r) -> float | None:
+    """Exponential rate [1/s] of ``||x_m - x_s||``: least-squares slope of ``-log`` of it over the second
+    half of the run; None when the error is not positive there."""
+    half = r.t.size // 2
+    e = r.position_error[half:]
+    if e.size < 2 or np.any(e <= 0.0):
+        return None
+    slope = np.polyfit(r.t[half:], np.log(e), 1)[0]
+    return float(-slope)
 
 
 def peak_torque(r) -> float:
@@ -63,6 +74,7 @@ def summary(r) -> dict:
         "rms_position_error_m": rms_position_error(r),
         "final_position_error_m": final_position_error(r),
         "settling_time_1mm_s": settling_time(r, 1e-3),
+        "decay_rate_1_per_s": decay_rate(r),
         "peak_torque_Nm": peak_torque(r),
         "rms_force_error_N": rms_force_error(r),
         "force_error_sign": "f_h - f_e; f_h: operator on master (7), f_e: slave on environment (8)",

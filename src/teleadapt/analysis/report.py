@@ -54,6 +54,11 @@ def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]])
                 f"(proposed) vs {_fmt(_settle(metrics, name, 'baseline'), ' s')} (baseline [6]); RMS position error "
                 f"{_fmt(p['rms_position_error_m'], ' mm', 1e3)} vs {_fmt(b['rms_position_error_m'], ' mm', 1e3)} "
                 f"(baseline/proposed = {_ratio(p['rms_position_error_m'], b['rms_position_error_m'])}).")
+            pr, br = p["decay_rate_1_per_s"], b["decay_rate_1_per_s"]
+            if pr is not None and br is not None:
+                lines.append(
+                    f"- **Measured decay rate of ‖x_m−x_s‖ (second half of the run):** {pr:.3g} 1/s (proposed) vs "
+                    f"{br:.3g} 1/s (baseline); α = {sc.gains['alpha']:g} 1/s.")
             pf, bf = p["rms_force_error_N"], b["rms_force_error_N"]
             if max(pf + bf) > 0:
                 lines.append(
