@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["render_report"]
+__all__ = ["render_report", "parameter_table"]
 
 
 def _fmt(v, unit="", scale=1.0, digits=3):
@@ -18,6 +18,46 @@ def _settle(metrics, scen, ctrl):
 
 def _ratio(a, b):
     return "n/a" if (a is None or b is None or a == 0) else f"{b / a:.3g}"
+
+
+def parameter_table(sc) -> list[str]:
+    """Markdown rows: each true theta_d entry derived from the scenario's physical values, beside the
+    value printed in the paper (only for the paper's parameterization of the built-in two-link arm)."""
+    import numpy as np
+
+    from ..interaction.forces import RaisedCosineForce
+    from ..models.two_link import PRINTED_THETA_D
+    from ..sim.build import build_loop
+
+    if sc.parameterization != "paper":
+        return []
+    loop, _ = build_loop(sc, sc.controllers[0])
+    rows = ["| side | entry | derived from the physical values | printed in the paper | agree |", "|---|---|---|---|---|"]
+    for side in (loop.master, loop.slave):
+        mdl = side.model
+        motion = "free" if mdl.symbolic.interaction.is_free else "contact"
+        printed = PRINTED_THETA_D.get((mdl.kind, motion))
+        static = mdl.theta_d(side.p)  # f* = 0
+        moving = None
+        if isinstance(side.force, RaisedCosineForce):
+            p1 = side.p.copy()
+            for axis, idx in enumerate(mdl.force_index):
+                if idx >= 0:
+                    p1[idx] = side.force.amplitude[axis]
+            moving = mdl.theta_d(p1) - static  # coefficient of (1 - cos omega t)
+        for j, name in enumerate(mdl.theta_d_names):
+            if moving is not None and moving[j] != 0.0:
+                ours = f"{moving[j]:.6g}·(1 − cos {side.force.omega:g}t)"
+                ref = printed[j] if printed else None
+                ok = isinstance(ref, tuple) and np.isclose(ref[0], moving[j])
+                ref_s = f"{ref[0]:g}·{ref[1]}" if isinstance(ref, tuple) else "—"
+            else:
+                ours = f"{static[j]:.6g}"
+                ref = printed[j] if printed and j < len(printed) else None
+                ok = isinstance(ref, float) and np.isclose(ref, static[j])
+                ref_s = "—" if ref is None else f"{ref:g}" if isinstance(ref, float) else f"{ref[0]:g}·{ref[1]}"
+            rows.append(f"| {mdl.kind} | `{name}` | {ours} | {ref_s} | {'yes' if ok else '**no**'} |")
+    return rows
 
 
 def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]]) -> str:
@@ -69,6 +109,9 @@ def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]])
                 f"slave {['%.4g' % v for v in p['final_theta_hat_sk']]} m (true l1, l2 = "
                 f"{sc.master.parameters['l1']}, {sc.master.parameters['l2']} m; Remark 2: convergence of the "
                 "estimates to the true values is not required).")
+        table = parameter_table(sc)
+        if table:
+            lines += ["", "True dynamic parameters (Table 1 values put into the derived vector):", ""] + table
         lines.append("")
     lines += ["## Figures", ""]
     for key, files in figures.items():

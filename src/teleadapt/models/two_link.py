@@ -26,12 +26,23 @@ import sympy as sp
 
 from .symbolic import ArmSymbols, Interaction, SymbolicArm, point_mass_arm
 
-__all__ = ["NAME", "TABLE_1", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
+__all__ = ["NAME", "TABLE_1", "PRINTED_THETA_D", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
 
 NAME = "two_link_planar"
 
 #: Table 1 of the paper: robot parameters [m, kg] (master and slave are identical).
 TABLE_1 = {"l1": 0.5, "l2": 0.5, "m1": 4.6, "m2": 2.3}
+
+#: The true parameter vectors as printed in Section 5.1, keyed by (side kind, motion).  Entries that
+#: vary with time are given as (coefficient, "(1 − cos 0.1t)").  Compare with :func:`paper_theta_d`
+#: evaluated at Table 1: see docs/paper-errata.md.
+PRINTED_THETA_D = {
+    ("operator", "contact"): (0.625, 0.575, 0.05, 12.5, 12.5, 250.0, 1.775, 12.5,
+                              (17.5, "(1 − cos 0.1t)"), (17.5, "(1 − cos 0.1t)")),
+    ("environment", "contact"): (0.6, 0.575, 0.025, 5.0, 5.0, 250.0, 1.75, 5.0),
+    ("operator", "free"): (0.575, 0.575, 1.725),
+    ("environment", "free"): (0.575, 0.575, 1.725),
+}
 
 
 def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
