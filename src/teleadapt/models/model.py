@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 import sympy as sp
 
-from . import two_link
+from . import rehab, two_link
 from .codegen import compile_function
 from .regressor import (
     DynamicParameterization,
@@ -29,10 +29,9 @@ from .symbolic import CombinedModel, Interaction, SymbolicArm, combine, time_der
 
 __all__ = ["SideModel", "side_model", "ROBOTS", "PARAMETERIZATIONS"]
 
-#: Built-in robots: name -> (symbolic constructor taking gravity, paper parameter vectors or None).
-ROBOTS: dict[str, tuple[Callable[[float], SymbolicArm], Callable | None]] = {
-    two_link.NAME: (two_link.symbolic_arm, two_link.paper_theta_d),
-}
+#: Built-in robots: name -> module with ``NAME``, ``PARAMETER_NAMES``, ``symbolic_arm(gravity)``,
+#: ``paper_theta_d(arm, interaction)`` and ``initial_joints(x0, params, branch)``.
+ROBOTS = {mod.NAME: mod for mod in (two_link, rehab)}
 
 #: ``paper``: the vectors printed in the paper (Section 5); ``grouped``: derived automatically by
 #: merging monomials whose regressor columns are proportional.
@@ -132,14 +131,12 @@ def side_model(
         raise ValueError(f"robot must be one of {sorted(ROBOTS)}, got {robot!r}")
     if parameterization not in PARAMETERIZATIONS:
         raise ValueError(f"parameterization must be one of {PARAMETERIZATIONS}, got {parameterization!r}")
-    make_arm, paper = ROBOTS[robot]
-    arm = make_arm(gravity)
+    mod = ROBOTS[robot]
+    arm = mod.symbolic_arm(gravity)
     it = _interaction(kind, arm.m, active, force_axes)
     model = combine(arm, it)
     if parameterization == "paper":
-        if paper is None:
-            raise ValueError(f"robot {robot!r} has no parameter vector printed in the paper; use 'grouped'")
-        dyn = dynamic_parameterization(model, "paper", paper(arm, it))
+        dyn = dynamic_parameterization(model, "paper", mod.paper_theta_d(arm, it))
     else:
         dyn = group_monomials(model)
     kin = kinematic_parameterization(arm)

@@ -32,6 +32,7 @@ __all__ = [
     "CombinedModel",
     "christoffel_coriolis",
     "point_mass_arm",
+    "inertia_arm",
     "combine",
 ]
 
@@ -151,6 +152,40 @@ def point_mass_arm(
         M=M,
         C=christoffel_coriolis(M, q, qd),
         G=G,
+    )
+
+
+def inertia_arm(
+    name: str,
+    symbols: ArmSymbols,
+    parameters,
+    kinematic_parameters,
+    M: sp.Matrix,
+    h: sp.Matrix,
+    G: sp.Matrix | None = None,
+) -> SymbolicArm:
+    """An arm given by its inertia matrix ``M(q)`` (e.g. identified constants) and task map ``h(q)``.
+
+    ``C`` is still derived from ``M`` by the Christoffel symbols, so Property 2 holds by construction;
+    ``G`` defaults to zero (a horizontal plane).
+    """
+    q, qd = symbols.q, symbols.qd
+    n = len(q)
+    M = M.applyfunc(sp.expand)
+    if (M - M.T).applyfunc(sp.expand) != sp.zeros(n, n):
+        raise ValueError(f"{name}: the inertia matrix must be symmetric")
+    J = h.jacobian(sp.Matrix(q)).applyfunc(sp.expand)
+    return SymbolicArm(
+        name=name,
+        symbols=symbols,
+        parameters=tuple(parameters),
+        kinematic_parameters=tuple(kinematic_parameters),
+        h=h.applyfunc(sp.expand),
+        J=J,
+        J_dot=time_derivative(J, q, qd),
+        M=M,
+        C=christoffel_coriolis(M, q, qd),
+        G=sp.zeros(n, 1) if G is None else G.applyfunc(sp.expand),
     )
 
 

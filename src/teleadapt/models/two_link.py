@@ -26,12 +26,13 @@ import sympy as sp
 
 from .symbolic import ArmSymbols, Interaction, SymbolicArm, point_mass_arm
 
-__all__ = ["NAME", "TABLE_1", "PRINTED_THETA_D", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
+__all__ = ["NAME", "TABLE_1", "PARAMETER_NAMES", "PRINTED_THETA_D", "initial_joints", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
 
 NAME = "two_link_planar"
 
 #: Table 1 of the paper: robot parameters [m, kg] (master and slave are identical).
 TABLE_1 = {"l1": 0.5, "l2": 0.5, "m1": 4.6, "m2": 2.3}
+PARAMETER_NAMES = tuple(TABLE_1)
 
 #: The true parameter vectors as printed in Section 5.1, keyed by (side kind, motion).  Entries that
 #: vary with time are given as (coefficient, "(1 − cos 0.1t)").  Compare with :func:`paper_theta_d`
@@ -108,3 +109,8 @@ def inverse_kinematics(x: float, y: float, l1: float, l2: float, elbow: str = "p
     q2 = math.acos(c2) * (1.0 if elbow == "positive" else -1.0)
     q1 = math.atan2(y, x) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
     return q1, q2
+
+
+def initial_joints(x0, params: dict, branch: str = "positive") -> tuple[float, float]:
+    """Robot-registry interface: joint angles for task position ``x0`` with the true link lengths."""
+    return inverse_kinematics(x0[0], x0[1], params["l1"], params["l2"], branch)

@@ -18,7 +18,6 @@ import numpy as np
 from ..control.peb import CONTROLLERS
 from ..interaction.forces import (FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce,
                                   ZeroForce)
-from ..models import two_link
 from ..models.model import PARAMETERIZATIONS, ROBOTS
 from ..models.regressor import ParameterizationError
 from ..sim.closed_loop import PEER_ACCELERATION
@@ -29,7 +28,6 @@ __all__ = ["ScenarioError", "Scenario", "SideSpec", "InteractionSpec", "Simulati
 INTEGRATORS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
 _ELBOWS = ("positive", "negative")
 _ANCHORS = ("origin", "initial")
-_ROBOT_PARAMETERS = {two_link.NAME: tuple(two_link.TABLE_1)}
 
 
 class ScenarioError(ValueError):
@@ -199,14 +197,14 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
     params_t = _take(table, "parameters", tag)
     if not isinstance(params_t, dict):
         raise ScenarioError(f"{tag}.parameters", "must be a table of parameter values")
-    names = _ROBOT_PARAMETERS[robot]
+    names = ROBOTS[robot].PARAMETER_NAMES
     _no_extra(params_t, set(names), f"{tag}.parameters")
     params = {k: _number(_take(params_t, k, f"{tag}.parameters"), f"{tag}.parameters.{k}",
                          low=0.0, low_open=True) for k in names}
     x0 = _vector(_take(table, "x0", tag), f"{tag}.x0", 2)
     elbow = _choice(_take(table, "elbow", tag, "positive"), f"{tag}.elbow", _ELBOWS)
     try:
-        two_link.inverse_kinematics(*x0, params["l1"], params["l2"], elbow)
+        ROBOTS[robot].initial_joints(x0, params, elbow)
     except ValueError as exc:
         raise ScenarioError(f"{tag}.x0", str(exc)) from None
     th_d = _take(table, "theta_hat_d0", tag)

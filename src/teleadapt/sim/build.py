@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.peb import PEBGains, make_controller
-from ..models import two_link
-from ..models.model import SideModel, side_model
+from ..models.model import ROBOTS, SideModel, side_model
 from .closed_loop import ClosedLoop, Side
 
 __all__ = ["side_models", "build_loop"]
@@ -39,7 +38,7 @@ def build_loop(sc, controller: str) -> tuple[ClosedLoop, np.ndarray]:
         gains = PEBGains(alpha=g["alpha"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
         sides.append(Side(model=model, p=model.parameter_vector(values), force=spec.force,
                           impedance=(it.m, it.b, it.k), controller=make_controller(controller, model, gains)))
-        q0[tag] = two_link.inverse_kinematics(*spec.x0, spec.parameters["l1"], spec.parameters["l2"], spec.elbow)
+        q0[tag] = ROBOTS[sc.robot].initial_joints(spec.x0, spec.parameters, spec.elbow)
     loop = ClosedLoop(sides[0], sides[1], peer_acceleration=sc.simulation.peer_acceleration,
                       tau_f=sc.simulation.filter_time_constant)
     X0 = loop.pack(q_m=q0["m"], q_s=q0["s"],
