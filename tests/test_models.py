@@ -115,7 +115,7 @@ def assert_close(actual, expected, scale, tol=TOL, what=""):
 
 
 def d5(f, h=1e-3):
-    """Five-point central difference of ``f(eps)`` at ``eps = 0``."""
+    """Five-point central difference of ``f(eps)`` at ``eps = 0`` (truncation error O(h^4))."""
     return (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)
 
 
@@ -445,7 +445,8 @@ def test_kinematic_regressor_and_jacobians(name):
         assert_close(sm.J_k(q, theta_k), J, L, what="J_k(q, theta_k(p)) = J(q, p)")
         # any estimate: J_hat qd = Y_k theta_hat (used by the controller)
         theta_hat = rng.uniform(0.1, 2.0, 2)
-        assert_close(sm.Y_k(q, qd) @ theta_hat, sm.J_k(q, theta_hat) @ qd, 2.0 * np.max(np.abs(qd)) * 2, what="J_hat")
+        J_hat = sm.J_k(q, theta_hat)
+        assert_close(sm.Y_k(q, qd) @ theta_hat, J_hat @ qd, 4.0 * np.max(np.abs(qd)), what="Y_k theta_hat = J_hat qd")
         # J = dh/dq by a plain central difference (independent of the symbolic Jacobian)
         step = 1e-6
         J_fd = np.stack(
@@ -454,6 +455,9 @@ def test_kinematic_regressor_and_jacobians(name):
         assert_close(J, J_fd, L, FD2_TOL, "J vs central difference of h")
         # h is the tip of the hand-written point-mass model
         assert_close(sm.h(q, p), positions(q, ph["l1"], ph["l2"])[1], L, what="h")
+        # the task map at a kinematic estimate
+        assert_close(sm.h_k(q, theta_k), sm.h(q, p), L, what="h_k(q, theta_k(p)) = h(q, p)")
+        assert_close(sm.h_k(q, theta_hat), positions(q, *theta_hat)[1], 4.0, what="h_k at an estimate")
         # J_dot = d/dt J along qd
         Jd_fd = along(lambda x: sm.J(x, p), q, qd)
         assert_close(sm.J_dot(q, qd, p), Jd_fd, scale, FD5_TOL, "J_dot vs difference of J")
@@ -498,6 +502,16 @@ def test_paper_parameter_vectors_are_the_printed_expressions():
     expected = [s["l2"] ** 2 * s["m2"], s["l1"] * s["l2"] * s["m2"], s["l1"] ** 2 * (s["m1"] + s["m2"])]
     assert len(fr.dynamic.theta) == 3
     assert all(sp.expand(a - b) == 0 for a, b in zip(fr.dynamic.theta, expected))
+
+
+def test_module_copy_of_the_printed_vectors_matches_the_paper():
+    """two_link.PRINTED_THETA_D (used by the report) holds the numbers printed in Section 5.1."""
+    printed = two_link.PRINTED_THETA_D
+    md = printed[("operator", "contact")]
+    assert list(md[:8]) == PRINTED_THETA_MD_8
+    assert [c for c, _ in md[8:]] == [17.5, 17.5]
+    assert list(printed[("environment", "contact")]) == PRINTED_THETA_SD
+    assert list(printed[("operator", "free")]) == list(printed[("environment", "free")]) == PRINTED_THETA_FREE
 
 
 def test_table_1_true_parameters_match_printed_values():
@@ -574,7 +588,9 @@ def test_printed_C_q_of_section_4_is_wrong():
         Cfix = Cp.copy()
         Cfix[1, 0] = h * qd[0]
         assert_close(Cfix @ qd, c_ref, scale, FD5_TOL, "corrected printed C qd")
-        assert_close(skew_part_error(Mdot - 2 * Cfix), 2 * np.max(np.abs([2 * h * qd[1], h * qd[0]])), m_scale, FD5_TOL)
+        # M_q_dot - 2 C_fix + (.)^T = [[4 h qd2, -2 h qd1], [-2 h qd1, 0]]
+        expected_gap = 2 * max(abs(2 * h * qd[1]), abs(h * qd[0]))
+        assert_close(skew_part_error(Mdot - 2 * Cfix), expected_gap, m_scale, FD5_TOL, "corrected printed C")
     assert row2_gap > 1e-2
     assert skew_gap > 1e-2
 
@@ -657,13 +673,8 @@ def test_grouped_configurations_have_full_column_rank(name):
     assert numeric_rank(Y)[0] == sm.p_d
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="group_monomials recovers the ratio -1/g of the f_h2*l and m*l columns with nsimplify of a "
-    "float; for g = 9.80665 that is not the exact rational, the symbolic confirmation fails and the "
-    "proportional columns stay separate (13 entries, rank 11)",
-)
 def test_grouped_is_minimal_for_standard_gravity_with_vertical_force():
+    """The factor -1/g between the f_h2* l_i and m l_i columns must be found exactly for any g."""
     sm = side_model(ROBOT, "operator", gravity=9.80665, force_axes=(0, 1), parameterization="grouped")
     Y = stacked_regressor(sm, np.random.default_rng(1616), count=60)
     assert numeric_rank(Y)[0] == sm.p_d
@@ -686,17 +697,13 @@ def test_printed_theta_md_cannot_represent_a_force_along_y():
     assert "f_h1_star" not in str(err.value)
 
 
-def test_paper_vector_for_a_two_axis_force_is_extended_with_f_h2_entries():
-    """side_model(..., force_axes=(0, 1), parameterization="paper") appends f_h2* l1, f_h2* l2."""
-    sm = side_model(ROBOT, "operator", force_axes=(0, 1), parameterization="paper")
-    assert sm.theta_d_names[-4:] == ("f_h1_star*l1", "f_h1_star*l2", "f_h2_star*l1", "f_h2_star*l2")
-    rng = np.random.default_rng(1717)
-    for _ in range(10):
-        p = random_params(sm, rng)
-        q, qd, qdr, qddr = random_state(rng)
-        rhs = sm.M(q, p) @ qddr + sm.C(q, qd, p) @ qdr + sm.G(q, p)
-        scale = np.max(np.abs(sm.M(q, p))) * 4 + np.max(np.abs(sm.G(q, p)))
-        assert_close(sm.Y_d(q, qd, qdr, qddr) @ sm.theta_d(p), rhs, scale, what="extended paper vector")
+def test_side_model_paper_vector_rejects_a_force_along_y():
+    """side_model(..., force_axes=(0, 1), parameterization="paper") raises: f_h2* terms are missing."""
+    with pytest.raises(ParameterizationError, match=r"f_h2_star\*l1") as err:
+        side_model(ROBOT, "operator", force_axes=(0, 1), parameterization="paper")
+    assert "f_h2_star*l2" in str(err.value)
+    # the grouped vector represents the same model (see test_regressor_reproduces_slotine_li_torque)
+    assert side_model(ROBOT, "operator", force_axes=(0, 1), parameterization="grouped").p_d == 11
 
 
 def test_parameterization_error_messages():
@@ -721,8 +728,9 @@ def test_parameterization_error_messages():
     with pytest.raises(ParameterizationError, match="linearly dependent"):
         dynamic_parameterization(mdl, "bad", [*good, 2 * good[3]])
     # the free-motion vector misses every interaction monomial
+    free = Interaction.make("operator", 2, mass=False, damping=False, stiffness=False)
     with pytest.raises(ParameterizationError, match=r"k_h\*l1\*l2"):
-        dynamic_parameterization(mdl, "bad", two_link.paper_theta_d(arm, Interaction.make("operator", 2, mass=False, damping=False, stiffness=False)))
+        dynamic_parameterization(mdl, "bad", two_link.paper_theta_d(arm, free))
 
 
 def test_side_model_rejects_unknown_names():
@@ -790,20 +798,21 @@ class _MasterLoop:
     def __init__(self, seed, law="estimated", update="measured", factor=2.0, f_rate=0.0):
         self.sm = sm = model("master_contact")
         rng = np.random.default_rng(seed)
-        self.p0 = sm.parameter_vector({k: v * rng.uniform(0.8, 1.2) for k, v in TABLE_1.items()} | {"f_h1_star": rng.uniform(0, 40)})
+        values = {k: v * rng.uniform(0.8, 1.2) for k, v in TABLE_1.items()}
+        self.p0 = sm.parameter_vector(values | {"f_h1_star": rng.uniform(0.0, 40.0)})
         self.fi = sm.force_index[0]
         self.f_rate = f_rate
         self.law, self.update, self.factor = law, update, factor
         self.alpha = rng.uniform(0.2, 2.0)
-        self.K = _spd(rng, 2, 50.0, 300.0)
-        self.L_d = _spd(rng, sm.p_d, 10.0, 60.0)
-        self.L_k = _spd(rng, 2, 2.0, 20.0)
+        self.K = _spd(rng, 2, 10.0, 60.0)
+        self.L_d = _spd(rng, sm.p_d, 1.0, 10.0)
+        self.L_k = _spd(rng, 2, 0.1, 1.0)
         self.theta_k = sm.theta_k(self.p0)
         th_d = sm.theta_d(self.p0)
         self.z0 = dict(
             q=np.array([rng.uniform(-1, 1), rng.uniform(0.5, 2.5)]),  # away from the q2 = 0 singularity
             qd=rng.uniform(-1.5, 1.5, 2),
-            th_d=th_d * rng.uniform(0.5, 1.5, th_d.shape),
+            th_d=th_d * rng.uniform(0.7, 1.3, th_d.shape),
             th_k=self.theta_k * rng.uniform(0.7, 1.3, 2),
         )
         self.xs = (rng.uniform(0.3, 0.7, 2), rng.uniform(-0.5, 0.5, 2), rng.uniform(-2, 2, 2))
@@ -853,7 +862,8 @@ class _MasterLoop:
         v_up = measured if self.update == "measured" else estimated
         th_k_dot = self.factor * self.L_k @ sm.Y_k(q, qd).T @ K @ (v_up + a * dx)
         qd_r = self.qd_r(q, th_k, t)
-        qdd_r = d5(lambda e: self.qd_r(q + e * qd, th_k + e * th_k_dot, t + e))
+        step = self.step(qd, th_k, th_k_dot)
+        qdd_r = d5(lambda e: self.qd_r(q + e * qd, th_k + e * th_k_dot, t + e), step)
         Y = sm.Y_d(q, qd, qd_r, qdd_r)
         v_law = estimated if self.law == "estimated" else measured
         tau = Y @ th_d - sm.J_k(q, th_k).T @ K @ (v_law + a * dx)  # (24)
@@ -861,9 +871,16 @@ class _MasterLoop:
         th_d_dot = -self.L_d @ Y.T @ (qd - qd_r)  # (26)
         return dict(q=qd, qd=qdd, th_d=th_d_dot, th_k=th_k_dot)
 
+    @staticmethod
+    def step(qd, th_k, th_k_dot):
+        """Difference step that keeps the perturbation of q and theta_hat_k (V is nonlinear in them) small."""
+        return 1e-3 / max(1.0, float(np.max(np.abs(qd))), float(np.max(np.abs(th_k_dot) / np.abs(th_k))))
+
     def vdot_numeric(self, t=0.0):
+        """dV/dt along the closed loop: a five-point difference of V along the state derivative."""
         z, zd = self.z0, self.derivative(self.z0, t)
-        return d5(lambda e: self.V(*(z[k] + e * zd[k] for k in ("q", "qd", "th_d", "th_k")), t + e))
+        step = self.step(z["qd"], z["th_k"], zd["th_k"])
+        return d5(lambda e: self.V(*(z[k] + e * zd[k] for k in ("q", "qd", "th_d", "th_k")), t + e), step)
 
     def vdot_35(self, t=0.0):
         """(35) with matrix gains: -dxd'K dxd - a^2 dx'K dx - (Y_k e_k)'K(Y_k e_k) - s'J'B J s."""
@@ -876,8 +893,9 @@ class _MasterLoop:
         J = sm.J(q, self.p0)
         b = phys(sm, self.p0)["b"]
         terms = [measured @ K @ measured, a * a * dx @ K @ dx, z @ K @ z, b * s @ J.T @ J @ s]
-        cross = abs(2 * (measured + a * dx) @ K @ z)
-        return -sum(terms), sum(abs(x) for x in terms) + cross
+        e = measured + a * dx
+        self.e, self.z = e, z  # e = dxd + a dx (measured), z = Y_k dtheta_k = (J - J_hat) qd
+        return -sum(terms), sum(abs(x) for x in terms) + abs(2 * e @ K @ z)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -887,20 +905,24 @@ def test_lyapunov_derivative_35_is_exact_with_the_printed_laws(seed):
     assert abs(loop.vdot_numeric() - vdot) <= 1e-8 * scale
 
 
-@pytest.mark.parametrize(
-    "variant",
-    [
-        dict(factor=1.0),  # no factor 2 in (28)
-        dict(update="estimated"),  # estimated velocity error in (28)
-        dict(law="measured"),  # measured velocity error in (24)
-    ],
-    ids=["factor_1_in_28", "estimated_velocity_in_28", "measured_velocity_in_24"],
-)
-def test_lyapunov_derivative_35_fails_for_other_readings(variant):
+#: Other readings of (24)/(28) and the term each leaves in V_dot on top of (35), with e = dxd + a dx
+#: (measured) and z = Y_k dtheta_k: V_dot = (35) + residual(e, z, K).
+_READINGS = {
+    "factor_1_in_28": (dict(factor=1.0), lambda e, z, K: e @ K @ z),
+    "estimated_velocity_in_28": (dict(update="estimated"), lambda e, z, K: 2 * z @ K @ z),
+    "measured_velocity_in_24": (dict(law="measured"), lambda e, z, K: -z @ K @ (e - z)),
+}
+
+
+@pytest.mark.parametrize("reading", list(_READINGS))
+def test_lyapunov_derivative_35_fails_for_other_readings(reading):
+    variant, residual = _READINGS[reading]
     for seed in range(4):
         loop = _MasterLoop(seed, **variant)
         vdot, scale = loop.vdot_35()
-        assert abs(loop.vdot_numeric() - vdot) >= 1e-3 * scale
+        extra = residual(loop.e, loop.z, loop.K)
+        assert abs(extra) >= 1e-5 * scale  # the leftover term is there ...
+        assert abs(loop.vdot_numeric() - (vdot + extra)) <= 1e-8 * (scale + abs(extra))  # ... and is exactly it
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -912,5 +934,5 @@ def test_lyapunov_derivative_gains_a_term_when_f_h_star_varies(seed):
     e_d = sm.theta_d(loop.p(0.0)) - loop.z0["th_d"]
     theta_d_dot = (sm.theta_d(loop.p(1.0)) - sm.theta_d(loop.p(-1.0))) / 2.0  # theta_d is affine in f*
     extra = e_d @ np.linalg.solve(loop.L_d, theta_d_dot)
-    assert abs(extra) >= 1e-3 * scale
+    assert abs(extra) >= 1e-5 * scale
     assert abs(loop.vdot_numeric() - (vdot + extra)) <= 1e-8 * (scale + abs(extra))

@@ -53,7 +53,7 @@ def test_negative_environment_stiffness_is_named():
 def test_unknown_controller_is_named():
     d = _raw("free_motion")
     d["controllers"] = ["proposed", "slotine"]
-    _expect(d, "controllers[1]", "'baseline', 'proposed'")
+    _expect(d, "controllers[1]", "'baseline', 'baseline_nominal', 'proposed'")
 
 
 @pytest.mark.parametrize("path", [("master", "x0"), ("gains", "alpha"), ("slave", "theta_hat_k0")])

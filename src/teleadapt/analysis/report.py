@@ -98,7 +98,7 @@ def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]])
             if pr is not None and br is not None:
                 lines.append(
                     f"- **Measured decay rate of ‖x_m−x_s‖ (second half of the run):** {pr:.3g} 1/s (proposed) vs "
-                    f"{br:.3g} 1/s (baseline); α = {sc.gains['alpha']:g} 1/s.")
+                    f"{br:.3g} 1/s (baseline); α = {sc.gains['alpha_m']:g} (master), {sc.gains['alpha_s']:g} (slave) 1/s.")
             pf, bf = p["rms_force_error_N"], b["rms_force_error_N"]
             if max(pf + bf) > 0:
                 lines.append(

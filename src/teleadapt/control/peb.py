@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.model import SideModel
+from .robust import BoxProjection, DampedInverse
 
 __all__ = ["PEBGains", "AdaptivePEB", "Prepared", "CONTROLLERS", "make_controller"]
 
@@ -82,12 +83,35 @@ class AdaptivePEB:
         :class:`PEBGains`.
     adapt_kinematics
         ``True``: the proposed scheme.  ``False``: the dynamics-only baseline of [6].
+    task_position
+        ``"sensor"``: the controller's own task position and velocity come from a task-space sensor (the
+        proposed scheme needs this).  ``"nominal"``: it computes them from its kinematic estimate,
+        ``x = h(q, theta_hat_k)``, ``xd = J_hat qd`` — how a dynamics-only scheme that "knows" its
+        kinematics would run.  The peer still receives whatever this side believes its position is.
+    inverse
+        ``None``: ``J_hat^-1``; a :class:`~teleadapt.control.robust.DampedInverse`: damped least squares.
+    projection_d, projection_k
+        Optional :class:`~teleadapt.control.robust.BoxProjection` of the estimates (Remark 1).
     """
 
-    def __init__(self, model: SideModel, gains: PEBGains, adapt_kinematics: bool = True):
+    def __init__(self, model: SideModel, gains: PEBGains, adapt_kinematics: bool = True,
+                 task_position: str = "sensor", inverse: DampedInverse | None = None,
+                 projection_d: BoxProjection | None = None, projection_k: BoxProjection | None = None):
+        if task_position not in TASK_POSITION:
+            raise ValueError(f"task_position must be one of {TASK_POSITION}, got {task_position!r}")
         self.model = model
         self.gains = gains
         self.adapt_kinematics = adapt_kinematics
+        self.task_position = task_position
+        self.inverse = inverse
+        self.projection_d = projection_d
+        self.projection_k = projection_k
+
+    def task_state(self, q, qd, x_sensor, xd_sensor, theta_hat_k):
+        """``(x, xd)`` as this controller takes them (sensor, or its nominal kinematics)."""
+        if self.task_position == "sensor":
+            return x_sensor, xd_sensor
+        return self.model.h_k(q, theta_hat_k), self.model.J_k(q, theta_hat_k) @ qd
 
     def prepare(self, q, qd, x, xd, x_peer, xd_peer, theta_hat_d, theta_hat_k) -> Prepared:
         """Terms of the law from own joint/task measurements and the peer's task position/velocity."""
@@ -95,9 +119,11 @@ class AdaptivePEB:
         dx = x - x_peer
         dxd = xd - xd_peer
         J_hat = mdl.J_k(q, theta_hat_k)
-        J_hat_inv = np.linalg.inv(J_hat)
+        J_hat_inv = np.linalg.inv(J_hat) if self.inverse is None else self.inverse(J_hat)
         if self.adapt_kinematics:
             theta_hat_k_dot = 2.0 * g.L_k @ (mdl.Y_k(q, qd).T @ (g.K @ (dxd + g.alpha * dx)))
+            if self.projection_k is not None:
+                theta_hat_k_dot = self.projection_k.rate(theta_hat_k, theta_hat_k_dot)
         else:
             theta_hat_k_dot = np.zeros_like(theta_hat_k)
         qd_r = J_hat_inv @ (xd_peer - g.alpha * dx)
@@ -119,21 +145,48 @@ class AdaptivePEB:
             dxd=dxd,
         )
 
+    def lyapunov(self, prep: Prepared, M_true, theta_d_true, theta_k_true, theta_hat_d, theta_hat_k) -> float:
+        """This side's term of (32): (33) for the master, (34) for the slave [J].
+
+        Needs the true combined inertia and true parameters, so it is an analysis quantity, never used
+        by the law.  Without kinematic adaptation the kinematic term is left out (``L_k`` is not used).
+        """
+        g = self.gains
+        d_d = theta_d_true - theta_hat_d
+        V = 0.5 * prep.s @ M_true @ prep.s + g.alpha * prep.dx @ g.K @ prep.dx
+        V += 0.5 * d_d @ np.linalg.solve(g.L_d, d_d)
+        if self.adapt_kinematics:
+            d_k = theta_k_true - theta_hat_k
+            V += 0.5 * d_k @ np.linalg.solve(g.L_k, d_k)
+        return float(V)
+
     def finish(self, prep: Prepared, q, qd, xdd_peer, theta_hat_d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(tau, theta_hat_d_dot, qdd_r)`` once the peer's task acceleration is known."""
         qdd_r = prep.J_hat_inv @ xdd_peer + prep.qdd_r0
         Y = self.model.Y_d(q, qd, prep.qd_r, qdd_r)
         tau = Y @ theta_hat_d + prep.tau_fb
         theta_hat_d_dot = -self.gains.L_d @ (Y.T @ prep.s)
+        if self.projection_d is not None:
+            theta_hat_d_dot = self.projection_d.rate(theta_hat_d, theta_hat_d_dot)
         return tau, theta_hat_d_dot, qdd_r
 
 
-#: Controller names a scenario may use -> whether kinematics are adapted.
-CONTROLLERS = {"proposed": True, "baseline": False}
+TASK_POSITION = ("sensor", "nominal")
+
+#: Controller names a scenario may use -> (adapt kinematics, where the task position comes from).
+CONTROLLERS = {
+    "proposed": (True, "sensor"),
+    "baseline": (False, "sensor"),  # [6] with a task-space position sensor
+    "baseline_nominal": (False, "nominal"),  # [6] computing x from its (wrong) nominal kinematics
+}
 
 
-def make_controller(name: str, model: SideModel, gains: PEBGains) -> AdaptivePEB:
-    """``"proposed"`` (Section 3.3) or ``"baseline"`` (the dynamics-only scheme of [6])."""
+def make_controller(name: str, model: SideModel, gains: PEBGains, **protection) -> AdaptivePEB:
+    """``"proposed"`` (Section 3.3), ``"baseline"`` or ``"baseline_nominal"`` (the scheme of [6]).
+
+    ``protection`` passes ``inverse``, ``projection_d`` and ``projection_k`` on to :class:`AdaptivePEB`.
+    """
     if name not in CONTROLLERS:
         raise ValueError(f"controller must be one of {sorted(CONTROLLERS)}, got {name!r}")
-    return AdaptivePEB(model, gains, adapt_kinematics=CONTROLLERS[name])
+    adapt, task = CONTROLLERS[name]
+    return AdaptivePEB(model, gains, adapt_kinematics=adapt, task_position=task, **protection)

@@ -74,6 +74,7 @@ class SideModel:
     Y_k: Callable = field(repr=False)
     J_k: Callable = field(repr=False)
     J_dot_k: Callable = field(repr=False)
+    h_k: Callable = field(repr=False)  # h_k(q, theta_k): the task map at a kinematic estimate
     theta_d: Callable = field(repr=False)  # theta_d(p) -> (p_d,)
     theta_k: Callable = field(repr=False)  # theta_k(p) -> (w,)
 
@@ -150,9 +151,9 @@ def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin) -> S
     a_p = ("p", params)
     a_qdr, a_qddr = ("qdr", s.qdr), ("qddr", s.qddr)
     a_tk = ("theta_k", kin.theta)
-    extra = arm.J.free_symbols - set(s.q) - set(kin.theta)
+    extra = arm.h.free_symbols - set(s.q) - set(kin.theta)
     if extra:
-        raise ValueError(f"{robot}: J depends on {extra}, which are not kinematic parameters")
+        raise ValueError(f"{robot}: h depends on {extra}, which are not kinematic parameters")
     Y_M = [dyn.Y.diff(qdd).applyfunc(sp.expand) for qdd in s.qddr]
     f_index = tuple(params.index(f) if isinstance(f, sp.Symbol) else -1 for f in model.interaction.f_star)
     cf = compile_function
@@ -182,6 +183,7 @@ def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin) -> S
         Y_k=cf("Y_k", [a_q, a_qd], kin.Y),
         J_k=cf("J_k", [a_q, a_tk], arm.J),
         J_dot_k=cf("J_dot_k", [a_q, a_qd, a_tk], arm.J_dot),
+        h_k=cf("h_k", [a_q, a_tk], arm.h),
         theta_d=cf("theta_d", [a_p], sp.Matrix(dyn.theta)),
         theta_k=cf("theta_k", [a_p], sp.Matrix(kin.theta)),
     )

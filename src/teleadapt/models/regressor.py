@@ -152,8 +152,11 @@ def group_monomials(model: CombinedModel, name: str = "grouped") -> DynamicParam
             a, b = stack[:, j0], stack[:, j]
             ratio = float(a @ b / (a @ a))
             if np.allclose(b, ratio * a, rtol=1e-10, atol=1e-12):
-                c = sp.nsimplify(ratio, rational=True)
-                if sp.expand(Y_mono[:, j] - c * Y_mono[:, j0]) == sp.zeros(Y_mono.shape[0], 1):
+                # the exact factor, from one entry where the first column is non-zero
+                i0 = next(i for i in range(Y_mono.shape[0]) if sp.expand(Y_mono[i, j0]) != 0)
+                c = sp.simplify(Y_mono[i0, j] / Y_mono[i0, j0])
+                if not (c.free_symbols & set(syms)) and \
+                        sp.expand(Y_mono[:, j] - c * Y_mono[:, j0]) == sp.zeros(Y_mono.shape[0], 1):
                     g.append((j, c))
                     placed = True
                     break

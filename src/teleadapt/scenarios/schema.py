@@ -22,12 +22,13 @@ from ..models.model import PARAMETERIZATIONS, ROBOTS
 from ..models.regressor import ParameterizationError
 from ..sim.closed_loop import PEER_ACCELERATION
 
-__all__ = ["ScenarioError", "Scenario", "SideSpec", "InteractionSpec", "SimulationSpec", "load_scenario",
-           "parse_scenario", "INTEGRATORS"]
+__all__ = ["ScenarioError", "Scenario", "SideSpec", "InteractionSpec", "SimulationSpec", "TimingSpec",
+           "SensorSpec", "ProtectionSpec", "load_scenario", "parse_scenario", "INTEGRATORS", "TIMING_POLICIES"]
 
 INTEGRATORS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
 _ELBOWS = ("positive", "negative")
 _ANCHORS = ("origin", "initial")
+TIMING_POLICIES = ("continuous", "sampled")
 
 
 class ScenarioError(ValueError):
@@ -64,6 +65,7 @@ class SideSpec:
     theta_hat_d0: tuple[float, ...]
     theta_hat_k0: tuple[float, ...]
     interaction: InteractionSpec
+    friction: tuple[tuple[float, ...], tuple[float, ...]]  # (viscous [N m s/rad], Coulomb [N m]) per joint
 
     @property
     def force(self) -> ForceProfile:
@@ -86,6 +88,37 @@ class SimulationSpec:
 
 
 @dataclass(frozen=True)
+class TimingSpec:
+    """``continuous``: solve_ivp of the whole loop; ``sampled``: controllers every ``dt`` [s], ZOH."""
+
+    policy: str
+    dt: float
+    substeps: int  # RK4 sub-intervals per sample for the plants
+    velocity_cutoff_hz: float
+    acceleration_cutoff_hz: float
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    encoder_counts: int | None  # counts per revolution; None: exact
+    joint_noise_std: float  # [rad]
+    task_noise_std: float  # [m]
+    measure_velocity: bool
+    seed: int
+
+
+@dataclass(frozen=True)
+class ProtectionSpec:
+    """Remark 1: box projections ``bounds[tag]`` (tags ``md, mk, sd, sk``), damped inverse
+    ``(epsilon, lambda_max)``, per-joint torque limits [N m]."""
+
+    bounds: dict
+    damped_inverse: tuple[float, float] | None
+    tau_max_m: tuple[float, ...] | None
+    tau_max_s: tuple[float, ...] | None
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     title: str
@@ -96,8 +129,11 @@ class Scenario:
     parameterization: str
     master: SideSpec
     slave: SideSpec
-    gains: dict[str, Any]  # alpha (float), K_m, K_s, L_md, L_sd, L_mk, L_sk (np.ndarray)
+    gains: dict[str, Any]  # alpha_m, alpha_s (float), K_m, K_s, L_md, L_sd, L_mk, L_sk (np.ndarray)
     simulation: SimulationSpec
+    timing: TimingSpec
+    sensors: SensorSpec
+    protection: ProtectionSpec
     claims: dict[str, str]  # what the paper says about this scenario, for the report
 
 
@@ -193,7 +229,7 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
     if not isinstance(table, dict):
         raise ScenarioError(tag, "must be a table")
     contact = "operator" if tag == "master" else "environment"
-    _no_extra(table, {"parameters", "x0", "elbow", "theta_hat_d0", "theta_hat_k0", contact}, tag)
+    _no_extra(table, {"parameters", "x0", "elbow", "theta_hat_d0", "theta_hat_k0", contact, "friction"}, tag)
     params_t = _take(table, "parameters", tag)
     if not isinstance(params_t, dict):
         raise ScenarioError(f"{tag}.parameters", "must be a table of parameter values")
@@ -218,13 +254,14 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
         theta_hat_d0=_vector(th_d, f"{tag}.theta_hat_d0", len(th_d)),
         theta_hat_k0=_vector(_take(table, "theta_hat_k0", tag), f"{tag}.theta_hat_k0", 2),
         interaction=_interaction(table.get(contact), f"{tag}.{contact}", 2),
+        friction=_friction(table.get("friction"), f"{tag}.friction"),
     )
 
 
 def parse_scenario(data: dict) -> Scenario:
     """Validate a scenario given as a parsed TOML document."""
     top = {"name", "title", "duration", "controllers", "robot", "gravity", "parameterization",
-           "master", "slave", "gains", "simulation", "claims"}
+           "master", "slave", "gains", "simulation", "timing", "sensors", "protection", "claims"}
     _no_extra(data, top, "")
     name = _take(data, "name", "")
     if not isinstance(name, str) or not name.isidentifier():
@@ -241,15 +278,7 @@ def parse_scenario(data: dict) -> Scenario:
     master = _side(_take(data, "master", ""), "master", robot)
     slave = _side(_take(data, "slave", ""), "slave", robot)
 
-    g = _take(data, "gains", "")
-    if not isinstance(g, dict):
-        raise ScenarioError("gains", "must be a table")
-    _no_extra(g, {"alpha", "K_m", "K_s", "L_md", "L_sd", "L_mk", "L_sk"}, "gains")
-    gains: dict[str, Any] = {"alpha": _number(_take(g, "alpha", "gains"), "gains.alpha", low=0.0, low_open=True)}
-    for key in ("K_m", "K_s", "L_mk", "L_sk"):
-        gains[key] = _spd(_take(g, key, "gains"), f"gains.{key}", 2)
-    for key, side in (("L_md", master), ("L_sd", slave)):
-        gains[key] = _spd(_take(g, key, "gains"), f"gains.{key}", len(side.theta_hat_d0))
+    gains = _gains(_take(data, "gains", ""), master, slave)
 
     s = data.get("simulation", {})
     if not isinstance(s, dict):
@@ -267,16 +296,165 @@ def parse_scenario(data: dict) -> Scenario:
         filter_time_constant=_number(s.get("filter_time_constant", 0.01), "simulation.filter_time_constant",
                                      low=0.0, low_open=True),
     )
+    timing = _timing(data.get("timing", {}), duration)
+    if timing.policy == "sampled":
+        every = sim.output_dt / timing.dt
+        if abs(every - round(every)) > 1e-9 * every:
+            raise ScenarioError("simulation.output_dt", f"must be a whole number of samples timing.dt = {timing.dt:g} s "
+                                                        f"in sampled timing, got {sim.output_dt:g} s")
+    if timing.policy == "sampled" and sim.peer_acceleration == "exact":
+        raise ScenarioError("simulation.peer_acceleration", "a sampled controller has no exact peer acceleration: "
+                                                            "use 'filtered' or 'zero'")
     claims = data.get("claims", {})
     if not isinstance(claims, dict) or not all(isinstance(v, str) for v in claims.values()):
         raise ScenarioError("claims", "must be a table of strings")
     scenario = Scenario(
         name=name, title=str(data.get("title", name)), duration=duration, controllers=controllers,
         robot=robot, gravity=gravity, parameterization=parameterization, master=master, slave=slave,
-        gains=gains, simulation=sim, claims=dict(claims),
+        gains=gains, simulation=sim, timing=timing, sensors=_sensors(data.get("sensors", {})),
+        protection=_protection(data.get("protection", {}), master, slave), claims=dict(claims),
     )
+    for tag in ("m", "s"):
+        if getattr(scenario.protection, f"tau_max_{tag}") is not None and timing.policy != "sampled":
+            raise ScenarioError(f"protection.tau_max_{tag}", "torque saturation needs timing.policy = 'sampled' "
+                                                             "(the exact continuous loop is affine in the torques)")
     _check_parameter_counts(scenario)
     return scenario
+
+
+def _gains(g: Any, master: SideSpec, slave: SideSpec) -> dict[str, Any]:
+    """Table 2 form (``alpha``, ``K_m``, ``K_s``) or Table 4 form (``K_mv, K_mp, K_sv, K_sp``).
+
+    The Table 4 form is ``K_v dxd + K_p dx = K_v (dxd + alpha dx)`` with ``alpha = K_p / K_v`` per side
+    (Section 5.2), so ``K_p`` must be a scalar multiple of ``K_v``.
+    """
+    if not isinstance(g, dict):
+        raise ScenarioError("gains", "must be a table")
+    common = {"L_md", "L_sd", "L_mk", "L_sk"}
+    table4 = any(k in g for k in ("K_mv", "K_mp", "K_sv", "K_sp"))
+    out: dict[str, Any] = {}
+    if table4:
+        _no_extra(g, common | {"K_mv", "K_mp", "K_sv", "K_sp"}, "gains")
+        for tag in ("m", "s"):
+            K_v = _spd(_take(g, f"K_{tag}v", "gains"), f"gains.K_{tag}v", 2)
+            K_p = _spd(_take(g, f"K_{tag}p", "gains"), f"gains.K_{tag}p", 2)
+            ratio = K_p[0, 0] / K_v[0, 0]
+            if not np.allclose(K_p, ratio * K_v, rtol=1e-12, atol=0.0):
+                raise ScenarioError(f"gains.K_{tag}p", f"must be a scalar multiple of gains.K_{tag}v "
+                                                       "(alpha = K_p / K_v per side)")
+            out[f"alpha_{tag}"] = float(ratio)
+            out[f"K_{tag}"] = K_v
+    else:
+        _no_extra(g, common | {"alpha", "alpha_m", "alpha_s", "K_m", "K_s"}, "gains")
+        for tag in ("m", "s"):
+            key = f"alpha_{tag}" if f"alpha_{tag}" in g else "alpha"
+            out[f"alpha_{tag}"] = _number(_take(g, key, "gains"), f"gains.{key}", low=0.0, low_open=True)
+            out[f"K_{tag}"] = _spd(_take(g, f"K_{tag}", "gains"), f"gains.K_{tag}", 2)
+    for key in ("L_mk", "L_sk"):
+        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", 2)
+    for key, side in (("L_md", master), ("L_sd", slave)):
+        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", len(side.theta_hat_d0))
+    return out
+
+
+def _timing(t: Any, duration: float) -> TimingSpec:
+    if not isinstance(t, dict):
+        raise ScenarioError("timing", "must be a table")
+    _no_extra(t, {"policy", "dt", "substeps", "velocity_cutoff_hz", "acceleration_cutoff_hz"}, "timing")
+    policy = _choice(t.get("policy", "continuous"), "timing.policy", TIMING_POLICIES)
+    dt = _number(t.get("dt", 1e-3), "timing.dt", low=0.0, low_open=True, high=duration)
+    steps = round(duration / dt)
+    if abs(steps * dt - duration) > 1e-9 * duration:
+        raise ScenarioError("timing.dt", f"must divide the duration {duration:g} s into whole samples, got {dt:g} s")
+    nyquist = 0.5 / dt
+    cut = {}
+    for key, default in (("velocity_cutoff_hz", 50.0), ("acceleration_cutoff_hz", 20.0)):
+        v = _number(t.get(key, default), f"timing.{key}", low=0.0, low_open=True)
+        if policy == "sampled" and v >= nyquist:
+            raise ScenarioError(f"timing.{key}", f"must be below the Nyquist frequency 1/(2 dt) = {nyquist:g} Hz, "
+                                                 f"got {v:g} Hz")
+        cut[key] = v
+    substeps = t.get("substeps", 2)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ScenarioError("timing.substeps", f"must be an integer >= 1, got {substeps!r}")
+    return TimingSpec(policy=policy, dt=dt, substeps=substeps, **cut)
+
+
+def _sensors(t: Any) -> SensorSpec:
+    if not isinstance(t, dict):
+        raise ScenarioError("sensors", "must be a table")
+    _no_extra(t, {"encoder_counts", "joint_noise_std", "task_noise_std", "measure_velocity", "seed"}, "sensors")
+    counts = t.get("encoder_counts")
+    if counts is not None and (isinstance(counts, bool) or not isinstance(counts, int) or counts < 4):
+        raise ScenarioError("sensors.encoder_counts", f"must be an integer >= 4 counts per revolution, got {counts!r}")
+    mv = t.get("measure_velocity", False)
+    if not isinstance(mv, bool):
+        raise ScenarioError("sensors.measure_velocity", f"must be true or false, got {mv!r}")
+    seed = t.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError("sensors.seed", f"must be an integer >= 0, got {seed!r}")
+    return SensorSpec(encoder_counts=counts,
+                      joint_noise_std=_number(t.get("joint_noise_std", 0.0), "sensors.joint_noise_std", low=0.0),
+                      task_noise_std=_number(t.get("task_noise_std", 0.0), "sensors.task_noise_std", low=0.0),
+                      measure_velocity=mv, seed=seed)
+
+
+def _bounds(value: Any, field: str, initial: tuple[float, ...]):
+    if value is None:
+        return None
+    if not isinstance(value, list) or len(value) != len(initial):
+        raise ScenarioError(field, f"must be a list of {len(initial)} [low, high] pairs, got {value!r}")
+    pairs = [_vector(v, f"{field}[{j}]", 2) for j, v in enumerate(value)]
+    for j, (lo, hi) in enumerate(pairs):
+        if not lo < hi:
+            raise ScenarioError(f"{field}[{j}]", f"needs low < high, got [{lo:g}, {hi:g}]")
+        if not lo <= initial[j] <= hi:
+            raise ScenarioError(f"{field}[{j}]", f"[{lo:g}, {hi:g}] excludes the initial estimate {initial[j]:g}")
+    return tuple(pairs)
+
+
+def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
+    if not isinstance(t, dict):
+        raise ScenarioError("protection", "must be a table")
+    keys = {"theta_hat_md_bounds", "theta_hat_mk_bounds", "theta_hat_sd_bounds", "theta_hat_sk_bounds",
+            "damped_inverse", "tau_max_m", "tau_max_s"}
+    _no_extra(t, keys, "protection")
+    bounds = {}
+    for tag, side in (("m", master), ("s", slave)):
+        bounds[f"{tag}d"] = _bounds(t.get(f"theta_hat_{tag}d_bounds"), f"protection.theta_hat_{tag}d_bounds",
+                                    side.theta_hat_d0)
+        bounds[f"{tag}k"] = _bounds(t.get(f"theta_hat_{tag}k_bounds"), f"protection.theta_hat_{tag}k_bounds",
+                                    side.theta_hat_k0)
+    dls = t.get("damped_inverse")
+    if dls is not None:
+        if not isinstance(dls, dict):
+            raise ScenarioError("protection.damped_inverse", "must be a table with epsilon and lambda_max")
+        _no_extra(dls, {"epsilon", "lambda_max"}, "protection.damped_inverse")
+        dls = (_number(_take(dls, "epsilon", "protection.damped_inverse"), "protection.damped_inverse.epsilon",
+                       low=0.0, low_open=True),
+               _number(_take(dls, "lambda_max", "protection.damped_inverse"),
+                       "protection.damped_inverse.lambda_max", low=0.0))
+    tau = {}
+    for tag in ("m", "s"):
+        v = t.get(f"tau_max_{tag}")
+        if v is not None:
+            v = tuple(_number(x, f"protection.tau_max_{tag}[{j}]", low=0.0, low_open=True)
+                      for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", 2)))
+        tau[tag] = v
+    return ProtectionSpec(bounds=bounds, damped_inverse=dls, tau_max_m=tau["m"], tau_max_s=tau["s"])
+
+
+def _friction(t: Any, field: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    if t is None:
+        return (0.0, 0.0), (0.0, 0.0)
+    if not isinstance(t, dict):
+        raise ScenarioError(field, "must be a table with viscous and coulomb")
+    _no_extra(t, {"viscous", "coulomb"}, field)
+    vis = tuple(_number(v, f"{field}.viscous[{j}]", low=0.0)
+                for j, v in enumerate(_vector(t.get("viscous", [0.0, 0.0]), f"{field}.viscous", 2)))
+    cou = tuple(_number(v, f"{field}.coulomb[{j}]", low=0.0)
+                for j, v in enumerate(_vector(t.get("coulomb", [0.0, 0.0]), f"{field}.coulomb", 2)))
+    return vis, cou
 
 
 def _check_parameter_counts(sc: Scenario) -> None:

@@ -24,6 +24,9 @@ How each controller gets the peer's task acceleration ``xdd_peer`` (it enters ``
     Each side differentiates the peer's task velocity with a first-order filter of time constant
     ``tau_f`` [s]: ``z_dot = (xd_peer - z)/tau_f``, ``xdd_peer ~ (xd_peer - z)/tau_f``, as a real
     controller would.  There is no algebraic loop; (35) then holds only approximately.
+``"zero"``
+    The term ``M_hat J_hat^-1 xdd_peer`` is left out of the torque (the peer's acceleration treated as
+    unknown): no loop, no differentiation, an unmodelled perturbation in (35).
 """
 
 from __future__ import annotations
@@ -35,10 +38,11 @@ import numpy as np
 from ..control.peb import AdaptivePEB
 from ..interaction.forces import ForceProfile
 from ..models.model import SideModel
+from .friction import Friction
 
 __all__ = ["Side", "ClosedLoop", "SimulationError", "PEER_ACCELERATION"]
 
-PEER_ACCELERATION = ("exact", "filtered")
+PEER_ACCELERATION = ("exact", "filtered", "zero")
 
 
 class SimulationError(RuntimeError):
@@ -58,6 +62,7 @@ class Side:
     force: ForceProfile
     impedance: tuple[float, float, float]
     controller: AdaptivePEB
+    friction: Friction = Friction()
 
     def p_at(self, t: float) -> np.ndarray:
         """True parameter values at time ``t``, with ``f*(t)`` in its slots."""
@@ -118,24 +123,35 @@ class ClosedLoop:
             J = mdl.J(q, p)
             sides.append(dict(side=side, tag=tag, p=p, q=q, qd=qd, x=mdl.h(q, p), J=J, xd=J @ qd,
                               J_dot=mdl.J_dot(q, qd, p), M=mdl.M(q, p),
-                              bias=mdl.C(q, qd, p) @ qd + mdl.G(q, p)))
+                              bias=mdl.C(q, qd, p) @ qd + mdl.G(q, p) - side.friction.torque(qd)))
+        for s_ in sides:  # what each controller believes its task position is (sensor or nominal)
+            s_["x_c"], s_["xd_c"] = s_["side"].controller.task_state(
+                s_["q"], s_["qd"], s_["x"], s_["xd"], u[f"theta_hat_{s_['tag']}k"])
         for own, peer in ((sides[0], sides[1]), (sides[1], sides[0])):
             th_d, th_k = u[f"theta_hat_{own['tag']}d"], u[f"theta_hat_{own['tag']}k"]
             try:
                 own["prep"] = own["side"].controller.prepare(
-                    own["q"], own["qd"], own["x"], own["xd"], peer["x"], peer["xd"], th_d, th_k)
+                    own["q"], own["qd"], own["x_c"], own["xd_c"], peer["x_c"], peer["xd_c"], th_d, th_k)
             except np.linalg.LinAlgError as exc:
                 raise SimulationError(f"t = {t:.6g} s: the estimated Jacobian of side "
                                       f"'{own['tag']}' is singular") from exc
+        for s_ in sides:  # Jacobian relating q_dot to the task velocity the controller communicates
+            ctrl, mdl = s_["side"].controller, s_["side"].model
+            if ctrl.task_position == "sensor":
+                s_["J_c"], s_["J_dot_c"] = s_["J"], s_["J_dot"]
+            else:
+                th_k = u[f"theta_hat_{s_['tag']}k"]
+                s_["J_c"] = mdl.J_k(s_["q"], th_k)
+                s_["J_dot_c"] = mdl.J_dot_k(s_["q"], s_["qd"], th_k) + mdl.J_k(s_["q"], s_["prep"].theta_hat_k_dot)
         mm, ss = sides
         n = mm["q"].size
         loop_cond = np.nan
         if self.peer_acceleration == "exact":
             Am, As = mm["prep"].A, ss["prep"].A
-            L = np.block([[mm["M"], -Am @ ss["J"]], [-As @ mm["J"], ss["M"]]])
+            L = np.block([[mm["M"], -Am @ ss["J_c"]], [-As @ mm["J_c"], ss["M"]]])
             rhs = np.concatenate([
-                mm["prep"].tau_0 + Am @ (ss["J_dot"] @ ss["qd"]) - mm["bias"],
-                ss["prep"].tau_0 + As @ (mm["J_dot"] @ mm["qd"]) - ss["bias"],
+                mm["prep"].tau_0 + Am @ (ss["J_dot_c"] @ ss["qd"]) - mm["bias"],
+                ss["prep"].tau_0 + As @ (mm["J_dot_c"] @ mm["qd"]) - ss["bias"],
             ])
             loop_cond = np.linalg.cond(L)
             if not np.isfinite(loop_cond) or loop_cond > self.max_loop_condition:
@@ -147,17 +163,20 @@ class ClosedLoop:
             qdd = np.linalg.solve(L, rhs)
             mm["qdd"], ss["qdd"] = qdd[:n], qdd[n:]
             for own, peer in ((mm, ss), (ss, mm)):
-                own["xdd_peer"] = peer["J"] @ peer["qdd"] + peer["J_dot"] @ peer["qd"]
+                own["xdd_peer"] = peer["J_c"] @ peer["qdd"] + peer["J_dot_c"] @ peer["qd"]
+        elif self.peer_acceleration == "zero":
+            for own in sides:
+                own["xdd_peer"] = np.zeros_like(own["x"])
         else:
             for own, peer in ((mm, ss), (ss, mm)):
                 z = u[f"z_{own['tag']}"]
-                own["xdd_peer"] = (peer["xd"] - z) / self.tau_f
+                own["xdd_peer"] = (peer["xd_c"] - z) / self.tau_f
                 own["z_dot"] = own["xdd_peer"]
         for s_ in sides:
             th_d = u[f"theta_hat_{s_['tag']}d"]
             s_["tau"], s_["theta_hat_d_dot"], s_["qdd_r"] = s_["side"].controller.finish(
                 s_["prep"], s_["q"], s_["qd"], s_["xdd_peer"], th_d)
-            if self.peer_acceleration == "filtered":
+            if self.peer_acceleration != "exact":
                 s_["qdd"] = np.linalg.solve(s_["M"], s_["tau"] - s_["bias"])
         return sides, loop_cond
 
@@ -182,7 +201,7 @@ class ClosedLoop:
         V = 0.0
         for s_ in sides:
             tag, side, prep = s_["tag"], s_["side"], s_["prep"]
-            mdl, g = side.model, side.controller.gains
+            mdl = side.model
             xdd = s_["J"] @ s_["qdd"] + s_["J_dot"] @ s_["qd"]
             mi, bi, ki = side.impedance
             f_star = side.force(t)
@@ -194,12 +213,7 @@ class ClosedLoop:
                 out["f_e"] = f
             th_d = X[self.slices[f"theta_hat_{tag}d"]]
             th_k = X[self.slices[f"theta_hat_{tag}k"]]
-            d_th_d = mdl.theta_d(s_["p"]) - th_d
-            d_th_k = mdl.theta_k(s_["p"]) - th_k
-            Vi = 0.5 * prep.s @ s_["M"] @ prep.s + g.alpha * prep.dx @ g.K @ prep.dx
-            Vi += 0.5 * d_th_d @ np.linalg.solve(g.L_d, d_th_d)
-            if side.controller.adapt_kinematics:
-                Vi += 0.5 * d_th_k @ np.linalg.solve(g.L_k, d_th_k)
+            Vi = side.controller.lyapunov(prep, s_["M"], mdl.theta_d(s_["p"]), mdl.theta_k(s_["p"]), th_d, th_k)
             V += Vi
             out.update({
                 f"q_{tag}": s_["q"], f"qd_{tag}": s_["qd"], f"qdd_{tag}": s_["qdd"],

@@ -8,9 +8,10 @@ from collections.abc import Callable
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .build import build_loop
+from .build import build_loop, build_sampled, initial_state
 from .closed_loop import SimulationError
 from .result import Result
+from .sampled import SensorModel, simulate_sampled
 
 __all__ = ["simulate"]
 
@@ -33,6 +34,8 @@ def simulate(sc, controller: str, *, duration: float | None = None,
     T = sc.duration if duration is None else float(duration)
     if not T > 0.0:
         raise ValueError(f"duration must be > 0 s, got {duration!r}")
+    if sc.timing.policy == "sampled":
+        return _simulate_sampled(sc, controller, T, progress)
     loop, X0 = build_loop(sc, controller)
     sim = sc.simulation
     t_eval = np.arange(0.0, T + 0.5 * sim.output_dt, sim.output_dt)
@@ -60,6 +63,34 @@ def simulate(sc, controller: str, *, duration: float | None = None,
         "peer_acceleration": sim.peer_acceleration, "nfev": int(sol.nfev), "wall_s": wall,
         "theta_md_names": list(m.theta_d_names), "theta_sd_names": list(s.theta_d_names),
         "theta_k_names": list(m.theta_k_names),
-        "adapt_kinematics": loop.master.controller.adapt_kinematics,
+        "adapt_kinematics": loop.master.controller.adapt_kinematics, "timing": "continuous",
     }
     return Result(t=sol.t.copy(), signals=signals, meta=meta)
+
+
+def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
+    """Fixed-rate controllers with ZOH torques; plants by RK4 between samples (see sim.sampled)."""
+    master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
+    x0 = initial_state(sc)
+    tm, se = sc.timing, sc.sensors
+    sensors = SensorModel(encoder_counts=se.encoder_counts, joint_noise_std=se.joint_noise_std,
+                          task_noise_std=se.task_noise_std, measure_velocity=se.measure_velocity, seed=se.seed)
+    every = max(1, round(sc.simulation.output_dt / tm.dt))
+    wall = time.perf_counter()
+    meta = {
+        "scenario": sc.name, "title": sc.title, "controller": controller, "duration": T,
+        "method": f"RK4 x{tm.substeps} per sample, ZOH", "rtol": None, "atol": None,
+        "output_dt": every * tm.dt, "peer_acceleration": f"filtered difference {tm.acceleration_cutoff_hz:g} Hz",
+        "nfev": 4 * tm.substeps * round(T / tm.dt), "timing": "sampled", "dt": tm.dt,
+        "theta_md_names": list(master.model.theta_d_names), "theta_sd_names": list(slave.model.theta_d_names),
+        "theta_k_names": list(master.model.theta_k_names),
+        "adapt_kinematics": master.controller.adapt_kinematics,
+    }
+    try:
+        r = simulate_sampled(master, slave, ctrl_m, ctrl_s, x0["q_m"], x0["q_s"], x0, T, tm.dt,
+                             substeps=tm.substeps, sensors=sensors, output_every=every, progress=progress,
+                             meta=meta)
+    except ValueError as exc:
+        raise SimulationError(f"{sc.name}/{controller}: {exc}") from exc
+    r.meta["wall_s"] = time.perf_counter() - wall
+    return r

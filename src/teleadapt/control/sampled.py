@@ -1,0 +1,161 @@
+"""A real-time-shaped, sampled version of one side's adaptive PEB controller.
+
+A user's fixed-rate loop (e.g. 1 kHz in QUARC, ros2_control or a bare RT thread) does::
+
+    ctrl = SampledPEB(law, dt=1e-3, velocity_cutoff_hz=50.0, acceleration_cutoff_hz=20.0)
+    state = ctrl.init(q0, x0, theta_hat_d0, theta_hat_k0)
+    message = ctrl.message(state)                  # what to send to the peer: (x, xd)
+    while running:
+        meas = Measurement(q=read_encoders(), x=read_task_sensor(),
+                           x_peer=peer_msg[0], xd_peer=peer_msg[1])
+        tau = ctrl.step(t, dt, meas, state)          # state is updated in place
+        write_torques(tau); send(ctrl.message(state)); t += dt
+
+What the controller knows at a sample: its encoder angles ``q`` and task-sensor position ``x`` (and
+``qd``, ``xd`` if the hardware measures them), and the peer's last message ``(x_peer, xd_peer)``.
+Everything else is estimated:
+
+* velocities — where not measured — by a filtered backward difference
+  ``v_k = a v_{k-1} + (1 - a) (y_k - y_{k-1}) / dt`` with ``a = exp(-2 pi f_c dt)`` (a first-order
+  low-pass of cut-off ``f_c`` [Hz] on the difference quotient);
+* the peer's task acceleration (it enters ``qdd_r``) by the same filter applied to ``xd_peer``, cut-off
+  ``acceleration_cutoff_hz`` (``peer_acceleration="filtered"``), or not at all (``"zero"``: the term
+  ``M_hat J_hat^-1 xdd_peer`` is dropped, which breaks the master-slave acceleration loop; see
+  docs/architecture.md for why that loop can have gain one); ``theta_hat_k_dot`` in ``d/dt J_hat``
+  comes from the update law itself;
+* the update laws (26)-(29) are integrated by forward Euler over ``dt`` and then projected onto their
+  boxes when projection is on (the sampled form of Remark 1's projection).
+
+The commanded torque is saturated per joint at ``tau_max`` [N m] when given.  Cut-offs must lie below
+the Nyquist frequency ``1/(2 dt)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .peb import AdaptivePEB
+from .robust import saturate
+
+__all__ = ["Measurement", "SampledState", "SampledPEB"]
+
+
+@dataclass
+class Measurement:
+    """One sample of what a side's controller receives (SI units)."""
+
+    q: np.ndarray  # encoder angles [rad]
+    x: np.ndarray  # task-space sensor position [m]
+    x_peer: np.ndarray  # peer's last message: position [m]
+    xd_peer: np.ndarray  # and velocity [m/s]
+    qd: np.ndarray | None = None  # measured joint velocity [rad/s], if available
+    xd: np.ndarray | None = None  # measured task velocity [m/s], if available
+
+
+@dataclass
+class SampledState:
+    """Everything that evolves in the controller; arrays are allocated once in ``init``."""
+
+    theta_hat_d: np.ndarray
+    theta_hat_k: np.ndarray
+    q_prev: np.ndarray
+    qd_est: np.ndarray
+    x_prev: np.ndarray
+    x_est: np.ndarray  # the task position this side reports (sensor, or its nominal kinematics)
+    xd_est: np.ndarray
+    xd_peer_prev: np.ndarray
+    xdd_peer_est: np.ndarray
+    tau: np.ndarray
+    first: bool = True
+
+
+def _check_cutoff(name: str, f_c: float, dt: float) -> float:
+    nyquist = 0.5 / dt
+    if not (f_c > 0.0 and f_c < nyquist):
+        raise ValueError(f"{name} must lie in (0, {nyquist:g}) Hz (below the Nyquist frequency 1/(2 dt) "
+                         f"for dt = {dt:g} s), got {f_c!r}")
+    return math.exp(-2.0 * math.pi * f_c * dt)
+
+
+class SampledPEB:
+    """Sampled-time wrapper of :class:`~teleadapt.control.peb.AdaptivePEB` with an ``init``/``step`` API."""
+
+    def __init__(self, law: AdaptivePEB, dt: float, velocity_cutoff_hz: float = 50.0,
+                 acceleration_cutoff_hz: float = 20.0, tau_max: np.ndarray | None = None,
+                 peer_acceleration: str = "filtered"):
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        if peer_acceleration not in ("filtered", "zero"):
+            raise ValueError(f"peer_acceleration must be 'filtered' or 'zero' in sampled time, got {peer_acceleration!r}")
+        self.peer_acceleration = peer_acceleration
+        self.law = law
+        self.dt = float(dt)
+        self.a_v = _check_cutoff("velocity_cutoff_hz", velocity_cutoff_hz, dt)
+        self.a_a = _check_cutoff("acceleration_cutoff_hz", acceleration_cutoff_hz, dt)
+        self.tau_max = None if tau_max is None else np.asarray(tau_max, float)
+
+    def init(self, q0, x0, theta_hat_d0, theta_hat_k0) -> SampledState:
+        """State at rest at ``q0`` / ``x0``; raises ``ValueError`` if an estimate is outside its box."""
+        law = self.law
+        th_d = np.array(theta_hat_d0, float)
+        th_k = np.array(theta_hat_k0, float)
+        if law.projection_d is not None:
+            law.projection_d.check_contains(th_d, "theta_hat_d0")
+        if law.projection_k is not None:
+            law.projection_k.check_contains(th_k, "theta_hat_k0")
+        q0 = np.array(q0, float)
+        n, m = q0.size, np.size(x0)
+        x_est, _ = law.task_state(q0, np.zeros(n), np.array(x0, float), np.zeros(m), th_k)
+        return SampledState(theta_hat_d=th_d, theta_hat_k=th_k, q_prev=q0.copy(), qd_est=np.zeros(n),
+                            x_prev=np.array(x0, float), x_est=np.array(x_est, float), xd_est=np.zeros(m),
+                            xd_peer_prev=np.zeros(m), xdd_peer_est=np.zeros(m), tau=np.zeros(n))
+
+    @staticmethod
+    def message(state: SampledState) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, xd)`` to send to the peer."""
+        return state.x_est, state.xd_est
+
+    def _filtered_difference(self, a: float, y, y_prev, v, dt: float) -> None:
+        v *= a
+        v += (1.0 - a) / dt * (y - y_prev)
+
+    def step(self, t: float, dt: float, meas: Measurement, state: SampledState) -> np.ndarray:
+        """Torque to hold over the next ``dt`` [N m]; ``state`` is advanced in place."""
+        law = self.law
+        if state.first:
+            state.xd_peer_prev[:] = meas.xd_peer
+            state.first = False
+        # own velocities
+        if meas.qd is not None:
+            state.qd_est[:] = meas.qd
+        else:
+            self._filtered_difference(self.a_v, meas.q, state.q_prev, state.qd_est, dt)
+        if meas.xd is not None:
+            xd_sensor = meas.xd
+        else:
+            self._filtered_difference(self.a_v, meas.x, state.x_prev, state.xd_est, dt)
+            xd_sensor = state.xd_est
+        state.q_prev[:] = meas.q
+        state.x_prev[:] = meas.x
+        x_c, xd_c = law.task_state(meas.q, state.qd_est, meas.x, xd_sensor, state.theta_hat_k)
+        state.x_est[:] = x_c
+        state.xd_est[:] = xd_c
+        # the peer's acceleration from its communicated velocity
+        if self.peer_acceleration == "filtered":
+            self._filtered_difference(self.a_a, meas.xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt)
+        state.xd_peer_prev[:] = meas.xd_peer
+
+        prep = law.prepare(meas.q, state.qd_est, x_c, xd_c, meas.x_peer, meas.xd_peer,
+                           state.theta_hat_d, state.theta_hat_k)
+        tau, th_d_dot, _ = law.finish(prep, meas.q, state.qd_est, state.xdd_peer_est, state.theta_hat_d)
+        state.theta_hat_d += dt * th_d_dot
+        state.theta_hat_k += dt * prep.theta_hat_k_dot
+        if law.projection_d is not None:
+            law.projection_d.clip(state.theta_hat_d, out=state.theta_hat_d)
+        if law.projection_k is not None:
+            law.projection_k.clip(state.theta_hat_k, out=state.theta_hat_k)
+        state.tau[:] = saturate(tau, self.tau_max)
+        return state.tau
