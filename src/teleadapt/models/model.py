@@ -87,7 +87,11 @@ class SideModel:
         return len(self.theta_k_names)
 
     def parameter_vector(self, values: dict[str, float]) -> np.ndarray:
-        """``p`` from a mapping of parameter names to values; force entries may be omitted (0)."""
+        """``p`` from a mapping of parameter names to values; force entries may be omitted (0).
+
+        Keys the model does not have are ignored, so one table can serve several models (scenario files
+        reject unknown keys at load time).
+        """
         forces = {self.parameter_names[i] for i in self.force_index if i >= 0}
         missing = [k for k in self.parameter_names if k not in values and k not in forces]
         if missing:

@@ -233,6 +233,9 @@ class Interaction:
         if kind not in ("operator", "environment"):
             raise ValueError(f"interaction kind must be 'operator' or 'environment', got {kind!r}")
         s = "h" if kind == "operator" else "e"
+        bad = [a for a in force_axes if not 0 <= a < task_dim]
+        if bad:
+            raise ValueError(f"force_axes must lie in [0, {task_dim - 1}] (task dimension {task_dim}), got {bad}")
 
         def sym(name: str, on: bool) -> sp.Expr:
             return sp.Symbol(name, real=True) if on else sp.Integer(0)

@@ -37,7 +37,8 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
     for spec, model, tag in zip((sc.master, sc.slave), side_models(sc), ("m", "s")):
         it = spec.interaction
         values = dict(spec.parameters)
-        values.update(zip(_IMPEDANCE_NAMES[model.kind], (it.m, it.b, it.k)))
+        # terms that are zero in the scenario are not parameters of the model at all
+        values.update({k: v for k, v in zip(_IMPEDANCE_NAMES[model.kind], (it.m, it.b, it.k)) if v != 0.0})
         gains = PEBGains(alpha=g[f"alpha_{tag}"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
         law = make_controller(controller, model, gains, inverse=inverse,
                               projection_d=_box(prot.bounds[f"{tag}d"]), projection_k=_box(prot.bounds[f"{tag}k"]))
