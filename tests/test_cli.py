@@ -32,15 +32,21 @@ def reproduced(tmp_path_factory):
     return out
 
 
+RUNS = {"contact_motion": ("proposed", "baseline"), "free_motion": ("proposed", "baseline"),
+        "rehab_experiment": ("proposed", "baseline", "baseline_nominal"),
+        "rehab_experiment_frictionless": ("proposed", "baseline", "baseline_nominal")}
+
+
 def test_reproduce_writes_every_run(reproduced):
-    for scen in ("contact_motion", "free_motion"):
-        for ctrl in ("proposed", "baseline"):
+    for scen, ctrls in RUNS.items():
+        for ctrl in ctrls:
             path = reproduced / f"{scen}_{ctrl}.csv"
             with open(path) as fh:
                 rows = list(csv.reader(fh))
             header = rows[0]
             assert set(REQUIRED) <= set(header)
-            assert len(rows) == 1 + 101  # 0 .. 1 s every 10 ms
+            dt = 0.005 if scen.startswith("rehab") else 0.01
+            assert len(rows) == 1 + round(1.0 / dt) + 1  # 0 .. 1 s every output_dt
             assert float(rows[-1][0]) == pytest.approx(1.0)
             assert (reproduced / f"{scen}_{ctrl}_position.png").stat().st_size > 10_000
     assert (reproduced / "contact_motion_proposed_force.png").exists()
@@ -49,8 +55,7 @@ def test_reproduce_writes_every_run(reproduced):
 
 def test_reproduce_metrics_and_report(reproduced):
     metrics = json.loads((reproduced / "metrics.json").read_text())
-    assert set(metrics) == {"contact_motion/proposed", "contact_motion/baseline",
-                            "free_motion/proposed", "free_motion/baseline"}
+    assert set(metrics) == {f"{s}/{c}" for s, cs in RUNS.items() for c in cs}
     m = metrics["free_motion/proposed"]
     for key in ("rms_position_error_m", "final_position_error_m", "settling_time_1mm_s", "peak_torque_Nm",
                 "rms_force_error_N", "force_error_sign", "lyapunov"):
@@ -60,6 +65,8 @@ def test_reproduce_metrics_and_report(reproduced):
     assert metrics["contact_motion/proposed"]["rms_force_error_N"][0] > 0.0
     report = (reproduced / "report.md").read_text()
     assert "about 20 s" in report and "free_motion/baseline" in report
+    assert "rehab_experiment/baseline_nominal" in report and "never converges" in report
+    assert (reproduced / "rehab_experiment_proposed_estimates.png").exists()
 
 
 def test_bad_scenario_fails_before_writing_anything(tmp_path):

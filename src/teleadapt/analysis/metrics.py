@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rms_position_error", "final_position_error", "settling_time", "decay_rate", "peak_torque", "rms_force_error",
+__all__ = ["rms_position_error", "final_position_error", "settling_time", "axis_settling_times", "decay_rate", "peak_torque", "rms_force_error",
            "lyapunov_check", "summary"]
 
 
@@ -32,6 +32,16 @@ def settling_time(r, threshold: float = 1e-3) -> float | None:
     if last == r.t.size - 1:
         return None
     return float(r.t[last + 1])
+
+
+def axis_settling_times(r, threshold: float = 1e-3) -> list[float | None]:
+    """Per task axis, the earliest time after which ``|x_m,i - x_s,i|`` stays below ``threshold`` [s]."""
+    e = np.abs(r["x_m"] - r["x_s"])
+    out = []
+    for i in range(e.shape[1]):
+        above = np.nonzero(e[:, i] >= threshold)[0]
+        out.append(float(r.t[0]) if above.size == 0 else None if above[-1] == r.t.size - 1 else float(r.t[above[-1] + 1]))
+    return out
 
 
 def decay_rate(r) -> float | None:
@@ -74,6 +84,8 @@ def summary(r) -> dict:
         "rms_position_error_m": rms_position_error(r),
         "final_position_error_m": final_position_error(r),
         "settling_time_1mm_s": settling_time(r, 1e-3),
+        "settling_time_axes_1mm_s": axis_settling_times(r, 1e-3),
+        "final_error_axes_m": [float(v) for v in (r["x_m"][-1] - r["x_s"][-1])],
         "decay_rate_1_per_s": decay_rate(r),
         "peak_torque_Nm": peak_torque(r),
         "rms_force_error_N": rms_force_error(r),
@@ -82,5 +94,6 @@ def summary(r) -> dict:
         "final_theta_hat_mk": [float(v) for v in r["theta_hat_mk"][-1]],
         "final_theta_hat_sk": [float(v) for v in r["theta_hat_sk"][-1]],
         "max_loop_condition": float(np.nanmax(r["loop_cond"])) if np.isfinite(r["loop_cond"]).any() else None,
-        "solver": {k: r.meta[k] for k in ("method", "rtol", "atol", "nfev", "wall_s", "peer_acceleration")},
+        "solver": {k: r.meta.get(k) for k in ("timing", "method", "rtol", "atol", "nfev", "wall_s",
+                                              "peer_acceleration", "dt")},
     }

@@ -8,8 +8,9 @@ from pathlib import Path
 __all__ = ["builtin_scenarios", "builtin_path", "resolve", "PAPER_SCENARIOS", "BUILTIN_SCENARIOS"]
 
 #: The paper's studies, in the order ``teleadapt reproduce`` runs them by default.
-PAPER_SCENARIOS = ("contact_motion", "free_motion")
-#: Every built-in scenario: the paper's, and variants under the other reading of an ambiguity.
+PAPER_SCENARIOS = ("contact_motion", "free_motion", "rehab_experiment", "rehab_experiment_frictionless")
+#: Every built-in scenario: the paper's studies (and the frictionless replica that shows why friction is
+#: modelled), plus variants under the other reading of an ambiguity.
 BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",)
 
 

@@ -80,7 +80,8 @@ def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
     meta = {
         "scenario": sc.name, "title": sc.title, "controller": controller, "duration": T,
         "method": f"RK4 x{tm.substeps} per sample, ZOH", "rtol": None, "atol": None,
-        "output_dt": every * tm.dt, "peer_acceleration": f"filtered difference {tm.acceleration_cutoff_hz:g} Hz",
+        "output_dt": every * tm.dt, "peer_acceleration": (f"filtered difference {tm.acceleration_cutoff_hz:g} Hz"
+                              if sc.simulation.peer_acceleration == "filtered" else "left out (zero)"),
         "nfev": 4 * tm.substeps * round(T / tm.dt), "timing": "sampled", "dt": tm.dt,
         "theta_md_names": list(master.model.theta_d_names), "theta_sd_names": list(slave.model.theta_d_names),
         "theta_k_names": list(master.model.theta_k_names),

@@ -109,8 +109,12 @@ def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: Samp
         if k == steps:
             break
         for side, ctrl, fr, tag in sides:
-            for i in range(substeps):
-                q[tag], qd[tag] = _rk4(side, fr, t + i * h, q[tag], qd[tag], taus[tag], h)
+            try:
+                with np.errstate(all="ignore"):  # finiteness is checked explicitly below
+                    for i in range(substeps):
+                        q[tag], qd[tag] = _rk4(side, fr, t + i * h, q[tag], qd[tag], taus[tag], h)
+            except (ValueError, OverflowError):  # math.cos(inf) in a generated kernel
+                q[tag] = np.full_like(q[tag], np.nan)
             if not (np.all(np.isfinite(q[tag])) and np.all(np.isfinite(qd[tag]))):
                 raise SimulationError(f"t = {t:.6g} s: the state of side '{tag}' became non-finite")
         if progress is not None:
