@@ -102,7 +102,7 @@ def random_state(rng, scale=3.0):
 def paper_M(q, v):
     """The printed ``M_q`` (works on complex ``q``)."""
     m12 = -0.5 * v["alpha2"] * np.sin(q[0] - q[1])
-    return np.array([[v["alpha1"] + 0 * m12, m12], [m12, v["alpha3"] + 0 * m12]])
+    return np.array([[v["alpha1"], m12], [m12, v["alpha3"]]])
 
 
 def paper_h(q, l1, l2):
@@ -111,8 +111,8 @@ def paper_h(q, l1, l2):
 
 
 def paper_J(q, l1, l2):
-    """The printed Jacobian."""
-    return np.array([[-l1 * math.sin(q[0]), l2 * math.cos(q[1])], [l1 * math.cos(q[0]), l2 * math.sin(q[1])]])
+    """The printed Jacobian (works on complex ``q``)."""
+    return np.array([[-l1 * np.sin(q[0]), l2 * np.cos(q[1])], [l1 * np.cos(q[0]), l2 * np.sin(q[1])]])
 
 
 def printed_C(q, qd, v):
@@ -131,10 +131,12 @@ def christoffel_reference(q, qd, v):
     return C
 
 
-def euler_lagrange_coriolis(q, qd, v):
-    """``d/dt(M qd) - dT/dq`` at ``qdd = 0``, ``T = qd^T M(q) qd / 2``: ``M_dot`` five-point along ``qd``."""
-    Mdot = along(lambda x: paper_M(x, v), q, qd)
-    dT = np.array([0.5 * qd @ d @ qd for d in cs_partials(lambda x: paper_M(x, v), q)])
+def euler_lagrange_coriolis(q, qd, v, M_of=None):
+    """``d/dt(M qd) - dT/dq`` at ``qdd = 0``, ``T = qd^T M(q) qd / 2``: ``M_dot`` five-point along ``qd``,
+    ``dT/dq`` by complex step; ``M_of(q)`` defaults to the hand-typed ``M_q``."""
+    M_of = M_of or (lambda x: paper_M(x, v))
+    Mdot = along(M_of, q, qd)
+    dT = np.array([0.5 * qd @ d @ qd for d in cs_partials(M_of, q)])
     return Mdot @ qd - dT
 
 
@@ -315,8 +317,8 @@ def test_printed_C_q_fails_property_2_and_euler_lagrange():
         el_gaps.append(float(np.max(np.abs(Cp @ qd - el))) / cs)
         skew_gaps.append(skew_part_error(Mdot - 2 * Cp) / m_scale)
     el_gaps, skew_gaps = np.array(el_gaps), np.array(skew_gaps)
-    assert np.all(np.maximum(el_gaps, skew_gaps) > 1e-3)
-    assert np.mean(el_gaps > 1e-3) > 0.95 and np.mean(skew_gaps > 1e-3) > 0.95
+    assert np.all(el_gaps > 1e-3), f"printed C qd agrees with Euler-Lagrange at a sample ({el_gaps.min():.2e})"
+    assert np.all(skew_gaps > 1e-3), f"printed M_dot - 2C is skew at a sample ({skew_gaps.min():.2e})"
     assert el_gaps.max() > 0.5 and skew_gaps.max() > 0.5
 
 
@@ -390,7 +392,7 @@ def test_inverse_kinematics_round_trip(values):
         assert np.max(np.abs(gap)) > 1e-3, "the two branches coincide"
 
 
-@pytest.mark.parametrize("x, y", [(0.6, 0.0), (0.0, -0.5208), (0.3, 0.4), (0.005, 0.0), (0.0, 0.0)])
+@pytest.mark.parametrize("x, y", [(0.6, 0.0), (0.0, -0.5208), (0.4, 0.4), (0.005, 0.0), (0.0, 0.0)])
 def test_inverse_kinematics_unreachable(x, y):
     # l1 + l2 = 0.5207 and |l1 - l2| = 0.0127 for Table 3
     with pytest.raises(ValueError, match="out of reach") as err:
@@ -441,10 +443,22 @@ def test_grouped_contact_model_is_consistent():
                  f_h1_star=rng.uniform(-20.0, 20.0))
         p = sm.parameter_vector(v)
         q, qd, qdr, qddr = random_state(rng)
-        J = paper_J(q, v["l1"], v["l2"])
+        l1, l2 = v["l1"], v["l2"]
+        J = paper_J(q, l1, l2)
         M_ref = paper_M(q, v) + v["m_h"] * J.T @ J
         M, C, G = sm.M(q, p), sm.C(q, qd, p), sm.G(q, p)
         assert_close(M, M_ref, np.max(np.abs(M_ref)), what="M with tip mass")
+        # Coriolis of T = qd^T (M_q + m_h J^T J) qd / 2 plus the damper b_h J^T J qd
+        def M_tip(x):
+            Jx = paper_J(x, l1, l2)  # the printed J, checked against dh/dq in the kinematics test
+            return paper_M(x, v) + v["m_h"] * Jx.T @ Jx
+
+        el = euler_lagrange_coriolis(q, qd, v, M_tip) + v["b_h"] * J.T @ J @ qd
+        c_scale = float(np.max(np.abs(M_ref))) * float(qd @ qd) + v["b_h"] * (l1 + l2) ** 2 * np.max(np.abs(qd))
+        assert_close(C @ qd, el, c_scale, FD5_TOL, "C qd with tip mass and damper")
+        # spring about the base origin and the operator force (sigma = -1) along x
+        G_ref = J.T @ (v["k_h"] * paper_h(q, l1, l2) - np.array([v["f_h1_star"], 0.0]))
+        assert_close(G, G_ref, v["k_h"] * (l1 + l2) ** 2 + abs(v["f_h1_star"]) * (l1 + l2), what="G")
         lhs = sm.Y_d(q, qd, qdr, qddr) @ sm.theta_d(p)
         scale = float(np.max(np.abs(M) @ np.abs(qddr) + np.abs(C) @ np.abs(qdr) + np.abs(G)))
         assert_close(lhs, M @ qddr + C @ qdr + G, scale, what="grouped Y_d theta_d")

@@ -187,3 +187,12 @@ def test_realtime_api_rejects_bad_configuration(rehab):
                           projection_k=BoxProjection(np.array([0.3, 0.3]), np.array([0.4, 0.4])))
     with pytest.raises(ValueError, match=r"theta_hat_k0\[0\] = 0.2286 lies outside"):
         SampledPEB(law, 1e-3).init(np.zeros(2), np.zeros(2), rehab.master.theta_hat_d0, rehab.master.theta_hat_k0)
+
+
+def test_documented_realtime_example_runs():
+    import runpy
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "realtime_loop.py"
+    err = runpy.run_path(str(example))["main"](1.5)
+    assert err < 0.02  # from 92 mm at t = 0
