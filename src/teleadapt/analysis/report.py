@@ -25,17 +25,18 @@ def parameter_table(sc) -> list[str]:
     import numpy as np
 
     from ..interaction.forces import RaisedCosineForce
-    from ..models.two_link import PRINTED_THETA_D
-    from ..sim.build import build_loop
+    from ..models.model import ROBOTS
+    from ..sim.build import build_sides
 
-    if sc.parameterization != "paper":
+    printed_by_case = getattr(ROBOTS[sc.robot], "PRINTED_THETA_D", None)
+    if sc.parameterization != "paper" or printed_by_case is None:
         return []
-    loop, _ = build_loop(sc, sc.controllers[0])
+    master, slave = build_sides(sc, sc.controllers[0])
     rows = ["| side | entry | derived from the physical values | printed in the paper | agree |", "|---|---|---|---|---|"]
-    for side in (loop.master, loop.slave):
+    for side in (master, slave):
         mdl = side.model
         motion = "free" if mdl.symbolic.interaction.is_free else "contact"
-        printed = PRINTED_THETA_D.get((mdl.kind, motion))
+        printed = printed_by_case.get((mdl.kind, motion))
         static = mdl.theta_d(side.p)  # f* = 0
         moving = None
         if isinstance(side.force, RaisedCosineForce):
@@ -106,7 +107,8 @@ def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]])
                           "converge to them)."]
         table = parameter_table(sc)
         if table:
-            lines += ["", "True dynamic parameters (Table 1 values put into the derived vector):", ""] + table
+            lines += ["", "True dynamic parameters (the scenario's physical values put into the derived vector):",
+                      ""] + table
         lines.append("")
     lines += ["## Figures", ""]
     for key, files in figures.items():

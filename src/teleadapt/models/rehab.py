@@ -27,7 +27,7 @@ import sympy as sp
 
 from .symbolic import ArmSymbols, Interaction, SymbolicArm, inertia_arm
 
-__all__ = ["NAME", "TABLE_3", "PARAMETER_NAMES", "symbolic_arm", "paper_theta_d", "inverse_kinematics",
+__all__ = ["NAME", "TABLE_3", "PARAMETER_NAMES", "PRINTED_THETA_D", "symbolic_arm", "paper_theta_d", "inverse_kinematics",
            "initial_joints"]
 
 NAME = "rehab_quanser"
@@ -35,6 +35,10 @@ NAME = "rehab_quanser"
 #: Table 3 of the paper.
 TABLE_3 = {"l1": 0.254, "l2": 0.2667, "alpha1": 0.06256, "alpha2": 0.00289, "alpha3": 0.04194}
 PARAMETER_NAMES = tuple(TABLE_3)
+
+#: theta_d = [alpha1, alpha2, alpha3] as printed in Table 3 (free motion only), keyed like
+#: ``two_link.PRINTED_THETA_D``.
+PRINTED_THETA_D = {(kind, "free"): (0.06256, 0.00289, 0.04194) for kind in ("operator", "environment")}
 
 
 def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
@@ -59,14 +63,16 @@ def paper_theta_d(arm: SymbolicArm, it: Interaction) -> list[sp.Expr]:
 
 def inverse_kinematics(x: float, y: float, params: dict, branch: str = "positive") -> tuple[float, float]:
     """Joint angles [rad] for the tip at ``(x, y)`` [m]; ``branch`` picks the sign of ``q1 - atan2(y, x)``."""
+    if branch not in ("positive", "negative"):
+        raise ValueError(f"branch must be 'positive' or 'negative', got {branch!r}")
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"x0 must be finite, got [{x}, {y}]")
     l1, l2 = params["l1"], params["l2"]
     r = math.hypot(x, y)
     k = (x * x + y * y + l1 * l1 - l2 * l2) / (2.0 * l1)
     if r == 0.0 or abs(k) > r:
         raise ValueError(f"x0 = [{x}, {y}] is out of reach: its distance from the base must lie in "
                          f"[{abs(l1 - l2)}, {l1 + l2}] m, got {r:.6g} m")
-    if branch not in ("positive", "negative"):
-        raise ValueError(f"branch must be 'positive' or 'negative', got {branch!r}")
     q1 = math.atan2(y, x) + (1.0 if branch == "positive" else -1.0) * math.acos(k / r)
     q2 = math.atan2(x - l1 * math.cos(q1), -(y - l1 * math.sin(q1)))
     return q1, q2

@@ -99,6 +99,8 @@ def inverse_kinematics(x: float, y: float, l1: float, l2: float, elbow: str = "p
     """
     if elbow not in ("positive", "negative"):
         raise ValueError(f"elbow must be 'positive' or 'negative', got {elbow!r}")
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"x0 must be finite, got [{x}, {y}]")
     c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
     if not -1.0 <= c2 <= 1.0:
         reach = (abs(l1 - l2), l1 + l2)
