@@ -16,32 +16,28 @@ __all__ = ["position_figure", "force_figure", "estimates_figure", "comparison_fi
 _AXES = ("x", "y")
 
 
-def position_figure(r):
-    """Master and slave task positions per axis (Figs 5a-8)."""
+def _two_axis_figure(r, signals, labels, quantity, unit, title):
     fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True, constrained_layout=True)
     for i, ax in enumerate(axs):
-        ax.plot(r.t, r["x_m"][:, i], label="master $x_m$")
-        ax.plot(r.t, r["x_s"][:, i], "--", label="slave $x_s$")
-        ax.set_ylabel(f"{_AXES[i]} [m]")
+        for style, key, label in zip(("-", "--"), signals, labels):
+            ax.plot(r.t, r[key][:, i], style, label=label)
+        ax.set_ylabel(f"{_AXES[i]}{quantity} [{unit}]")
         ax.grid(True, alpha=0.3)
     axs[0].legend(loc="best")
     axs[-1].set_xlabel("time [s]")
-    fig.suptitle(f"Position tracking — {r.meta['title']}, {r.meta['controller']}")
+    fig.suptitle(f"{title} — {r.meta['title']}, {r.meta['controller']}")
     return fig
+
+
+def position_figure(r):
+    """Master and slave task positions per axis (Figs 5a-8, 10a, 11)."""
+    return _two_axis_figure(r, ("x_m", "x_s"), ("master $x_m$", "slave $x_s$"), "", "m", "Position tracking")
 
 
 def force_figure(r):
     """Operator force on the master ``f_h`` and slave force on the environment ``f_e`` (Figs 5b, 6b)."""
-    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True, constrained_layout=True)
-    for i, ax in enumerate(axs):
-        ax.plot(r.t, r["f_h"][:, i], label="$f_h$ (operator on master)")
-        ax.plot(r.t, r["f_e"][:, i], "--", label="$f_e$ (slave on environment)")
-        ax.set_ylabel(f"{_AXES[i]} force [N]")
-        ax.grid(True, alpha=0.3)
-    axs[0].legend(loc="best")
-    axs[-1].set_xlabel("time [s]")
-    fig.suptitle(f"Force tracking — {r.meta['title']}, {r.meta['controller']}")
-    return fig
+    return _two_axis_figure(r, ("f_h", "f_e"), ("$f_h$ (operator on master)", "$f_e$ (slave on environment)"),
+                            " force", "N", "Force tracking")
 
 
 def estimates_figure(r):

@@ -129,9 +129,8 @@ def point_mass_arm(
     gravity
         Gravitational acceleration vector in the base frame [m/s^2] (zero vector: no gravity).
     """
-    q, qd = symbols.q, symbols.qd
-    qv = sp.Matrix(q)
-    n = len(q)
+    qv = sp.Matrix(symbols.q)
+    n = len(symbols.q)
     M = sp.zeros(n, n)
     U = sp.Integer(0)
     for m_i, p_i in masses:
@@ -139,20 +138,8 @@ def point_mass_arm(
         M += m_i * (Jp.T * Jp)
         U += -m_i * (gravity.T * p_i)[0, 0]
     M = M.applyfunc(lambda e: sp.expand(sp.trigsimp(sp.expand(e))))
-    G = sp.Matrix([sp.expand(sp.diff(U, qk)) for qk in q])
-    J = h.jacobian(qv).applyfunc(sp.expand)
-    return SymbolicArm(
-        name=name,
-        symbols=symbols,
-        parameters=tuple(parameters),
-        kinematic_parameters=tuple(kinematic_parameters),
-        h=h.applyfunc(sp.expand),
-        J=J,
-        J_dot=time_derivative(J, q, qd),
-        M=M,
-        C=christoffel_coriolis(M, q, qd),
-        G=G,
-    )
+    G = sp.Matrix([sp.expand(sp.diff(U, qk)) for qk in symbols.q])
+    return inertia_arm(name, symbols, parameters, kinematic_parameters, M, h, G)
 
 
 def inertia_arm(
