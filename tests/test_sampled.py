@@ -196,3 +196,34 @@ def test_documented_realtime_example_runs():
     example = Path(__file__).resolve().parents[1] / "examples" / "realtime_loop.py"
     err = runpy.run_path(str(example))["main"](1.5)
     assert err < 0.02  # from 92 mm at t = 0
+
+
+def test_realtime_step_allocates_no_arrays(rehab):
+    """The hot path writes into preallocated buffers: 1000 steps raise the traced peak by < 1.5 kB.
+
+    Calibration on this machine: the same loop with a law that returns fresh arrays (the previous
+    implementation) raised it by 2.9 kB; the in-place one by 0.7 kB (NumPy scalars while unpacking).
+    """
+    import tracemalloc
+
+    from teleadapt.sim.build import build_sampled, initial_state
+
+    master, _, ctrl, _ = build_sampled(rehab, "proposed")
+    x0 = initial_state(rehab)
+    x = master.model.h(x0["q_m"], master.p_at(0.0))
+    state = ctrl.init(x0["q_m"], x, x0["theta_hat_md"], x0["theta_hat_mk"])
+    meas = Measurement(q=x0["q_m"].copy(), x=x.copy(), x_peer=x - 0.05, xd_peer=np.zeros(2))
+    for k in range(50):
+        ctrl.step(k * 1e-3, 1e-3, meas, state)
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        for k in range(1000):
+            meas.q += 1e-5
+            meas.x += 1e-5
+            ctrl.step(k * 1e-3, 1e-3, meas, state)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak - base < 1500

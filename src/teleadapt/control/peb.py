@@ -24,9 +24,10 @@ theta_hat_k_dot)`` (``J`` is linear in ``theta_k``).  The torque is affine in ``
 
     tau = A xdd_peer + tau_0,    A = M_hat J_hat^-1
 
-:meth:`AdaptivePEB.prepare` returns ``A`` and ``tau_0`` so that a simulation can close the algebraic
-loop between the two sides exactly, or feed an estimate of ``xdd_peer``; :meth:`AdaptivePEB.finish`
-then gives ``tau`` and ``theta_hat_d_dot``.
+:meth:`AdaptivePEB.prepare` fills a :class:`Workspace` with ``A`` and ``tau_0`` so that a simulation can
+close the algebraic loop between the two sides exactly, or feed an estimate of ``xdd_peer``;
+:meth:`AdaptivePEB.finish` then gives ``tau`` and ``theta_hat_d_dot``.  Every operation writes into the
+workspace, so a reused workspace makes a step free of NumPy array allocations.
 
 The baseline ("the scheme in [6]") is the same controller with ``adapt_kinematics=False``: its
 kinematic estimates stay at their initial (wrong) values; everything else, including the sensors it
@@ -42,7 +43,7 @@ import numpy as np
 from ..models.model import SideModel
 from .robust import BoxProjection, DampedInverse
 
-__all__ = ["PEBGains", "AdaptivePEB", "Prepared", "CONTROLLERS", "make_controller"]
+__all__ = ["PEBGains", "AdaptivePEB", "Workspace", "CONTROLLERS", "make_controller"]
 
 
 @dataclass(frozen=True)
@@ -55,20 +56,57 @@ class PEBGains:
     L_k: np.ndarray
 
 
-@dataclass(frozen=True)
-class Prepared:
-    """Every term of one side's law that does not need the peer's acceleration."""
+class Workspace:
+    """Every term of one side's law, in arrays allocated once (``AdaptivePEB.workspace``).
 
-    s: np.ndarray  # sliding vector (19)
-    qd_r: np.ndarray
-    qdd_r0: np.ndarray  # qdd_r = J_hat_inv xdd_peer + qdd_r0
-    J_hat_inv: np.ndarray
-    A: np.ndarray  # tau = A xdd_peer + tau_0
-    tau_0: np.ndarray
-    tau_fb: np.ndarray  # - J_hat^T K (dxd_hat + alpha dx)
-    theta_hat_k_dot: np.ndarray
-    dx: np.ndarray
-    dxd: np.ndarray
+    :meth:`AdaptivePEB.prepare` fills the terms that do not need the peer's acceleration (``s``, ``qd_r``,
+    ``qdd_r0``, ``J_hat_inv``, ``A``, ``tau_0``, ``tau_fb``, ``theta_hat_k_dot``, ``dx``, ``dxd``);
+    :meth:`AdaptivePEB.finish` fills ``qdd_r``, ``Y_d``, ``tau`` and ``theta_hat_d_dot``.  Reusing one
+    workspace per side makes a sampled step free of NumPy array allocations.
+    """
+
+    def __init__(self, n: int, m: int, p_d: int, w: int):
+        z = np.zeros
+        self.dx, self.dxd, self.e, self.xd_r = z(m), z(m), z(m), z(m)
+        self.tmp_m, self.tmp_m2 = z(m), z(m)
+        self.J_hat, self.J_hat_dot, self.J_tmp = z((m, n)), z((m, n)), z((m, n))
+        self.J_hat_inv, self.A = z((n, m)), z((n, m))
+        self.inv_work = z((n + 1, 2 * n))
+        self.Y_k, self.tmp_w, self.theta_hat_k_dot = z((m, w)), z(w), z(w)
+        self.qd_r, self.qdd_r0, self.qdd_r, self.s = z(n), z(n), z(n), z(n)
+        self.Y_M, self.M_hat_T = z((n, n, p_d)), z((n, n))
+        self.Y_d, self.tau_fb, self.tau_0, self.tau, self.tmp_n = z((n, p_d)), z(n), z(n), z(n), z(n)
+        self.tmp_p, self.theta_hat_d_dot = z(p_d), z(p_d)
+
+
+def _invert_into(A: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+    """``out = A^-1`` by Gauss-Jordan elimination with partial pivoting.
+
+    ``work`` has shape ``(n + 1, 2 n)``; its last row is scratch.  No array is allocated.
+    """
+    n = A.shape[0]
+    aug, row = work[:n], work[n]
+    aug[:, :n] = A
+    aug[:, n:] = 0.0
+    for i in range(n):
+        aug[i, n + i] = 1.0
+    for c in range(n):
+        piv, best = c, abs(aug[c, c])
+        for r in range(c + 1, n):
+            if abs(aug[r, c]) > best:
+                piv, best = r, abs(aug[r, c])
+        if not best > 0.0 or not np.isfinite(best):
+            raise np.linalg.LinAlgError("singular matrix")
+        if piv != c:
+            row[:] = aug[c]
+            aug[c] = aug[piv]
+            aug[piv] = row
+        aug[c] /= aug[c, c]
+        for r in range(n):
+            if r != c and aug[r, c] != 0.0:
+                np.multiply(aug[c], aug[r, c], out=row)
+                aug[r] -= row
+    out[:] = aug[:, n:]
 
 
 class AdaptivePEB:
@@ -113,39 +151,65 @@ class AdaptivePEB:
             return x_sensor, xd_sensor
         return self.model.h_k(q, theta_hat_k), self.model.J_k(q, theta_hat_k) @ qd
 
-    def prepare(self, q, qd, x, xd, x_peer, xd_peer, theta_hat_d, theta_hat_k) -> Prepared:
-        """Terms of the law from own joint/task measurements and the peer's task position/velocity."""
-        mdl, g = self.model, self.gains
-        dx = x - x_peer
-        dxd = xd - xd_peer
-        J_hat = mdl.J_k(q, theta_hat_k)
-        J_hat_inv = np.linalg.inv(J_hat) if self.inverse is None else self.inverse(J_hat)
-        if self.adapt_kinematics:
-            theta_hat_k_dot = 2.0 * g.L_k @ (mdl.Y_k(q, qd).T @ (g.K @ (dxd + g.alpha * dx)))
-            if self.projection_k is not None:
-                theta_hat_k_dot = self.projection_k.rate(theta_hat_k, theta_hat_k_dot)
-        else:
-            theta_hat_k_dot = np.zeros_like(theta_hat_k)
-        qd_r = J_hat_inv @ (xd_peer - g.alpha * dx)
-        J_hat_dot = mdl.J_dot_k(q, qd, theta_hat_k) + mdl.J_k(q, theta_hat_k_dot)
-        qdd_r0 = J_hat_inv @ (-g.alpha * dxd - J_hat_dot @ qd_r)
-        M_hat = (mdl.Y_M(q) @ theta_hat_d).T
-        tau_fb = -J_hat.T @ (g.K @ (J_hat @ qd - xd_peer + g.alpha * dx))
-        tau_0 = mdl.Y_d(q, qd, qd_r, qdd_r0) @ theta_hat_d + tau_fb
-        return Prepared(
-            s=qd - qd_r,
-            qd_r=qd_r,
-            qdd_r0=qdd_r0,
-            J_hat_inv=J_hat_inv,
-            A=M_hat @ J_hat_inv,
-            tau_0=tau_0,
-            tau_fb=tau_fb,
-            theta_hat_k_dot=theta_hat_k_dot,
-            dx=dx,
-            dxd=dxd,
-        )
+    def workspace(self) -> Workspace:
+        """Preallocated arrays for :meth:`prepare` / :meth:`finish`."""
+        mdl = self.model
+        return Workspace(mdl.n, mdl.m, mdl.p_d, mdl.w)
 
-    def lyapunov(self, prep: Prepared, M_true, theta_d_true, theta_k_true, theta_hat_d, theta_hat_k) -> float:
+    def prepare(self, q, qd, x, xd, x_peer, xd_peer, theta_hat_d, theta_hat_k, ws: Workspace | None = None) -> Workspace:
+        """Terms of the law from own joint/task measurements and the peer's task position/velocity.
+
+        Writes into ``ws`` (a fresh workspace when None) and returns it.
+        """
+        mdl, g = self.model, self.gains
+        ws = self.workspace() if ws is None else ws
+        alpha = g.alpha
+        np.subtract(x, x_peer, out=ws.dx)
+        np.subtract(xd, xd_peer, out=ws.dxd)
+        mdl.J_k(q, theta_hat_k, out=ws.J_hat)
+        if self.inverse is None:
+            _invert_into(ws.J_hat, ws.J_hat_inv, ws.inv_work)
+        else:
+            ws.J_hat_inv[:] = self.inverse(ws.J_hat)
+        if self.adapt_kinematics:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx)
+            np.multiply(ws.dx, alpha, out=ws.e)
+            ws.e += ws.dxd
+            np.matmul(g.K, ws.e, out=ws.tmp_m)
+            mdl.Y_k(q, qd, out=ws.Y_k)
+            np.matmul(ws.Y_k.T, ws.tmp_m, out=ws.tmp_w)
+            np.matmul(g.L_k, ws.tmp_w, out=ws.theta_hat_k_dot)
+            ws.theta_hat_k_dot *= 2.0
+            if self.projection_k is not None:
+                self.projection_k.rate(theta_hat_k, ws.theta_hat_k_dot, out=ws.theta_hat_k_dot)
+        else:
+            ws.theta_hat_k_dot[:] = 0.0
+        np.multiply(ws.dx, -alpha, out=ws.xd_r)  # (18)
+        ws.xd_r += xd_peer
+        np.matmul(ws.J_hat_inv, ws.xd_r, out=ws.qd_r)  # (17)
+        np.subtract(qd, ws.qd_r, out=ws.s)  # (19)
+        mdl.J_dot_k(q, qd, theta_hat_k, out=ws.J_hat_dot)  # d/dt J_hat = J_dot_k + J_k(theta_hat_k_dot)
+        mdl.J_k(q, ws.theta_hat_k_dot, out=ws.J_tmp)
+        ws.J_hat_dot += ws.J_tmp
+        np.matmul(ws.J_hat_dot, ws.qd_r, out=ws.tmp_m)
+        np.multiply(ws.dxd, -alpha, out=ws.tmp_m2)
+        ws.tmp_m2 -= ws.tmp_m
+        np.matmul(ws.J_hat_inv, ws.tmp_m2, out=ws.qdd_r0)
+        mdl.Y_M(q, out=ws.Y_M)
+        np.matmul(ws.Y_M, theta_hat_d, out=ws.M_hat_T)  # row j: column j of M_hat
+        np.matmul(ws.J_hat, qd, out=ws.tmp_m)  # feedback of (24): J_hat qd - xd_peer + alpha dx
+        ws.tmp_m -= xd_peer
+        np.multiply(ws.dx, alpha, out=ws.tmp_m2)
+        ws.tmp_m += ws.tmp_m2
+        np.matmul(g.K, ws.tmp_m, out=ws.tmp_m2)
+        np.matmul(ws.J_hat.T, ws.tmp_m2, out=ws.tau_fb)
+        ws.tau_fb *= -1.0
+        mdl.Y_d(q, qd, ws.qd_r, ws.qdd_r0, out=ws.Y_d)
+        np.matmul(ws.Y_d, theta_hat_d, out=ws.tau_0)
+        ws.tau_0 += ws.tau_fb
+        np.matmul(ws.M_hat_T.T, ws.J_hat_inv, out=ws.A)
+        return ws
+
+    def lyapunov(self, prep: Workspace, M_true, theta_d_true, theta_k_true, theta_hat_d, theta_hat_k) -> float:
         """This side's term of (32): (33) for the master, (34) for the slave [J].
 
         Needs the true combined inertia and true parameters, so it is an analysis quantity, never used
@@ -160,15 +224,22 @@ class AdaptivePEB:
             V += 0.5 * d_k @ np.linalg.solve(g.L_k, d_k)
         return float(V)
 
-    def finish(self, prep: Prepared, q, qd, xdd_peer, theta_hat_d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(tau, theta_hat_d_dot, qdd_r)`` once the peer's task acceleration is known."""
-        qdd_r = prep.J_hat_inv @ xdd_peer + prep.qdd_r0
-        Y = self.model.Y_d(q, qd, prep.qd_r, qdd_r)
-        tau = Y @ theta_hat_d + prep.tau_fb
-        theta_hat_d_dot = -self.gains.L_d @ (Y.T @ prep.s)
+    def finish(self, ws: Workspace, q, qd, xdd_peer, theta_hat_d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(tau, theta_hat_d_dot, qdd_r)`` once the peer's task acceleration is known.
+
+        The arrays returned are the workspace's own buffers: copy them to keep them past the next call.
+        """
+        np.matmul(ws.J_hat_inv, xdd_peer, out=ws.qdd_r)
+        ws.qdd_r += ws.qdd_r0
+        self.model.Y_d(q, qd, ws.qd_r, ws.qdd_r, out=ws.Y_d)
+        np.matmul(ws.Y_d, theta_hat_d, out=ws.tau)  # (24)
+        ws.tau += ws.tau_fb
+        np.matmul(ws.Y_d.T, ws.s, out=ws.tmp_p)  # (26): -L_d Y_d^T s
+        np.matmul(self.gains.L_d, ws.tmp_p, out=ws.theta_hat_d_dot)
+        ws.theta_hat_d_dot *= -1.0
         if self.projection_d is not None:
-            theta_hat_d_dot = self.projection_d.rate(theta_hat_d, theta_hat_d_dot)
-        return tau, theta_hat_d_dot, qdd_r
+            self.projection_d.rate(theta_hat_d, ws.theta_hat_d_dot, out=ws.theta_hat_d_dot)
+        return ws.tau, ws.theta_hat_d_dot, ws.qdd_r
 
 
 TASK_POSITION = ("sensor", "nominal")

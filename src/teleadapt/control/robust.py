@@ -1,4 +1,6 @@
-"""Remark 1 made concrete: parameter projection, a singularity-robust inverse, torque saturation.
+"""Remark 1 made concrete: parameter projection and a singularity-robust inverse.
+
+Torque saturation lives in :class:`teleadapt.control.sampled.SampledPEB` (``tau_max``).
 
 Projection (box sets)
     Each estimate is kept in ``[low_j, high_j]``.  In continuous time the update ``theta_dot = y`` is
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BoxProjection", "DampedInverse", "saturate"]
+__all__ = ["BoxProjection", "DampedInverse"]
 
 
 @dataclass(frozen=True)
@@ -46,11 +48,14 @@ class BoxProjection:
             raise ValueError(f"{field}[{j}] = {theta[j]:g} lies outside its projection set "
                              f"[{self.low[j]:g}, {self.high[j]:g}]")
 
-    def rate(self, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
-        """Continuous-time projection of an update ``theta_dot``."""
-        out = theta_dot.copy()
-        out[(theta >= self.high) & (theta_dot > 0.0)] = 0.0
-        out[(theta <= self.low) & (theta_dot < 0.0)] = 0.0
+    def rate(self, theta: np.ndarray, theta_dot: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Continuous-time projection of an update ``theta_dot`` (``out`` may be ``theta_dot``)."""
+        out = theta_dot.copy() if out is None else out
+        if out is not theta_dot:
+            out[:] = theta_dot
+        for j in range(out.size):
+            if (theta[j] >= self.high[j] and out[j] > 0.0) or (theta[j] <= self.low[j] and out[j] < 0.0):
+                out[j] = 0.0
         return out
 
     def clip(self, theta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -81,8 +86,3 @@ class DampedInverse:
         if lam2 == 0.0 and J.shape[0] == J.shape[1]:
             return np.linalg.inv(J)
         return J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(J.shape[0]))
-
-
-def saturate(tau: np.ndarray, limit: np.ndarray | None) -> np.ndarray:
-    """Clip each joint torque to ``[-limit_j, limit_j]`` [N m]; ``None``: no limit."""
-    return tau if limit is None else np.clip(tau, -limit, limit)

@@ -37,8 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .peb import AdaptivePEB
-from .robust import saturate
+from .peb import AdaptivePEB, Workspace
 
 __all__ = ["Measurement", "SampledState", "SampledPEB"]
 
@@ -65,10 +64,17 @@ class SampledState:
     qd_est: np.ndarray
     x_prev: np.ndarray
     x_est: np.ndarray  # the task position this side reports (sensor, or its nominal kinematics)
-    xd_est: np.ndarray
+    xd_sensor: np.ndarray  # filtered difference of the task sensor (or its measured velocity)
+    xd_est: np.ndarray  # the task velocity this side reports
     xd_peer_prev: np.ndarray
     xdd_peer_est: np.ndarray
     tau: np.ndarray
+    ws: Workspace  # the law's scratch arrays
+    J_nom: np.ndarray
+    scratch_n: np.ndarray
+    scratch_m: np.ndarray
+    scratch_d: np.ndarray
+    scratch_k: np.ndarray
     first: bool = True
 
 
@@ -108,54 +114,78 @@ class SampledPEB:
             law.projection_k.check_contains(th_k, "theta_hat_k0")
         q0 = np.array(q0, float)
         n, m = q0.size, np.size(x0)
-        x_est, _ = law.task_state(q0, np.zeros(n), np.array(x0, float), np.zeros(m), th_k)
-        return SampledState(theta_hat_d=th_d, theta_hat_k=th_k, q_prev=q0.copy(), qd_est=np.zeros(n),
-                            x_prev=np.array(x0, float), x_est=np.array(x_est, float), xd_est=np.zeros(m),
-                            xd_peer_prev=np.zeros(m), xdd_peer_est=np.zeros(m), tau=np.zeros(n))
+        state = SampledState(theta_hat_d=th_d, theta_hat_k=th_k, q_prev=q0.copy(), qd_est=np.zeros(n),
+                             x_prev=np.array(x0, float), x_est=np.zeros(m), xd_sensor=np.zeros(m),
+                             xd_est=np.zeros(m), xd_peer_prev=np.zeros(m), xdd_peer_est=np.zeros(m),
+                             tau=np.zeros(n), ws=law.workspace(), J_nom=np.zeros((m, n)),
+                             scratch_n=np.zeros(n), scratch_m=np.zeros(m),
+                             scratch_d=np.zeros(th_d.size), scratch_k=np.zeros(th_k.size))
+        self._task_state(meas_q=q0, x_sensor=state.x_prev, xd_sensor=state.xd_sensor, state=state)
+        return state
 
     @staticmethod
     def message(state: SampledState) -> tuple[np.ndarray, np.ndarray]:
-        """``(x, xd)`` to send to the peer."""
+        """``(x, xd)`` to send to the peer (the state's own buffers: copy them to keep them)."""
         return state.x_est, state.xd_est
 
-    def _filtered_difference(self, a: float, y, y_prev, v, dt: float) -> None:
+    @staticmethod
+    def _filtered_difference(a: float, y, y_prev, v, dt: float, scratch) -> None:
+        """``v = a v + (1 - a) (y - y_prev) / dt`` in place."""
+        np.subtract(y, y_prev, out=scratch)
+        scratch *= (1.0 - a) / dt
         v *= a
-        v += (1.0 - a) / dt * (y - y_prev)
+        v += scratch
+
+    def _task_state(self, meas_q, x_sensor, xd_sensor, state: SampledState) -> None:
+        """``state.x_est, state.xd_est``: the sensor's values, or the nominal kinematics'."""
+        law = self.law
+        if law.task_position == "sensor":
+            state.x_est[:] = x_sensor
+            state.xd_est[:] = xd_sensor
+        else:
+            law.model.h_k(meas_q, state.theta_hat_k, out=state.x_est)
+            law.model.J_k(meas_q, state.theta_hat_k, out=state.J_nom)
+            np.matmul(state.J_nom, state.qd_est, out=state.xd_est)
 
     def step(self, t: float, dt: float, meas: Measurement, state: SampledState) -> np.ndarray:
-        """Torque to hold over the next ``dt`` [N m]; ``state`` is advanced in place."""
+        """Torque to hold over the next ``dt`` [N m]; ``state`` is advanced in place.
+
+        The returned array is ``state.tau`` (the same buffer at every call).  No NumPy array is allocated
+        unless a damped inverse is configured (its singular values are computed by LAPACK).
+        """
         law = self.law
         if state.first:
             state.xd_peer_prev[:] = meas.xd_peer
             state.first = False
-        # own velocities
-        if meas.qd is not None:
+        if meas.qd is not None:  # own velocities: measured, or filtered differences
             state.qd_est[:] = meas.qd
         else:
-            self._filtered_difference(self.a_v, meas.q, state.q_prev, state.qd_est, dt)
+            self._filtered_difference(self.a_v, meas.q, state.q_prev, state.qd_est, dt, state.scratch_n)
         if meas.xd is not None:
-            xd_sensor = meas.xd
+            state.xd_sensor[:] = meas.xd
         else:
-            self._filtered_difference(self.a_v, meas.x, state.x_prev, state.xd_est, dt)
-            xd_sensor = state.xd_est
+            self._filtered_difference(self.a_v, meas.x, state.x_prev, state.xd_sensor, dt, state.scratch_m)
         state.q_prev[:] = meas.q
         state.x_prev[:] = meas.x
-        x_c, xd_c = law.task_state(meas.q, state.qd_est, meas.x, xd_sensor, state.theta_hat_k)
-        state.x_est[:] = x_c
-        state.xd_est[:] = xd_c
-        # the peer's acceleration from its communicated velocity
-        if self.peer_acceleration == "filtered":
-            self._filtered_difference(self.a_a, meas.xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt)
+        self._task_state(meas.q, meas.x, state.xd_sensor, state)
+        if self.peer_acceleration == "filtered":  # the peer's acceleration from its communicated velocity
+            self._filtered_difference(self.a_a, meas.xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt,
+                                      state.scratch_m)
         state.xd_peer_prev[:] = meas.xd_peer
 
-        prep = law.prepare(meas.q, state.qd_est, x_c, xd_c, meas.x_peer, meas.xd_peer,
-                           state.theta_hat_d, state.theta_hat_k)
-        tau, th_d_dot, _ = law.finish(prep, meas.q, state.qd_est, state.xdd_peer_est, state.theta_hat_d)
-        state.theta_hat_d += dt * th_d_dot
-        state.theta_hat_k += dt * prep.theta_hat_k_dot
+        ws = law.prepare(meas.q, state.qd_est, state.x_est, state.xd_est, meas.x_peer, meas.xd_peer,
+                         state.theta_hat_d, state.theta_hat_k, ws=state.ws)
+        tau, th_d_dot, _ = law.finish(ws, meas.q, state.qd_est, state.xdd_peer_est, state.theta_hat_d)
+        np.multiply(th_d_dot, dt, out=state.scratch_d)  # forward Euler, then projection
+        state.theta_hat_d += state.scratch_d
+        np.multiply(ws.theta_hat_k_dot, dt, out=state.scratch_k)
+        state.theta_hat_k += state.scratch_k
         if law.projection_d is not None:
             law.projection_d.clip(state.theta_hat_d, out=state.theta_hat_d)
         if law.projection_k is not None:
             law.projection_k.clip(state.theta_hat_k, out=state.theta_hat_k)
-        state.tau[:] = saturate(tau, self.tau_max)
+        if self.tau_max is None:
+            state.tau[:] = tau
+        else:
+            np.clip(tau, -self.tau_max, self.tau_max, out=state.tau)
         return state.tau
