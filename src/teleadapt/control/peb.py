@@ -145,11 +145,24 @@ class AdaptivePEB:
         self.projection_d = projection_d
         self.projection_k = projection_k
 
-    def task_state(self, q, qd, x_sensor, xd_sensor, theta_hat_k):
-        """``(x, xd)`` as this controller takes them (sensor, or its nominal kinematics)."""
+    def task_state(self, q, qd, x_sensor, xd_sensor, theta_hat_k, out=None):
+        """``(x, xd)`` as this controller takes them (sensor, or its nominal kinematics).
+
+        ``out = (x, xd, J)`` are preallocated buffers to write into (``J``: scratch for the nominal
+        Jacobian); fresh arrays when None.
+        """
+        mdl = self.model
+        if out is None:
+            out = (np.empty(mdl.m), np.empty(mdl.m), np.empty((mdl.m, mdl.n)))
+        x, xd, J = out
         if self.task_position == "sensor":
-            return x_sensor, xd_sensor
-        return self.model.h_k(q, theta_hat_k), self.model.J_k(q, theta_hat_k) @ qd
+            x[:] = x_sensor
+            xd[:] = xd_sensor
+        else:
+            mdl.h_k(q, theta_hat_k, out=x)
+            mdl.J_k(q, theta_hat_k, out=J)
+            np.matmul(J, qd, out=xd)
+        return x, xd
 
     def workspace(self) -> Workspace:
         """Preallocated arrays for :meth:`prepare` / :meth:`finish`."""

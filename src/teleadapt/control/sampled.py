@@ -120,7 +120,7 @@ class SampledPEB:
                              tau=np.zeros(n), ws=law.workspace(), J_nom=np.zeros((m, n)),
                              scratch_n=np.zeros(n), scratch_m=np.zeros(m),
                              scratch_d=np.zeros(th_d.size), scratch_k=np.zeros(th_k.size))
-        self._task_state(meas_q=q0, x_sensor=state.x_prev, xd_sensor=state.xd_sensor, state=state)
+        law.task_state(q0, state.qd_est, state.x_prev, state.xd_sensor, th_k, out=(state.x_est, state.xd_est, state.J_nom))
         return state
 
     @staticmethod
@@ -135,17 +135,6 @@ class SampledPEB:
         scratch *= (1.0 - a) / dt
         v *= a
         v += scratch
-
-    def _task_state(self, meas_q, x_sensor, xd_sensor, state: SampledState) -> None:
-        """``state.x_est, state.xd_est``: the sensor's values, or the nominal kinematics'."""
-        law = self.law
-        if law.task_position == "sensor":
-            state.x_est[:] = x_sensor
-            state.xd_est[:] = xd_sensor
-        else:
-            law.model.h_k(meas_q, state.theta_hat_k, out=state.x_est)
-            law.model.J_k(meas_q, state.theta_hat_k, out=state.J_nom)
-            np.matmul(state.J_nom, state.qd_est, out=state.xd_est)
 
     def step(self, t: float, dt: float, meas: Measurement, state: SampledState) -> np.ndarray:
         """Torque to hold over the next ``dt`` [N m]; ``state`` is advanced in place.
@@ -167,7 +156,8 @@ class SampledPEB:
             self._filtered_difference(self.a_v, meas.x, state.x_prev, state.xd_sensor, dt, state.scratch_m)
         state.q_prev[:] = meas.q
         state.x_prev[:] = meas.x
-        self._task_state(meas.q, meas.x, state.xd_sensor, state)
+        law.task_state(meas.q, state.qd_est, meas.x, state.xd_sensor, state.theta_hat_k,
+                       out=(state.x_est, state.xd_est, state.J_nom))
         if self.peer_acceleration == "filtered":  # the peer's acceleration from its communicated velocity
             self._filtered_difference(self.a_a, meas.xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt,
                                       state.scratch_m)
