@@ -1,0 +1,111 @@
+"""Rigid-body serial chains (groundwork of the model compiler) against Pinocchio, an independent engine.
+
+The same chains are built twice: symbolically by :func:`teleadapt.models.chain.chain_arm` and
+numerically as a ``pinocchio.Model``; M, C(q, qd) qd + G, G and the tool-point Jacobian must agree to
+1e-9 relative on seeded random states.
+"""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+pin = pytest.importorskip("pinocchio")
+
+from teleadapt.models.chain import RevoluteJoint, RigidLink, chain_arm, rotation_rpy  # noqa: E402
+from teleadapt.models.codegen import compile_function  # noqa: E402
+
+TOL = 1e-9
+
+
+def _rod(m, length, along):
+    """A uniform slender rod of mass m and length l along the link's ``along`` axis from its joint."""
+    com = [0, 0, 0]
+    com[along] = length / 2
+    i = m * length**2 / 12
+    diag = [i, i, i]
+    diag[along] = 0
+    return RigidLink(m, tuple(com), (diag[0], 0, 0, diag[1], 0, diag[2]))
+
+
+def _planar_three_link():
+    l1, l2, l3, m1, m2, m3 = sp.symbols("l1 l2 l3 m1 m2 m3", positive=True)
+    joints = [RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0)), RevoluteJoint((l2, 0, 0))]
+    links = [_rod(m1, l1, 0), _rod(m2, l2, 0), _rod(m3, l3, 0)]
+    params = (l1, l2, l3, m1, m2, m3)
+    values = dict(zip(params, (0.4, 0.35, 0.25, 3.0, 2.0, 1.0)))
+    return joints, links, (l3, 0, 0), params, (0, -9.81, 0), (0, 1), values
+
+
+def _spatial_three_dof():
+    """The geometry of a common 3-DOF haptic master: base yaw, then two pitch joints; 3-D position task."""
+    d0, a1, a2, m1, m2, m3 = sp.symbols("d0 a1 a2 m1 m2 m3", positive=True)
+    joints = [RevoluteJoint((0, 0, 0), axis=(0, 0, 1)), RevoluteJoint((0, 0, d0), rpy=(0.1, 0, 0), axis=(0, 1, 0)),
+              RevoluteJoint((a1, 0, 0), axis=(0, 1, 0))]
+    links = [_rod(m1, d0, 2), _rod(m2, a1, 0), _rod(m3, a2, 0)]
+    params = (d0, a1, a2, m1, m2, m3)
+    values = dict(zip(params, (0.15, 0.3, 0.25, 0.8, 0.5, 0.3)))
+    return joints, links, (a2, 0, 0), params, (0, 0, -9.81), (0, 1, 2), values
+
+
+def _numeric(expr, values):
+    return np.array(expr.subs(values).evalf(), dtype=float)
+
+
+def _pin_model(joints, links, tool, gravity, values):
+    model = pin.Model()
+    parent = 0
+    for jt, ln in zip(joints, links):
+        R = _numeric(rotation_rpy(jt.rpy), values)
+        placement = pin.SE3(R, _numeric(sp.Matrix(jt.xyz), values).ravel())
+        parent = model.addJoint(parent, pin.JointModelRevoluteUnaligned(np.array(jt.axis, float)), placement, "j")
+        I = _numeric(sp.Matrix([[ln.inertia[0], ln.inertia[1], ln.inertia[2]],
+                                [ln.inertia[1], ln.inertia[3], ln.inertia[4]],
+                                [ln.inertia[2], ln.inertia[4], ln.inertia[5]]]), values)
+        inertia = pin.Inertia(float(sp.sympify(ln.mass).subs(values)), _numeric(sp.Matrix(ln.com), values).ravel(), I)
+        model.appendBodyToJoint(parent, inertia, pin.SE3.Identity())
+    model.gravity.linear = np.array(gravity, float)
+    return model, parent, _numeric(sp.Matrix(tool), values).ravel()
+
+
+@pytest.mark.parametrize("make", [_planar_three_link, _spatial_three_dof], ids=["planar3", "spatial3"])
+def test_chain_matches_pinocchio(make):
+    joints, links, tool, params, gravity, axes, values = make()
+    arm = chain_arm("chain", joints, links, tool, params, params[:3], gravity=gravity, task_axes=axes)
+    s = arm.symbols
+    args = [("q", s.q), ("qd", s.qd), ("p", params)]
+    M_f = compile_function("M", args[:1] + args[2:], arm.M)
+    bias_f = compile_function("bias", args, arm.C * sp.Matrix(s.qd) + arm.G)
+    G_f = compile_function("G", args[:1] + args[2:], arm.G)
+    J_f = compile_function("J", args[:1] + args[2:], arm.J)
+    h_f = compile_function("h", args[:1] + args[2:], arm.h)
+    p = np.array([values[k] for k in params])
+    model, tip_joint, tool_xyz = _pin_model(joints, links, tool, gravity, values)
+    data = model.createData()
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q, qd = rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.0, 2.0, 3)
+        M_pin = pin.crba(model, data, q)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        scale = np.abs(M_pin).max()
+        assert np.abs(M_f(q, p) - M_pin).max() <= TOL * scale
+        nle = pin.nonLinearEffects(model, data, q, qd)
+        assert np.abs(bias_f(q, qd, p) - nle).max() <= TOL * max(1.0, np.abs(nle).max())
+        grav = pin.computeGeneralizedGravity(model, data, q)
+        assert np.abs(G_f(q, p) - grav).max() <= TOL * max(1.0, np.abs(grav).max())
+        pin.forwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)
+        oMi = data.oMi[tip_joint]
+        tip = oMi.act(tool_xyz)
+        assert np.abs(h_f(q, p) - tip[list(axes)]).max() <= TOL
+        Jj = pin.getJointJacobian(model, data, tip_joint, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        r = tip - oMi.translation
+        J_tip = Jj[:3] - np.cross(r, Jj[3:].T).T  # v_tip = v_joint + w x r
+        assert np.abs(J_f(q, p) - J_tip[list(axes)]).max() <= TOL
+
+
+def test_chain_rejects_bad_descriptions():
+    m = sp.Symbol("m", positive=True)
+    with pytest.raises(ValueError, match="at least one joint"):
+        chain_arm("empty", [], [], (0, 0, 0), (m,), ())
+    with pytest.raises(ValueError, match="one link per joint"):
+        chain_arm("short", [RevoluteJoint((0, 0, 0))], [], (0, 0, 0), (m,), ())
