@@ -109,3 +109,77 @@ def test_chain_rejects_bad_descriptions():
         chain_arm("empty", [], [], (0, 0, 0), (m,), ())
     with pytest.raises(ValueError, match="one link per joint"):
         chain_arm("short", [RevoluteJoint((0, 0, 0))], [], (0, 0, 0), (m,), ())
+
+
+URDF = """<?xml version="1.0"?>
+<robot name="arm3">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.2 0 0" rpy="0 0 0.3"/><mass value="3.0"/>
+    <inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.04" iyz="0" izz="0.045"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.15 0.01 0"/><mass value="2.0"/>
+    <inertia ixx="0.005" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.021"/></inertial></link>
+  <link name="l3"><inertial><origin xyz="0.1 0 0.02" rpy="0.3 -0.2 0.5"/><mass value="1.0"/>
+    <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.005" iyz="0.0005" izz="0.006"/></inertial></link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3.2" upper="3.2" effort="10" velocity="10"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.4 0 0.05" rpy="0.2 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-3.2" upper="3.2" effort="10" velocity="10"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.3 0 0"/>
+    <axis xyz="0 1 1"/><limit lower="-3.2" upper="3.2" effort="10" velocity="10"/></joint>
+  <joint name="tip" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.25 0 0"/></joint>
+</robot>
+"""
+
+
+def test_urdf_chain_matches_pinocchio_reading_the_same_file(tmp_path):
+    """Our URDF reader + derivation against Pinocchio's own URDF parser and algorithms."""
+    from teleadapt.models.urdf import load_urdf
+
+    path = tmp_path / "arm3.urdf"
+    path.write_text(URDF)
+    uc = load_urdf(path)
+    assert uc.joint_names == ("j1", "j2", "j3") and uc.tool_xyz == (0.25, 0.0, 0.0)
+    arm = chain_arm("arm3", uc.joints, uc.links, uc.tool_xyz, (), (), gravity=(0, 0, -9.81))
+    s = arm.symbols
+    M_f = compile_function("M", [("q", s.q)], arm.M)
+    bias_f = compile_function("bias", [("q", s.q), ("qd", s.qd)], arm.C * sp.Matrix(s.qd) + arm.G)
+    h_f = compile_function("h", [("q", s.q)], arm.h)
+    model = pin.buildModelFromXML(URDF)
+    data = model.createData()
+    fid = model.getFrameId("tool")
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q, qd = rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.0, 2.0, 3)
+        M_pin = pin.crba(model, data, q)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        assert np.abs(M_f(q) - M_pin).max() <= TOL * np.abs(M_pin).max()
+        nle = pin.nonLinearEffects(model, data, q, qd)
+        assert np.abs(bias_f(q, qd) - nle).max() <= TOL * max(1.0, np.abs(nle).max())
+        pin.framesForwardKinematics(model, data, q)
+        assert np.abs(h_f(q) - data.oMf[fid].translation).max() <= TOL
+
+
+def test_urdf_continuous_joint_reads_as_revolute(tmp_path):
+    from teleadapt.models.urdf import load_urdf
+
+    a, b = tmp_path / "a.urdf", tmp_path / "b.urdf"
+    a.write_text(URDF)
+    b.write_text(URDF.replace('name="j3" type="revolute"', 'name="j3" type="continuous"'))
+    assert load_urdf(a) == load_urdf(b)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    (URDF.replace('<child link="l3"/>', '<child link="l2"/>', 1), "two parent joints"),
+    (URDF.replace('ixx="0.01" ixy="0.001"', 'ixx="-0.5" ixy="0.001"'), "positive semi-definite"),
+    (URDF.replace('name="j3" type="revolute"', 'name="j3" type="prismatic"'), "not supported"),
+    ("<robot name='x'><link name='a'/></robot>", "no moving joint"),
+    ("<robot", "cannot read as XML"),
+])
+def test_urdf_errors_name_the_problem(tmp_path, text, fragment):
+    from teleadapt.models.urdf import URDFError, load_urdf
+
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    with pytest.raises(URDFError, match=fragment):
+        load_urdf(path)

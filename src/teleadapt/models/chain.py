@@ -85,6 +85,9 @@ def chain_arm(name: str, joints, links, tool_xyz, parameters, kinematic_paramete
         U += -ln.mass * (g.T * c)[0, 0]
     tip = p + R * sp.Matrix(tool_xyz)
     h = sp.Matrix([tip[a] for a in task_axes])
-    M = M.applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
-    G = sp.Matrix([sp.expand(sp.trigsimp(sp.diff(U, qk))) for qk in s.q])
-    return inertia_arm(name, s, parameters, kinematic_parameters, M, h.applyfunc(sp.trigsimp), G)
+    # trigsimp makes symbolic chains readable but is very slow on floating-point entries (a URDF)
+    numeric = any(isinstance(a, sp.Float) for a in M.atoms(sp.Number))
+    simplify = sp.expand if numeric else (lambda e: sp.trigsimp(sp.expand(e)))
+    M = ((M + M.T) / 2).applyfunc(simplify)  # symmetric by construction; this removes float round-off
+    G = sp.Matrix([simplify(sp.diff(U, qk)) for qk in s.q])
+    return inertia_arm(name, s, parameters, kinematic_parameters, M, h.applyfunc(simplify), G)
