@@ -183,3 +183,61 @@ def test_urdf_errors_name_the_problem(tmp_path, text, fragment):
     path.write_text(text)
     with pytest.raises(URDFError, match=fragment):
         load_urdf(path)
+
+
+def test_dh_rows_give_the_same_chain_as_their_transforms():
+    """A spatial DH chain: our tool position and M against DH matrices multiplied out numerically here."""
+    from teleadapt.models.chain import DHRow, from_dh
+
+    rows_num = [(0.3, 0.05, np.pi / 2), (0.0, 0.4, 0.0), (0.1, 0.35, -np.pi / 3)]
+    links = [RigidLink(2.0, (0.0, -0.1, 0.0), (0.02, 0.0, 0.0, 0.01, 0.0, 0.02)),
+             RigidLink(1.5, (-0.2, 0.0, 0.0), (0.004, 0.0, 0.0, 0.02, 0.0, 0.02)),
+             RigidLink(1.0, (-0.15, 0.0, 0.02), (0.003, 0.0, 0.0, 0.01, 0.001, 0.012))]
+    rows = [DHRow(sp.nsimplify(d), sp.nsimplify(a), sp.nsimplify(al, [sp.pi]), ln)
+            for (d, a, al), ln in zip(rows_num, links)]
+    joints, clinks, tool = from_dh(rows)
+    arm = chain_arm("dh3", joints, clinks, tool, (), (), gravity=(0, 0, -9.81))
+    s = arm.symbols
+    h_f = compile_function("h", [("q", s.q)], arm.h)
+    M_f = compile_function("M", [("q", s.q)], arm.M)
+    G_f = compile_function("G", [("q", s.q)], arm.G)
+
+    def dh(theta, d, a, al):
+        ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(al), np.sin(al)
+        return np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
+                         [0, sa, ca, d], [0, 0, 0, 1.0]])
+
+    def frames(q):
+        T, out = np.eye(4), []
+        for qi, row in zip(q, rows_num):
+            T = T @ dh(qi, *row)
+            out.append(T)
+        return out
+
+    def energy_terms(q, qd, eps=1e-6):
+        """Kinetic-energy inertia and potential of the DH model by numeric differentiation."""
+        def coms(qq):
+            return [F[:3, :3] @ np.array(ln.com) + F[:3, 3] for F, ln in zip(frames(qq), links)]
+        M = np.zeros((3, 3))
+        Fq = frames(q)
+        for i, ln in enumerate(links):
+            Jv = np.column_stack([(coms(q + eps * e)[i] - coms(q - eps * e)[i]) / (2 * eps) for e in np.eye(3)])
+            Jw = np.zeros((3, 3))
+            z = np.array([0, 0, 1.0])
+            for j in range(i + 1):
+                Jw[:, j] = (np.eye(3) if j == 0 else Fq[j - 1][:3, :3]) @ z
+            ixx, ixy, ixz, iyy, iyz, izz = ln.inertia
+            I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            R = Fq[i][:3, :3]
+            M += ln.mass * Jv.T @ Jv + Jw.T @ R @ I @ R.T @ Jw
+        U = lambda qq: sum(ln.mass * 9.81 * c[2] for c, ln in zip(coms(qq), links))  # noqa: E731
+        G = np.array([(U(q + eps * e) - U(q - eps * e)) / (2 * eps) for e in np.eye(3)])
+        return M, G
+
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, 3)
+        assert np.abs(h_f(q) - frames(q)[-1][:3, 3]).max() <= 1e-12
+        M_ref, G_ref = energy_terms(q, None)
+        assert np.abs(M_f(q) - M_ref).max() <= 1e-8 * np.abs(M_ref).max()
+        assert np.abs(G_f(q) - G_ref).max() <= 1e-7 * max(1.0, np.abs(G_ref).max())

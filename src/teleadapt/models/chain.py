@@ -20,7 +20,7 @@ import sympy as sp
 
 from .symbolic import ArmSymbols, SymbolicArm, inertia_arm
 
-__all__ = ["RevoluteJoint", "RigidLink", "chain_arm", "rotation_rpy", "rotation_axis"]
+__all__ = ["RevoluteJoint", "RigidLink", "DHRow", "chain_arm", "from_dh", "rotation_rpy", "rotation_axis"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,41 @@ class RigidLink:
     mass: object  # [kg]
     com: tuple  # centre of mass in the link frame [m]
     inertia: tuple  # (ixx, ixy, ixz, iyy, iyz, izz) about the centre of mass, link frame [kg m^2]
+
+
+@dataclass(frozen=True)
+class DHRow:
+    """Standard Denavit-Hartenberg row of a revolute joint: ``T_i = Rz(q_i) Tz(d) Tx(a) Rx(alpha)``.
+
+    The link's centre of mass [m] and inertia about it [kg m^2] are given in frame ``i`` (after the row's
+    fixed part), as DH datasheets do.
+    """
+
+    d: object  # [m]
+    a: object  # [m]
+    alpha: object  # [rad]
+    link: RigidLink
+
+
+def from_dh(rows) -> tuple[list[RevoluteJoint], list[RigidLink], tuple]:
+    """Joints, links (in joint frames) and the tool point of a DH chain, for :func:`chain_arm`.
+
+    Row ``i``'s fixed part ``Tz(d) Tx(a) Rx(alpha)`` becomes the origin of joint ``i + 1`` (``xyz = (a, 0,
+    d)``, ``rpy = (alpha, 0, 0)``); the last row's places the tool point at the origin of frame ``n``.
+    """
+    rows = list(rows)
+    joints, links = [], []
+    xyz, rpy = (0, 0, 0), (0, 0, 0)
+    for row in rows:
+        joints.append(RevoluteJoint(xyz, rpy, (0, 0, 1)))
+        Rx = rotation_axis((1, 0, 0), row.alpha)
+        offset = sp.Matrix([row.a, 0, row.d])
+        com = offset + Rx * sp.Matrix(row.link.com)
+        ixx, ixy, ixz, iyy, iyz, izz = row.link.inertia
+        I = Rx * sp.Matrix([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) * Rx.T
+        links.append(RigidLink(row.link.mass, tuple(com), (I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2])))
+        xyz, rpy = (row.a, 0, row.d), (row.alpha, 0, 0)
+    return joints, links, xyz
 
 
 def rotation_axis(axis, angle) -> sp.Matrix:
