@@ -24,6 +24,8 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
+from checks import along, d5
+from checks import assert_close as _assert_close
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -106,22 +108,7 @@ def random_state(rng, scale: float = 2.0):
 
 
 def assert_close(actual, expected, scale, tol=TOL, what=""):
-    actual = np.asarray(actual, dtype=float)
-    expected = np.asarray(expected, dtype=float)
-    assert actual.shape == expected.shape, f"{what}: shape {actual.shape} != {expected.shape}"
-    assert scale > 0
-    err = float(np.max(np.abs(actual - expected)))
-    assert err <= tol * scale, f"{what}: max error {err:.3e} > {tol:.0e} * scale {scale:.3e}"
-
-
-def d5(f, h=1e-3):
-    """Five-point central difference of ``f(eps)`` at ``eps = 0`` (truncation error O(h^4))."""
-    return (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)
-
-
-def along(fn, x, v):
-    """``d/deps fn(x + eps v)`` at 0, five-point."""
-    return d5(lambda e: np.asarray(fn(x + e * v), dtype=float))
+    _assert_close(actual, expected, scale, tol, what)
 
 
 def skew_part_error(A):

@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 import pytest
+from checks import along
+from checks import assert_close as _assert_close
 
 from teleadapt.models import rehab
 from teleadapt.models.model import side_model
@@ -50,22 +52,7 @@ def free(kind: str):
 
 
 def assert_close(actual, expected, scale, tol=TOL, what=""):
-    actual = np.asarray(actual, dtype=float)
-    expected = np.asarray(expected, dtype=float)
-    assert actual.shape == expected.shape, f"{what}: shape {actual.shape} != {expected.shape}"
-    assert scale > 0
-    err = float(np.max(np.abs(actual - expected)))
-    assert err <= tol * scale, f"{what}: max error {err:.3e} > {tol:.0e} * scale {scale:.3e}"
-
-
-def d5(f, h=1e-3):
-    """Five-point central difference of ``f(eps)`` at ``eps = 0``."""
-    return (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)
-
-
-def along(fn, x, v):
-    """``d/deps fn(x + eps v)`` at 0, five-point."""
-    return d5(lambda e: np.asarray(fn(x + e * v), dtype=float))
+    _assert_close(actual, expected, scale, tol, what)
 
 
 def cs_partials(f, q, h=1e-30):

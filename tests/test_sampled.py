@@ -1,16 +1,16 @@
 """Sampled-data operation, the measurement model, the rehabilitation-robot replica and Remark 1."""
 
 import dataclasses as dc
-import tomllib
 
 import numpy as np
 import pytest
+from checks import expect_scenario_error, raw_scenario
 
-from teleadapt.control.peb import PEBGains, make_controller
+from teleadapt.control.peb import make_controller
 from teleadapt.control.robust import BoxProjection, DampedInverse
 from teleadapt.control.sampled import Measurement, SampledPEB
 from teleadapt.scenarios.catalog import builtin_path
-from teleadapt.scenarios.schema import ProtectionSpec, ScenarioError, load_scenario, parse_scenario
+from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.closed_loop import SimulationError
 from teleadapt.sim.run import simulate
 
@@ -109,50 +109,39 @@ def test_damped_inverse_is_exact_away_from_singularities_and_bounded_near_them()
         assert np.linalg.norm(dls(Js), 2) <= 1.0 / (2 * 0.05 * np.sqrt(1 - (s / 0.02) ** 2)) + 1e-9
 
 
-def _raw(name):
-    return tomllib.loads(builtin_path(name).read_text())
-
-
-def _expect(data, field, fragment):
-    with pytest.raises(ScenarioError) as info:
-        parse_scenario(data)
-    assert info.value.field == field, str(info.value)
-    assert fragment in str(info.value)
-
-
 @pytest.mark.parametrize("dt, fragment", [(0.0, "must be > 0"), (-1e-3, "must be > 0"),
                                           (0.0007, "must divide the duration 10 s")])
 def test_bad_sample_time_is_named(dt, fragment):
-    d = _raw("rehab_experiment")
+    d = raw_scenario("rehab_experiment")
     d["timing"]["dt"] = dt
-    _expect(d, "timing.dt", fragment)
+    expect_scenario_error(d, "timing.dt", fragment)
 
 
 def test_cutoff_above_nyquist_is_named():
-    d = _raw("rehab_experiment")
+    d = raw_scenario("rehab_experiment")
     d["timing"]["velocity_cutoff_hz"] = 600.0
-    _expect(d, "timing.velocity_cutoff_hz", "Nyquist frequency 1/(2 dt) = 500 Hz")
+    expect_scenario_error(d, "timing.velocity_cutoff_hz", "Nyquist frequency 1/(2 dt) = 500 Hz")
 
 
 def test_projection_set_excluding_initial_estimate_is_named():
-    d = _raw("rehab_experiment_frictionless")
+    d = raw_scenario("rehab_experiment_frictionless")
     d["protection"]["theta_hat_mk_bounds"] = [[0.25, 0.30], [0.20, 0.30]]
-    _expect(d, "protection.theta_hat_mk_bounds[0]", "excludes the initial estimate 0.2286")
+    expect_scenario_error(d, "protection.theta_hat_mk_bounds[0]", "excludes the initial estimate 0.2286")
 
 
 def test_kv_kp_gains_give_alpha_per_side(rehab):
     assert rehab.gains["alpha_m"] == pytest.approx(20.0 / 3.0)
     assert rehab.gains["alpha_s"] == pytest.approx(35.0 / 3.0)
     np.testing.assert_array_equal(rehab.gains["K_m"], 3.0 * np.eye(2))
-    d = _raw("rehab_experiment")
+    d = raw_scenario("rehab_experiment")
     d["gains"]["K_mp"] = [20.0, 10.0]
-    _expect(d, "gains.K_mp", "scalar multiple of gains.K_mv")
+    expect_scenario_error(d, "gains.K_mp", "scalar multiple of gains.K_mv")
 
 
 def test_saturation_requires_sampled_timing():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     d["protection"] = {"tau_max_m": [5.0, 5.0]}
-    _expect(d, "protection.tau_max_m", "sampled")
+    expect_scenario_error(d, "protection.tau_max_m", "sampled")
 
 
 def test_realtime_api_updates_state_in_place(rehab):

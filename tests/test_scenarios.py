@@ -1,17 +1,13 @@
 """Scenario files: the paper's studies load; each bad value is named with its field and range."""
 
 import copy
-import tomllib
 
 import numpy as np
 import pytest
+from checks import expect_scenario_error, raw_scenario
 
 from teleadapt.scenarios.catalog import builtin_path
-from teleadapt.scenarios.schema import ScenarioError, load_scenario, parse_scenario
-
-
-def _raw(name):
-    return tomllib.loads(builtin_path(name).read_text())
+from teleadapt.scenarios.schema import ScenarioError, load_scenario
 
 
 def test_contact_motion_matches_section_5_1_1(contact_motion):
@@ -31,78 +27,71 @@ def test_free_motion_matches_section_5_1_2(free_motion):
     assert sc.master.interaction.active == (False, False, False)
 
 
-def _expect(data, field, fragment):
-    with pytest.raises(ScenarioError) as info:
-        parse_scenario(data)
-    assert info.value.field == field
-    assert fragment in str(info.value)
-
-
 def test_negative_mass_is_named():
-    d = _raw("contact_motion")
+    d = raw_scenario("contact_motion")
     d["master"]["parameters"]["m1"] = -4.6
-    _expect(d, "master.parameters.m1", "must be > 0")
+    expect_scenario_error(d, "master.parameters.m1", "must be > 0")
 
 
 def test_negative_environment_stiffness_is_named():
-    d = _raw("contact_motion")
+    d = raw_scenario("contact_motion")
     d["slave"]["environment"]["k"] = -1.0
-    _expect(d, "slave.environment.k", "must be >= 0")
+    expect_scenario_error(d, "slave.environment.k", "must be >= 0")
 
 
 def test_unknown_controller_is_named():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     d["controllers"] = ["proposed", "slotine"]
-    _expect(d, "controllers[1]", "'baseline', 'baseline_nominal', 'proposed'")
+    expect_scenario_error(d, "controllers[1]", "'baseline', 'baseline_nominal', 'proposed'")
 
 
 @pytest.mark.parametrize("path", [("master", "x0"), ("gains", "alpha"), ("slave", "theta_hat_k0")])
 def test_missing_field_is_named(path):
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     del d[path[0]][path[1]]
-    _expect(d, ".".join(path), "required")
+    expect_scenario_error(d, ".".join(path), "required")
 
 
 def test_missing_top_level_field_is_named():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     del d["duration"]
-    _expect(d, "duration", "required")
+    expect_scenario_error(d, "duration", "required")
 
 
 def test_misspelled_field_is_named():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     d["gains"]["K_mm"] = 3.0
-    _expect(d, "gains.K_mm", "unknown field")
+    expect_scenario_error(d, "gains.K_mm", "unknown field")
 
 
 def test_wrong_number_of_initial_estimates_is_named():
-    d = _raw("contact_motion")
+    d = raw_scenario("contact_motion")
     d["slave"]["theta_hat_d0"] = d["slave"]["theta_hat_d0"][:5]
-    _expect(d, "slave.theta_hat_d0", "must have 8 entries")
+    expect_scenario_error(d, "slave.theta_hat_d0", "must have 8 entries")
 
 
 def test_unreachable_initial_position_is_named():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     d["slave"]["x0"] = [1.2, 0.3]
-    _expect(d, "slave.x0", "out of reach")
+    expect_scenario_error(d, "slave.x0", "out of reach")
 
 
 def test_gain_matrix_must_be_positive_definite():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     d["gains"]["K_m"] = [[1.0, 2.0], [2.0, 1.0]]
-    _expect(d, "gains.K_m", "positive definite")
+    expect_scenario_error(d, "gains.K_m", "positive definite")
 
 
 def test_output_step_longer_than_run_is_named():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     d["simulation"]["output_dt"] = 100.0
-    _expect(d, "simulation.output_dt", "<= 60")
+    expect_scenario_error(d, "simulation.output_dt", "<= 60")
 
 
 def test_string_where_number_expected_is_named():
-    d = _raw("free_motion")
+    d = raw_scenario("free_motion")
     d["master"]["parameters"]["l1"] = "half a metre"
-    _expect(d, "master.parameters.l1", "must be a number")
+    expect_scenario_error(d, "master.parameters.l1", "must be a number")
 
 
 def test_invalid_toml_and_missing_file(tmp_path):
@@ -115,16 +104,16 @@ def test_invalid_toml_and_missing_file(tmp_path):
 
 
 def test_unknown_force_kind_is_named():
-    d = copy.deepcopy(_raw("contact_motion"))
+    d = copy.deepcopy(raw_scenario("contact_motion"))
     d["master"]["operator"]["force"] = {"kind": "sawtooth"}
-    _expect(d, "master.operator.force.kind", "raised_cosine")
+    expect_scenario_error(d, "master.operator.force.kind", "raised_cosine")
 
 
 def test_anchor_reading_needs_a_vector_that_holds_it():
     """Springs at rest at x(0) add K x(0) force terms that the printed theta_md has no entries for."""
-    d = _raw("contact_motion")
+    d = raw_scenario("contact_motion")
     d["master"]["operator"]["anchor"] = "initial"
-    _expect(d, "parameterization", "f_h2_star")
+    expect_scenario_error(d, "parameterization", "f_h2_star")
 
 
 def test_anchor_readings_differ_in_the_initial_force():

@@ -95,7 +95,7 @@ def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: Samp
             p = side.p_at(t)
             J = side.model.J(q[tag], p)
             true[tag] = (p, side.model.h(q[tag], p), J @ qd[tag], J)
-        taus, new_msg, preps = {}, {}, {}
+        taus, new_msg = {}, {}
         for side, ctrl, fr, tag in sides:
             peer = "s" if tag == "m" else "m"
             qm, xm, qdm, xdm = sensors.read(rng, q[tag], qd[tag], true[tag][1], true[tag][2])

@@ -1,0 +1,44 @@
+"""Helpers shared by the test modules: tolerance-checked comparisons, finite differences, scenario edits."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from teleadapt.scenarios.catalog import builtin_path
+from teleadapt.scenarios.schema import ScenarioError, parse_scenario
+
+
+def assert_close(actual, expected, scale, tol, what=""):
+    """``max |actual - expected| <= tol * scale``, with equal shapes."""
+    actual = np.asarray(actual, dtype=float)
+    expected = np.asarray(expected, dtype=float)
+    assert actual.shape == expected.shape, f"{what}: shape {actual.shape} != {expected.shape}"
+    assert scale > 0
+    err = float(np.max(np.abs(actual - expected)))
+    assert err <= tol * scale, f"{what}: max error {err:.3e} > {tol:.0e} * scale {scale:.3e}"
+
+
+def d5(f, h=1e-3):
+    """Five-point central difference of ``f(eps)`` at ``eps = 0`` (truncation error O(h^4))."""
+    return (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)
+
+
+def along(fn, x, v):
+    """``d/deps fn(x + eps v)`` at 0, five-point."""
+    return d5(lambda e: np.asarray(fn(x + e * v), dtype=float))
+
+
+def raw_scenario(name: str) -> dict:
+    """A built-in scenario as parsed TOML, to be edited by a test."""
+    return tomllib.loads(builtin_path(name).read_text())
+
+
+def expect_scenario_error(data: dict, field: str, fragment: str) -> None:
+    """``parse_scenario(data)`` fails on ``field`` with a message containing ``fragment``."""
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data)
+    assert info.value.field == field, str(info.value)
+    assert fragment in str(info.value)
