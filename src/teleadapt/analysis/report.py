@@ -28,7 +28,7 @@ def parameter_table(sc) -> list[str]:
     from ..models.model import ROBOTS
     from ..sim.build import build_sides
 
-    printed_by_case = getattr(ROBOTS[sc.robot], "PRINTED_THETA_D", None)
+    printed_by_case = ROBOTS[sc.robot].printed_theta_d
     if sc.parameterization != "paper" or printed_by_case is None:
         return []
     master, slave = build_sides(sc, sc.controllers[0])

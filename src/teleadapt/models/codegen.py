@@ -15,7 +15,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["compile_function"]
+__all__ = ["compile_function", "load_function"]
 
 
 class _Printer(PythonCodePrinter):
@@ -78,6 +78,11 @@ def compile_function(
         lines.append(f"    {target} = {printer.doprint(sp.Float(expr) if expr.is_Number else expr)}")
     lines.append("    return out")
     source = "\n".join(lines) + "\n"
+    return load_function(name, source)
+
+
+def load_function(name: str, source: str):
+    """Execute generated ``source`` (from :func:`compile_function`, possibly read from the kernel cache)."""
     namespace = {"math": math, "np": np}
     exec(compile(source, f"<teleadapt generated {name}>", "exec"), namespace)  # noqa: S102
     fn = namespace[name]

@@ -9,6 +9,7 @@ simulation refreshes with ``f*(t)``).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable
@@ -16,8 +17,10 @@ from typing import Callable
 import numpy as np
 import sympy as sp
 
-from . import rehab, two_link
-from .codegen import compile_function
+from . import cache as kernel_cache
+from . import planar_three_link, rehab, spatial_three_dof, two_link, two_link_camera, two_link_tool
+from .codegen import compile_function, load_function
+from .description import RobotDescription
 from .regressor import (
     DynamicParameterization,
     KinematicParameterization,
@@ -27,15 +30,35 @@ from .regressor import (
 )
 from .symbolic import CombinedModel, Interaction, SymbolicArm, combine, time_derivative
 
-__all__ = ["SideModel", "side_model", "ROBOTS", "PARAMETERIZATIONS"]
+__all__ = ["SideModel", "side_model", "ROBOTS", "PARAMETERIZATIONS", "resolve_robot", "default_parameterization"]
 
-#: Built-in robots: name -> module with ``NAME``, ``PARAMETER_NAMES``, ``symbolic_arm(gravity)``,
-#: ``paper_theta_d(arm, interaction)`` and ``initial_joints(x0, params, branch)``.
-ROBOTS = {mod.NAME: mod for mod in (two_link, rehab)}
+#: Built-in robots: name -> :class:`~teleadapt.models.description.RobotDescription`.
+ROBOTS: dict[str, RobotDescription] = {
+    mod.DESCRIPTION.name: mod.DESCRIPTION
+    for mod in (two_link, two_link_tool, two_link_camera, rehab, planar_three_link, spatial_three_dof)
+}
 
-#: ``paper``: the vectors printed in the paper (Section 5); ``grouped``: derived automatically by
-#: merging monomials whose regressor columns are proportional.
-PARAMETERIZATIONS = ("paper", "grouped")
+#: ``paper``: the vectors printed in the paper (Section 5; Example 1 and the rehabilitation robot only);
+#: ``grouped``: monomials whose regressor columns are proportional merged; ``base``: a base
+#: (identifiable) parameter set, every linear dependence between columns removed.
+PARAMETERIZATIONS = ("paper", "grouped", "base")
+
+_KERNELS = ("h", "J", "J_dot", "M", "C", "G", "M_q", "C_q", "G_q", "Y_d", "Y_M", "Y_k", "J_k", "J_dot_k", "h_k",
+            "theta_d", "theta_k")
+
+
+def resolve_robot(robot: str | RobotDescription) -> RobotDescription:
+    """A description from a built-in robot name (or the description itself)."""
+    if isinstance(robot, RobotDescription):
+        return robot
+    if robot not in ROBOTS:
+        raise ValueError(f"robot must be one of {sorted(ROBOTS)}, got {robot!r}")
+    return ROBOTS[robot]
+
+
+def default_parameterization(robot: str | RobotDescription) -> str:
+    """``paper`` where the paper prints a parameter vector for the robot, else ``base``."""
+    return "paper" if resolve_robot(robot).paper_theta_d is not None else "base"
 
 
 @dataclass(frozen=True)
@@ -47,6 +70,9 @@ class SideModel:
     robot alone.  Controller kernels need no true value: ``Y_d(q, qd, qdr, qddr)`` (n, p_d),
     ``Y_M(q)`` (n, n, p_d) with ``M_hat[:, j] = Y_M[j] @ theta_hat_d``, ``Y_k(q, qd)`` (m, w),
     ``J_k(q, theta_k)`` and ``J_dot_k(q, qd, theta_k)`` (m, n) — the Jacobian at any kinematic estimate.
+
+    The symbolic model (``symbolic``, ``dynamic``, ``kinematic``) is derived on first access only: a model
+    loaded from the kernel cache (``from_cache``) runs without SymPy work.
     """
 
     robot: str
@@ -57,9 +83,6 @@ class SideModel:
     theta_d_names: tuple[str, ...]
     theta_k_names: tuple[str, ...]
     force_index: tuple[int, ...]  # positions in p of f*_1..f*_m (-1 where that axis has no force)
-    symbolic: CombinedModel = field(repr=False)
-    dynamic: DynamicParameterization = field(repr=False)
-    kinematic: KinematicParameterization = field(repr=False)
     h: Callable = field(repr=False)
     J: Callable = field(repr=False)
     J_dot: Callable = field(repr=False)
@@ -77,6 +100,22 @@ class SideModel:
     h_k: Callable = field(repr=False)  # h_k(q, theta_k): the task map at a kinematic estimate
     theta_d: Callable = field(repr=False)  # theta_d(p) -> (p_d,)
     theta_k: Callable = field(repr=False)  # theta_k(p) -> (w,)
+    derived: tuple[tuple[str, str], ...] = ()  # parameters defined from others: (name, expression)
+    derivation: Callable = field(default=None, repr=False, compare=False)  # () -> (model, dyn, kin)
+    from_cache: bool = False
+    build_seconds: float = 0.0  # derivation + code generation, or cache load [s]
+
+    @property
+    def symbolic(self) -> CombinedModel:
+        return self.derivation()[0]
+
+    @property
+    def dynamic(self) -> DynamicParameterization:
+        return self.derivation()[1]
+
+    @property
+    def kinematic(self) -> KinematicParameterization:
+        return self.derivation()[2]
 
     @property
     def p_d(self) -> int:
@@ -89,14 +128,39 @@ class SideModel:
     def parameter_vector(self, values: dict[str, float]) -> np.ndarray:
         """``p`` from a mapping of parameter names to values; force entries may be omitted (0).
 
+        Derived parameters (Example 2's ``l0c = l0 cos q0``) are computed from the others when absent.
         Keys the model does not have are ignored, so one table can serve several models (scenario files
         reject unknown keys at load time).
         """
+        values = dict(values)
+        for name, expr in self.derived:
+            if name not in values:
+                e = sp.sympify(expr)
+                need = {str(x) for x in e.free_symbols}
+                if need <= set(values):
+                    values[name] = float(e.subs({x: values[str(x)] for x in e.free_symbols}))
         forces = {self.parameter_names[i] for i in self.force_index if i >= 0}
         missing = [k for k in self.parameter_names if k not in values and k not in forces]
         if missing:
             raise KeyError(f"missing parameter values: {', '.join(missing)}")
         return np.array([float(values.get(k, 0.0)) for k in self.parameter_names])
+
+    def cache_entry(self) -> dict:
+        """What the kernel cache stores: names and generated kernel sources."""
+        return {"robot": self.robot, "kind": self.kind, "n": self.n, "m": self.m,
+                "parameter_names": list(self.parameter_names), "theta_d_names": list(self.theta_d_names),
+                "theta_k_names": list(self.theta_k_names), "force_index": list(self.force_index),
+                "derived": [list(d) for d in self.derived],
+                "sources": {k: getattr(self, k).source for k in _KERNELS}}
+
+    @classmethod
+    def from_cache_entry(cls, entry: dict, derivation: Callable, t0: float) -> "SideModel":
+        kernels = {k: load_function(k, src) for k, src in entry["sources"].items()}
+        return cls(robot=entry["robot"], kind=entry["kind"], n=entry["n"], m=entry["m"],
+                   parameter_names=tuple(entry["parameter_names"]), theta_d_names=tuple(entry["theta_d_names"]),
+                   theta_k_names=tuple(entry["theta_k_names"]), force_index=tuple(entry["force_index"]),
+                   derived=tuple(tuple(d) for d in entry["derived"]), derivation=derivation, from_cache=True,
+                   build_seconds=time.perf_counter() - t0, **kernels)
 
 
 def _interaction(kind: str, m: int, active: tuple[bool, bool, bool], force_axes: tuple[int, ...]) -> Interaction:
@@ -105,50 +169,81 @@ def _interaction(kind: str, m: int, active: tuple[bool, bool, bool], force_axes:
     )
 
 
-@lru_cache(maxsize=None)
 def side_model(
-    robot: str,
+    robot: str | RobotDescription,
     kind: str,
     *,
     gravity: float = 0.0,
     active: tuple[bool, bool, bool] = (True, True, True),
     force_axes: tuple[int, ...] = (),
-    parameterization: str = "paper",
+    parameterization: str | None = None,
 ) -> SideModel:
-    """Derive and compile one side.
+    """Derive and compile one side (cached in-process, and on disk by :mod:`teleadapt.models.cache`).
 
     Parameters
     ----------
     robot
-        A name in :data:`ROBOTS`.
+        A name in :data:`ROBOTS`, or a :class:`~teleadapt.models.description.RobotDescription`.
     kind
         ``"operator"`` for the master/operator model (11), ``"environment"`` for the slave (12).
     gravity
-        [m/s^2]; 0 for a horizontal plane.
+        [m/s^2] along the robot's gravity direction; 0 for a horizontal plane.
     active
         Which of the interaction mass, damping and stiffness terms are present (free motion: none).
     force_axes
         Task axes along which an exogenous force ``f*`` acts.
     parameterization
-        ``"paper"`` or ``"grouped"`` (see :data:`PARAMETERIZATIONS`).
+        One of :data:`PARAMETERIZATIONS`; None: :func:`default_parameterization`.
     """
-    if robot not in ROBOTS:
-        raise ValueError(f"robot must be one of {sorted(ROBOTS)}, got {robot!r}")
+    desc = resolve_robot(robot)
+    if parameterization is None:
+        parameterization = default_parameterization(desc)
+    return _side_model(desc, kind, float(gravity), tuple(bool(a) for a in active), tuple(force_axes),
+                       parameterization)
+
+
+@lru_cache(maxsize=None)
+def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force_axes, parameterization) -> SideModel:
     if parameterization not in PARAMETERIZATIONS:
         raise ValueError(f"parameterization must be one of {PARAMETERIZATIONS}, got {parameterization!r}")
-    mod = ROBOTS[robot]
-    arm = mod.symbolic_arm(gravity)
+    if parameterization == "paper" and desc.paper_theta_d is None:
+        raise ValueError(f"{desc.name}: the paper prints no parameter vector for this robot; "
+                         "use parameterization 'base' or 'grouped'")
+    config = (kind, gravity, active, force_axes, parameterization)
+    derivation = lru_cache(maxsize=1)(lambda: _derive(desc, *config)[1:])
+    key = kernel_cache.entry_key(desc.key, config)
+    t0 = time.perf_counter()
+    entry = kernel_cache.load(key)
+    if entry is not None:
+        try:
+            return SideModel.from_cache_entry(entry, derivation, t0)
+        except (KeyError, TypeError, SyntaxError, ValueError):
+            pass  # a corrupt entry: derive again and overwrite it
+    arm, model, dyn, kin = _derive(desc, *config)
+    side = _compile(desc.name, kind, arm, model, dyn, kin, derived=desc.derived,
+                    seconds=time.perf_counter() - t0)
+    kernel_cache.store(key, side.cache_entry())
+    return side
+
+
+def _derive(desc: RobotDescription, kind, gravity, active, force_axes, parameterization):
+    from .base import base_parameters
+
+    arm = desc.build(gravity)
     it = _interaction(kind, arm.m, active, force_axes)
     model = combine(arm, it)
     if parameterization == "paper":
-        dyn = dynamic_parameterization(model, "paper", mod.paper_theta_d(arm, it))
-    else:
+        dyn = dynamic_parameterization(model, "paper", desc.paper_theta_d(arm, it))
+    elif parameterization == "grouped":
         dyn = group_monomials(model)
-    kin = kinematic_parameterization(arm)
-    return _compile(robot, kind, arm, model, dyn, kin)
+    else:
+        dyn = base_parameters(model)
+    return arm, model, dyn, kinematic_parameterization(arm)
 
 
-def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin) -> SideModel:
+def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin, *, derived=(), derivation=None,
+             seconds: float | None = None) -> SideModel:
+    t0 = time.perf_counter()
     s = arm.symbols
     params = model.parameters
     a_q, a_qd = ("q", s.q), ("qd", s.qd)
@@ -161,6 +256,7 @@ def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin) -> S
     Y_M = [dyn.Y.diff(qdd).applyfunc(sp.expand) for qdd in s.qddr]
     f_index = tuple(params.index(f) if isinstance(f, sp.Symbol) else -1 for f in model.interaction.f_star)
     cf = compile_function
+    names = {str(p) for p in params}
     return SideModel(
         robot=robot,
         kind=kind,
@@ -170,9 +266,6 @@ def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin) -> S
         theta_d_names=tuple(str(t) for t in dyn.theta),
         theta_k_names=tuple(str(t) for t in kin.theta),
         force_index=f_index,
-        symbolic=model,
-        dynamic=dyn,
-        kinematic=kin,
         h=cf("h", [a_q, a_p], arm.h),
         J=cf("J", [a_q, a_p], arm.J),
         J_dot=cf("J_dot", [a_q, a_qd, a_p], arm.J_dot),
@@ -190,6 +283,9 @@ def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin) -> S
         h_k=cf("h_k", [a_q, a_tk], arm.h),
         theta_d=cf("theta_d", [a_p], sp.Matrix(dyn.theta)),
         theta_k=cf("theta_k", [a_p], sp.Matrix(kin.theta)),
+        derived=tuple((n_, str(e)) for n_, e in derived if n_ in names),
+        derivation=derivation or (lambda: (model, dyn, kin)),
+        build_seconds=(seconds or 0.0) + time.perf_counter() - t0,
     )
 
 

@@ -61,21 +61,32 @@ def monomial_regressor(model: CombinedModel) -> tuple[tuple[sp.Expr, ...], sp.Ma
     s = model.arm.symbols
     tau = _slotine_li_torque(model, s)
     params = model.parameters
+    pset = set(params)
     rows = []
     monomials: list[sp.Expr] = []
     for i in range(tau.shape[0]):
-        poly = sp.Poly(tau[i], *params)
-        terms = {}
-        for powers, coeff in poly.terms():
-            mono = sp.Mul(*(p**e for p, e in zip(params, powers)))
+        # split every term of the expanded row into (coefficient, parameter monomial): linear in the
+        # number of terms, where building a Poly over trigonometric coefficients is not
+        terms: dict[sp.Expr, list] = {}
+        for term in sp.Add.make_args(tau[i]):
+            if term == 0:
+                continue
+            coeff, mono = term.as_independent(*pset, as_Add=False)
             if mono == 1:
                 raise ParameterizationError(
                     f"row {i} of the model has a term that does not depend on any parameter: {coeff}"
                 )
-            terms[mono] = coeff
+            terms.setdefault(mono, []).append(coeff)
+        powers = {mono: tuple(sp.degree(mono, p) for p in params) for mono in terms}
+        row = {}
+        for mono in sorted(terms, key=lambda mo: powers[mo], reverse=True):  # Poly.terms() order
+            coeff = sp.Add(*terms[mono])
+            if coeff == 0:
+                continue
+            row[mono] = coeff
             if mono not in monomials:
                 monomials.append(mono)
-        rows.append(terms)
+        rows.append(row)
     Y = sp.Matrix(len(rows), len(monomials), lambda i, j: rows[i].get(monomials[j], 0))
     return tuple(monomials), Y
 

@@ -22,12 +22,14 @@ so ``theta_k = [l1, l2]`` and ``theta_d = [alpha1, alpha2, alpha3]``.
 from __future__ import annotations
 
 import math
+import sys
 
 import sympy as sp
 
+from .description import Parameter, module_description
 from .symbolic import ArmSymbols, Interaction, SymbolicArm, inertia_arm
 
-__all__ = ["NAME", "TABLE_3", "PARAMETER_NAMES", "PRINTED_THETA_D", "symbolic_arm", "paper_theta_d", "inverse_kinematics",
+__all__ = ["NAME", "DESCRIPTION", "TABLE_3", "PARAMETER_NAMES", "PRINTED_THETA_D", "symbolic_arm", "paper_theta_d", "inverse_kinematics",
            "initial_joints"]
 
 NAME = "rehab_quanser"
@@ -81,3 +83,16 @@ def inverse_kinematics(x: float, y: float, params: dict, branch: str = "positive
 def initial_joints(x0, params: dict, branch: str = "positive") -> tuple[float, float]:
     """Robot-registry interface: joint angles for task position ``x0`` with the true link lengths."""
     return inverse_kinematics(x0[0], x0[1], params, branch)
+
+
+DESCRIPTION = module_description(
+    sys.modules[__name__], n=2, m=2,
+    parameters=(Parameter("l1", TABLE_3["l1"], "m", "length of link 1"),
+                Parameter("l2", TABLE_3["l2"], "m", "length of link 2 (driven from the base)"),
+                Parameter("alpha1", TABLE_3["alpha1"], "kg m^2", "identified inertia constant M_q[0, 0]"),
+                Parameter("alpha2", TABLE_3["alpha2"], "kg m^2", "identified coupling constant of M_q[0, 1]"),
+                Parameter("alpha3", TABLE_3["alpha3"], "kg m^2", "identified inertia constant M_q[1, 1]")),
+    kinematic=("l1", "l2"), build=symbolic_arm, task_labels=("x", "y"), home=(1.0, 0.5),
+    ik=lambda x0, values, branch: inverse_kinematics(x0[0], x0[1], values, branch),
+    paper_theta_d=paper_theta_d, printed_theta_d=PRINTED_THETA_D,
+    summary="Quanser rehabilitation robot (Section 5.2): custom kinematics, identified inertia, no serial chain")

@@ -87,18 +87,18 @@ class SymbolicArm:
 
 
 def christoffel_coriolis(M: sp.Matrix, q, qd) -> sp.Matrix:
-    """``C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) qd_i`` (Christoffel, 1st kind)."""
+    """``C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) qd_i`` (Christoffel, 1st kind).
+
+    Each ``dM/dq_i`` is taken once (``n`` derivatives of the symmetric ``M``) and then combined; the
+    triple sum only adds and multiplies.
+    """
     n = len(q)
+    dM = [M.diff(qi) for qi in q]
     C = sp.zeros(n, n)
     for k in range(n):
         for j in range(n):
             C[k, j] = sp.expand(
-                sum(
-                    sp.Rational(1, 2)
-                    * (sp.diff(M[k, j], q[i]) + sp.diff(M[k, i], q[j]) - sp.diff(M[i, j], q[k]))
-                    * qd[i]
-                    for i in range(n)
-                )
+                sum((dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * qd[i] for i in range(n)) / 2
             )
     return C
 
@@ -256,9 +256,13 @@ def combine(arm: SymbolicArm, interaction: Interaction) -> CombinedModel:
     """Fold the operator or environment model into the robot model, Section 2.4."""
     J, Jd, h = arm.J, arm.J_dot, arm.h
     it = interaction
+    if it.is_free:  # nothing to fold in: keep the arm's expressions as they are
+        return CombinedModel(arm, it, arm.M, arm.C, arm.G)
     f_star = sp.Matrix(it.f_star)
     M = arm.M + it.m * (J.T * J)
     C = arm.C + it.b * (J.T * J) + it.m * (J.T * Jd)
     G = arm.G + it.k * (J.T * h) + it.sigma * (J.T * f_star)
-    expand = lambda e: sp.expand(sp.trigsimp(sp.expand(e)))  # noqa: E731
+    numeric = any(isinstance(a, sp.Float) for a in M.atoms(sp.Number))
+    # trigsimp keeps symbolic models readable but is very slow on floating-point entries (a URDF)
+    expand = sp.expand if numeric else (lambda e: sp.expand(sp.trigsimp(sp.expand(e))))  # noqa: E731
     return CombinedModel(arm, it, M.applyfunc(expand), C.applyfunc(expand), G.applyfunc(expand))

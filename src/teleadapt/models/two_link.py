@@ -21,12 +21,16 @@ Table 1 values are in :data:`TABLE_1`.
 from __future__ import annotations
 
 import math
+import sys
 
+import numpy as np
 import sympy as sp
 
+from .chain import RevoluteJoint, RigidLink
+from .description import ChainData, Parameter, module_description
 from .symbolic import ArmSymbols, Interaction, SymbolicArm, point_mass_arm
 
-__all__ = ["NAME", "TABLE_1", "PARAMETER_NAMES", "PRINTED_THETA_D", "initial_joints", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
+__all__ = ["NAME", "DESCRIPTION", "TABLE_1", "PARAMETER_NAMES", "PRINTED_THETA_D", "initial_joints", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
 
 NAME = "two_link_planar"
 
@@ -116,3 +120,25 @@ def inverse_kinematics(x: float, y: float, l1: float, l2: float, elbow: str = "p
 def initial_joints(x0, params: dict, branch: str = "positive") -> tuple[float, float]:
     """Robot-registry interface: joint angles for task position ``x0`` with the true link lengths."""
     return inverse_kinematics(x0[0], x0[1], params["l1"], params["l2"], branch)
+
+
+def _point_mass_chain() -> ChainData:
+    """The same robot as a chain of rigid bodies (point masses, no rotational inertia), for Pinocchio."""
+    l1, l2, m1, m2 = sp.symbols("l1 l2 m1 m2", real=True)
+    zero = (0, 0, 0, 0, 0, 0)
+    return ChainData(joints=(RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0))),
+                     links=(RigidLink(m1, (l1, 0, 0), zero), RigidLink(m2, (l2, 0, 0), zero)),
+                     tool_xyz=(l2, 0, 0), gravity_direction=(0.0, -1.0, 0.0),
+                     task_map=lambda values: (np.eye(2, 3), np.zeros(2)))
+
+
+DESCRIPTION = module_description(
+    sys.modules[__name__], n=2, m=2,
+    parameters=(Parameter("l1", TABLE_1["l1"], "m", "length of link 1 (joint 1 to joint 2)"),
+                Parameter("l2", TABLE_1["l2"], "m", "length of link 2 (joint 2 to the tip)"),
+                Parameter("m1", TABLE_1["m1"], "kg", "point mass at the distal end of link 1"),
+                Parameter("m2", TABLE_1["m2"], "kg", "point mass at the distal end of link 2")),
+    kinematic=("l1", "l2"), build=symbolic_arm, task_labels=("x", "y"), home=(0.3, 1.2),
+    ik=lambda x0, values, branch: inverse_kinematics(x0[0], x0[1], values["l1"], values["l2"], branch),
+    paper_theta_d=paper_theta_d, printed_theta_d=PRINTED_THETA_D, chain=_point_mass_chain(),
+    gravity_direction=(0.0, -1.0), summary="Example 1: two-link planar arm, point masses, Cartesian tip sensor")

@@ -233,7 +233,7 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
     params_t = _take(table, "parameters", tag)
     if not isinstance(params_t, dict):
         raise ScenarioError(f"{tag}.parameters", "must be a table of parameter values")
-    names = ROBOTS[robot].PARAMETER_NAMES
+    names = ROBOTS[robot].parameter_names
     _no_extra(params_t, set(names), f"{tag}.parameters")
     params = {k: _number(_take(params_t, k, f"{tag}.parameters"), f"{tag}.parameters.{k}",
                          low=0.0, low_open=True) for k in names}

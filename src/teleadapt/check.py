@@ -1,0 +1,277 @@
+"""Check a compiled model before trusting it: identities on random samples and an independent engine.
+
+Python API::
+
+    from teleadapt.check import load_model, check_model
+    model = load_model("planar_three_link")            # a built-in name, or a URDF path
+    model.M(q), model.C(q, qd), model.G(q), model.fk(q), model.jacobian(q)
+    model.Y_d(q, qd, qdr, qddr) @ model.theta_d        # == M qddr + C qdr + G
+    report = check_model(model)                          # what ``teleadapt check-model`` prints
+    assert report.ok
+
+Every identity is evaluated on seeded random states (``q`` uniform in [-pi, pi], velocities and
+accelerations uniform in [-1, 1]) at the nominal parameter values.  Residuals are relative to the
+largest magnitude of the reference quantity over all samples.  Derivatives (``J = dh/dq``,
+``J_dot = d/dt J``, ``M_dot`` in the skew-symmetry test) are compared with 4th-order central differences,
+whose truncation and round-off error sets their tolerance (1e-7); the exact identities must hold to
+1e-9, and so must Pinocchio's M, C qd + G, G and J, rebuilt from a URDF written for the same robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from .models.chain import InertialLink, RigidLink
+from .models.description import DescriptionError, RobotDescription, urdf_description
+from .models.model import ROBOTS, SideModel, side_model
+
+__all__ = ["RobotModel", "CheckLine", "CheckReport", "load_description", "load_model", "check_model",
+           "EXACT_TOL", "DERIVATIVE_TOL"]
+
+EXACT_TOL = 1e-9
+DERIVATIVE_TOL = 1e-7
+
+
+def load_description(spec: str | Path | RobotDescription, uncertain=None) -> RobotDescription:
+    """A built-in robot name, a URDF path (with ``uncertain`` value names), or a description."""
+    if isinstance(spec, RobotDescription):
+        return spec
+    spec = str(spec)
+    if spec in ROBOTS:
+        if uncertain:
+            raise DescriptionError("uncertain", f"{spec} is a built-in robot whose datasheet declares its uncertain "
+                                                f"values {list(ROBOTS[spec].parameter_names)}; --uncertain is for URDFs")
+        return ROBOTS[spec]
+    path = Path(spec)
+    if path.suffix.lower() == ".urdf" or path.exists():
+        if not path.exists():
+            raise DescriptionError("description", f"file not found: {path}")
+        return urdf_description(path, uncertain)
+    raise DescriptionError("description", f"{spec!r} is neither a built-in robot ({sorted(ROBOTS)}) nor a URDF file")
+
+
+@dataclass
+class RobotModel:
+    """A compiled robot with its parameter values: NumPy arrays in, NumPy arrays out.
+
+    ``fk(q)`` (m,) task position, ``jacobian(q)`` (m, n), ``jacobian_dot(q, qd)``, ``M(q)``, ``C(q, qd)``,
+    ``G(q)``, ``Y_d(q, qd, qdr, qddr)`` (n, p_d), ``Y_k(q, qd)`` (m, w); ``theta_d`` and ``theta_k`` at
+    ``values`` (the nominal ones unless given).
+    """
+
+    description: RobotDescription
+    side: SideModel
+    values: dict[str, float]
+    gravity: float
+    p: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        self.p = self.side.parameter_vector(self.values)
+
+    @property
+    def n(self) -> int:
+        return self.side.n
+
+    @property
+    def m(self) -> int:
+        return self.side.m
+
+    @property
+    def theta_d(self) -> np.ndarray:
+        return self.side.theta_d(self.p)
+
+    @property
+    def theta_k(self) -> np.ndarray:
+        return self.side.theta_k(self.p)
+
+    def fk(self, q):
+        return self.side.h(np.asarray(q, float), self.p)
+
+    def jacobian(self, q):
+        return self.side.J(np.asarray(q, float), self.p)
+
+    def jacobian_dot(self, q, qd):
+        return self.side.J_dot(np.asarray(q, float), np.asarray(qd, float), self.p)
+
+    def M(self, q):
+        return self.side.M(np.asarray(q, float), self.p)
+
+    def C(self, q, qd):
+        return self.side.C(np.asarray(q, float), np.asarray(qd, float), self.p)
+
+    def G(self, q):
+        return self.side.G(np.asarray(q, float), self.p)
+
+    def Y_d(self, q, qd, qdr, qddr):
+        return self.side.Y_d(*(np.asarray(a, float) for a in (q, qd, qdr, qddr)))
+
+    def Y_k(self, q, qd):
+        return self.side.Y_k(np.asarray(q, float), np.asarray(qd, float))
+
+    def base_parameters(self) -> list[str]:
+        """Which physical combination each entry of ``theta_d`` is."""
+        dyn = self.side.dynamic
+        if hasattr(dyn, "describe"):
+            return dyn.describe()
+        return [f"theta_{i + 1} = {t}" for i, t in enumerate(dyn.theta)]
+
+
+def load_model(spec, uncertain=None, *, gravity: float = 9.81, kind: str = "environment",
+               active=(False, False, False), parameterization: str = "base",
+               values: dict[str, float] | None = None) -> RobotModel:
+    """Compile a description (``kind``/``active``: the robot alone by default) with its values."""
+    desc = load_description(spec, uncertain)
+    if not desc.gravity_direction:
+        gravity = 0.0  # a horizontal robot
+    side = side_model(desc, kind, gravity=gravity, active=active, parameterization=parameterization)
+    vals = desc.values(values)
+    for name, v in zip(("m_e", "b_e", "k_e") if kind == "environment" else ("m_h", "b_h", "k_h"), (2.0, 5.0, 50.0)):
+        vals.setdefault(name, v)  # a representative operator/environment when its terms are active
+    return RobotModel(desc, side, vals, gravity)
+
+
+@dataclass(frozen=True)
+class CheckLine:
+    name: str
+    worst: float | None  # worst relative residual; None when skipped
+    tolerance: float
+    status: str  # "pass", "FAIL" or "skip"
+    detail: str = ""
+
+    def format(self) -> str:
+        worst = "       -" if self.worst is None else f"{self.worst:8.1e}"
+        return f"{self.status:4s}  {worst}  (tol {self.tolerance:.0e})  {self.name}" + \
+            (f"  [{self.detail}]" if self.detail else "")
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    robot: str
+    lines: tuple[CheckLine, ...]
+    header: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return all(line.status != "FAIL" for line in self.lines)
+
+    def format(self) -> str:
+        return "\n".join([*self.header, *(line.format() for line in self.lines),
+                          "all checks passed" if self.ok else "SOME CHECKS FAILED"])
+
+
+def _rel(errors, refs) -> float:
+    scale = max(max(float(np.max(np.abs(r))) for r in refs), 1e-300)
+    return max(float(np.max(np.abs(e))) for e in errors) / scale
+
+
+def _line(name, worst, tol, detail=""):
+    return CheckLine(name, worst, tol, "pass" if worst <= tol else "FAIL", detail)
+
+
+def _d(f, x, v, eps=1e-4):
+    """Directional derivative of ``f`` at ``x`` along ``v``, 4th-order central differences."""
+    return (-f(x + 2 * eps * v) + 8 * f(x + eps * v) - 8 * f(x - eps * v) + f(x - 2 * eps * v)) / (12 * eps)
+
+
+def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchio: bool = True) -> CheckReport:
+    """Worst residual of every identity, and agreement with Pinocchio where the robot is a rigid chain."""
+    rng = np.random.default_rng(seed)
+    n, m = model.n, model.m
+    states = [(rng.uniform(-np.pi, np.pi, n), *(rng.uniform(-1, 1, n) for _ in range(3))) for _ in range(samples)]
+    lines = []
+    # Property 1 (and 4 on a combined model)
+    lhs = [model.Y_d(q, qd, qr, qqr) @ model.theta_d for q, qd, qr, qqr in states]
+    rhs = [model.M(q) @ qqr + model.C(q, qd) @ qr + model.G(q) for q, qd, qr, qqr in states]
+    lines.append(_line("Y_d theta_d = M qddr + C qdr + G", _rel([a - b for a, b in zip(lhs, rhs)], rhs), EXACT_TOL))
+    # Property 3
+    lhs = [model.Y_k(q, qd) @ model.theta_k for q, qd, *_ in states]
+    rhs = [model.jacobian(q) @ qd for q, qd, *_ in states]
+    lines.append(_line("Y_k theta_k = J qd", _rel([a - b for a, b in zip(lhs, rhs)], rhs), EXACT_TOL))
+    # Property 2: x^T (M_dot - 2C) x = 0, and M symmetric positive definite
+    skew, Ms = [], []
+    for q, qd, x, _ in states:
+        Md = _d(model.M, q, qd)
+        S = Md - 2 * model.C(q, qd)
+        skew.append(S + S.T)
+        Ms.append(Md)
+    lines.append(_line("M_dot - 2C skew-symmetric", _rel(skew, Ms), DERIVATIVE_TOL, "M_dot by differences"))
+    eig = min(float(np.linalg.eigvalsh(model.M(q)).min()) for q, *_ in states)
+    asym = _rel([model.M(q) - model.M(q).T for q, *_ in states], [model.M(q) for q, *_ in states])
+    lines.append(CheckLine("M symmetric positive definite", asym, EXACT_TOL,
+                           "pass" if eig > 0 and asym <= EXACT_TOL else "FAIL", f"min eigenvalue {eig:.3g}"))
+    # J = dh/dq and J_dot = dJ/dt
+    err, ref = [], []
+    for q, qd, *_ in states:
+        err.append(model.jacobian(q) @ qd - _d(model.fk, q, qd))
+        ref.append(model.jacobian(q) @ qd)
+    lines.append(_line("J = dh/dq", _rel(err, ref), DERIVATIVE_TOL, "differences of h"))
+    err, ref = [], []
+    for q, qd, *_ in states:
+        err.append(model.jacobian_dot(q, qd) - _d(model.jacobian, q, qd))
+        ref.append(model.jacobian_dot(q, qd))
+    lines.append(_line("J_dot = d/dt J", _rel(err, ref), DERIVATIVE_TOL, "differences of J"))
+    # the dynamic parameter vector: full column rank
+    Y = np.vstack([model.Y_d(*st) for st in states])
+    sv = np.linalg.svd(Y / np.maximum(np.linalg.norm(Y, axis=0), 1e-300), compute_uv=False)
+    ratio = float(sv[-1] / sv[0])
+    lines.append(CheckLine(f"Y_d columns full rank ({Y.shape[1]} parameters)", ratio, 1e-8,
+                           "pass" if ratio > 1e-8 else "FAIL",
+                           f"smallest/largest singular value of the scaled stack; {model.side.dynamic.name} set"))
+    lines.extend(_pinocchio_lines(model, states) if pinocchio else
+                 [CheckLine("Pinocchio agreement", None, EXACT_TOL, "skip", "not requested")])
+    header = (f"{model.description.name}: n = {n} joints, m = {m} task axes, {model.side.p_d} dynamic and "
+              f"{model.side.w} kinematic parameters, gravity {model.gravity:g} m/s^2",
+              f"compiled in {model.side.build_seconds:.2f} s" + (" (kernel cache)" if model.side.from_cache else ""))
+    return CheckReport(model.description.name, tuple(lines), header)
+
+
+def _rigid(link, values: dict) -> RigidLink:
+    if not isinstance(link, InertialLink):
+        return link
+    env = {sp.Symbol(k, real=True): v for k, v in values.items()}
+    m = float(sp.sympify(link.mass).subs(env))
+    c = np.array([float(sp.sympify(h).subs(env)) for h in link.first_moment]) / m
+    ixx, ixy, ixz, iyy, iyz, izz = (float(sp.sympify(v).subs(env)) for v in link.inertia)
+    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) - m * (c @ c * np.eye(3) - np.outer(c, c))
+    return RigidLink(m, tuple(c), (I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2]))
+
+
+def _pinocchio_lines(model: RobotModel, states) -> list[CheckLine]:
+    name = "Pinocchio: M, C qd + G, G, J"
+    chain = model.description.chain
+    if chain is None:
+        return [CheckLine(name, None, EXACT_TOL, "skip", "not a serial chain of rigid bodies")]
+    if set(model.side.parameter_names) & {"m_h", "b_h", "k_h", "m_e", "b_e", "k_e"}:
+        return [CheckLine(name, None, EXACT_TOL, "skip", "compares the robot alone, not a combined model")]
+    try:
+        from .models.pinocchio_ref import PinocchioReference
+        from .models.urdf_writer import chain_to_urdf
+        vals = model.values
+        text = chain_to_urdf(model.description.name, chain.joints, [_rigid(ln, vals) for ln in chain.links],
+                             chain.tool_xyz, vals)
+        gvec = model.gravity * np.array(chain.gravity_direction, float)
+        ref_engine = PinocchioReference.from_urdf_string(text, gravity=gvec)
+    except ImportError as exc:
+        return [CheckLine(name, None, EXACT_TOL, "skip", str(exc))]
+    S, offset = chain.task_map(vals)
+    out = []
+    for label, ours, theirs in (
+            ("M", lambda st: model.M(st[0]), lambda st: ref_engine.M(st[0])),
+            ("C qd + G", lambda st: model.C(st[0], st[1]) @ st[1] + model.G(st[0]),
+             lambda st: ref_engine.bias(st[0], st[1])),
+            ("G", lambda st: model.G(st[0]), lambda st: ref_engine.G(st[0])),
+            ("task position h", lambda st: model.fk(st[0]), lambda st: S @ ref_engine.tool_position(st[0]) + offset),
+            ("J", lambda st: model.jacobian(st[0]), lambda st: S @ ref_engine.tool_jacobian(st[0]))):
+        a = [ours(st) for st in states]
+        b = [theirs(st) for st in states]
+        if label == "G" and max(float(np.max(np.abs(x))) for x in b) == 0.0:
+            out.append(CheckLine(f"Pinocchio: {label}", 0.0, EXACT_TOL, "pass", "zero (no gravity)")
+                       if all(np.all(x == 0) for x in a) else
+                       CheckLine(f"Pinocchio: {label}", float("inf"), EXACT_TOL, "FAIL", "ours is non-zero"))
+            continue
+        out.append(_line(f"Pinocchio: {label}", _rel([x - y for x, y in zip(a, b)], b), EXACT_TOL))
+    return out

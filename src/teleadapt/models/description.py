@@ -1,0 +1,406 @@
+"""Robot descriptions: what a user writes (or loads) to get a teleadapt model.
+
+A :class:`RobotDescription` says everything the model compiler needs and nothing it derives:
+
+* the joint count ``n`` and task dimension ``m`` (``m <= n``),
+* the physical parameters, each an *uncertain* value with a nominal (datasheet) value, a unit and a
+  meaning (:class:`Parameter`),
+* which quantities form the kinematic parameter vector ``theta_k`` — parameters, or *derived*
+  quantities defined from them (Example 2's ``l0 cos q0``, Example 3's ``f beta1 l1 / (z - f)``), so that
+  ``J qd`` is linear in ``theta_k`` (Property 3),
+* how to derive the symbolic arm (a serial chain of rigid bodies, or custom SymPy code for mechanisms
+  that are not plain chains, such as the rehabilitation robot, or task spaces that are not Cartesian,
+  such as a camera's image),
+* a canonical ``key`` text: two descriptions with the same key give the same model, which is what the
+  on-disk kernel cache is keyed by.
+
+Descriptions come from :func:`chain_description` (joints and links, URDF style or DH rows via
+:func:`~teleadapt.models.chain.from_dh`), :func:`urdf_description` (a URDF file) or
+:func:`module_description` (a built-in robot's datasheet module).  Every error is a
+:class:`DescriptionError` that names the offending field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import math
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from .chain import InertialLink, RevoluteJoint, RigidLink, chain_arm, link_values
+from .symbolic import SymbolicArm
+
+__all__ = ["Parameter", "RobotDescription", "ChainData", "DescriptionError", "chain_description",
+           "urdf_description", "module_description", "numeric_inverse_kinematics"]
+
+
+class DescriptionError(ValueError):
+    """A robot description is incomplete or inconsistent; ``field`` names the offending entry."""
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        super().__init__(f"{field}: {message}")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One uncertain physical value: its symbol name, nominal value, SI unit and meaning."""
+
+    name: str
+    nominal: float
+    unit: str = ""
+    meaning: str = ""
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise DescriptionError("parameters", f"a parameter name must be an identifier, got {self.name!r}")
+        if self.nominal is None:
+            raise DescriptionError(f"parameters.{self.name}", "an uncertain value needs a nominal value")
+        v = float(self.nominal)
+        if not math.isfinite(v):
+            raise DescriptionError(f"parameters.{self.name}", f"nominal value must be finite, got {self.nominal!r}")
+        object.__setattr__(self, "nominal", v)
+
+    @property
+    def symbol(self) -> sp.Symbol:
+        return sp.Symbol(self.name, real=True)
+
+
+@dataclass(frozen=True)
+class ChainData:
+    """A serial chain of rigid bodies, for an independent engine (Pinocchio) to rebuild the robot.
+
+    ``task_map(values) -> (S, offset)`` gives the task position as ``S @ tool_position + offset``
+    (``S`` is (m, 3)), so that Jacobians can be compared too.
+    """
+
+    joints: tuple[RevoluteJoint, ...]
+    links: tuple[RigidLink, ...]
+    tool_xyz: tuple
+    gravity_direction: tuple[float, float, float]
+    task_map: Callable[[dict], tuple[np.ndarray, np.ndarray]] = field(repr=False, compare=False)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotDescription:
+    """Everything the model compiler needs about one robot (see the module docstring).
+
+    ``derived`` maps the names of derived quantities to SymPy expressions in the parameters;
+    ``build(gravity)`` derives the :class:`~teleadapt.models.symbolic.SymbolicArm` for a gravitational
+    acceleration [m/s^2] along ``gravity_direction``; ``ik(x0, values, branch)`` is an optional analytic
+    inverse kinematics (otherwise damped Newton iterations start from ``home``).
+    """
+
+    name: str
+    n: int
+    m: int
+    parameters: tuple[Parameter, ...]
+    kinematic: tuple[str, ...]
+    build: Callable[[float], SymbolicArm] = field(repr=False)
+    key: str = field(repr=False)
+    derived: tuple[tuple[str, sp.Expr], ...] = ()
+    task_labels: tuple[str, ...] = ()
+    task_unit: str = "m"
+    home: tuple[float, ...] = ()
+    ik: Callable | None = field(default=None, repr=False)
+    paper_theta_d: Callable | None = field(default=None, repr=False)
+    printed_theta_d: dict | None = field(default=None, repr=False)
+    chain: ChainData | None = field(default=None, repr=False)
+    gravity_direction: tuple[float, ...] = ()
+    summary: str = ""
+
+    def __post_init__(self):
+        if self.n < 1:
+            raise DescriptionError("joints", f"{self.name}: a robot needs at least one joint, got {self.n}")
+        if not 1 <= self.m <= self.n:
+            raise DescriptionError("task", f"{self.name}: the task dimension must lie in [1, n = {self.n}] "
+                                           f"(the PEB law needs J to have full row rank), got {self.m}")
+        names = [p.name for p in self.parameters]
+        dup = sorted({x for x in names if names.count(x) > 1})
+        if dup:
+            raise DescriptionError(f"parameters.{dup[0]}", "declared more than once")
+        known = set(names) | {d for d, _ in self.derived}
+        for k in self.kinematic:
+            if k not in known:
+                raise DescriptionError(f"kinematic.{k}", f"is neither a parameter nor a derived quantity of "
+                                                         f"{self.name} (known: {sorted(known)})")
+        for d, expr in self.derived:
+            missing = sorted(str(s) for s in sp.sympify(expr).free_symbols if str(s) not in names)
+            if missing:
+                raise DescriptionError(f"derived.{d}", f"uses {', '.join(missing)}, which have no nominal value")
+        if not self.task_labels:
+            object.__setattr__(self, "task_labels", tuple(f"x{i + 1}" for i in range(self.m)))
+        if len(self.task_labels) != self.m:
+            raise DescriptionError("task_labels", f"need {self.m} labels, got {len(self.task_labels)}")
+        if not self.home:
+            object.__setattr__(self, "home", tuple(0.3 for _ in range(self.n)))
+
+    # identity: the key says what the model is
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, RobotDescription) and other.key == self.key
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def digest(self) -> str:
+        return hashlib.sha256(self.key.encode()).hexdigest()[:16]
+
+    def nominal(self) -> dict[str, float]:
+        """Nominal (datasheet) values of every parameter."""
+        return {p.name: p.nominal for p in self.parameters}
+
+    def values(self, given: dict[str, float] | None = None) -> dict[str, float]:
+        """Parameter values (``given`` overriding the nominal ones) and every derived quantity."""
+        out = self.nominal()
+        if given:
+            unknown = sorted(set(given) - set(out))
+            if unknown:
+                raise DescriptionError(f"parameters.{unknown[0]}", f"is not a parameter of {self.name}; "
+                                                                   f"known: {list(out)}")
+            out.update({k: float(v) for k, v in given.items()})
+        env = {sp.Symbol(k, real=True): v for k, v in out.items()}
+        for name, expr in self.derived:
+            out[name] = float(sp.sympify(expr).subs(env))
+        return out
+
+    def theta_k_values(self, given: dict[str, float] | None = None) -> np.ndarray:
+        """``theta_k`` at the given (or nominal) values."""
+        v = self.values(given)
+        return np.array([v[k] for k in self.kinematic])
+
+    def initial_joints(self, x0, values: dict, branch: str = "positive") -> tuple[float, ...]:
+        """Joint angles [rad] that put the task point at ``x0`` with the true parameter ``values``."""
+        if self.ik is not None:
+            return tuple(self.ik(x0, values, branch))
+        return numeric_inverse_kinematics(self, x0, values, branch)
+
+
+def numeric_inverse_kinematics(desc: RobotDescription, x0, values: dict, branch: str = "positive",
+                               *, tol: float = 1e-12, iterations: int = 200) -> tuple[float, ...]:
+    """Damped Newton iterations on ``h(q) = x0`` from ``desc.home`` (``branch="negative"`` negates it).
+
+    For a redundant robot the answer is the solution nearest the start in the least-squares sense of
+    the steps.  Raises ``ValueError`` (naming ``x0``) when no solution is found: out of reach, or too far
+    from ``home`` for the iteration to converge.
+    """
+    from .model import side_model  # the compiled task map of the robot alone
+
+    if branch not in ("positive", "negative"):
+        raise ValueError(f"branch must be 'positive' or 'negative', got {branch!r}")
+    x0 = np.asarray(x0, float)
+    if x0.shape != (desc.m,) or not np.all(np.isfinite(x0)):
+        raise ValueError(f"x0 must be {desc.m} finite numbers, got {x0.tolist()}")
+    mdl = side_model(desc, "environment", active=(False, False, False))
+    p = mdl.parameter_vector(desc.values({k: v for k, v in values.items() if k in desc.parameter_names}))
+    q = np.array(desc.home, float) * (1.0 if branch == "positive" else -1.0)
+    for _ in range(iterations):
+        e = x0 - mdl.h(q, p)
+        if np.linalg.norm(e) <= tol * max(1.0, np.linalg.norm(x0)):
+            return tuple(float(v) for v in q)
+        J = mdl.J(q, p)
+        lam2 = 1e-6 * max(1.0, float(np.trace(J @ J.T)))
+        q = q + J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(desc.m), e)
+    raise ValueError(f"x0 = {x0.tolist()} is not reachable from the home posture {list(desc.home)} of {desc.name} "
+                     f"(inverse kinematics did not converge; residual {np.linalg.norm(e):.3g})")
+
+
+# -- constructors -------------------------------------------------------------------------------------
+def _check_symbols(exprs: dict[str, object], known: set[str]) -> None:
+    for where, e in exprs.items():
+        e = sp.sympify(e)
+        missing = sorted(str(s) for s in e.free_symbols if str(s) not in known)
+        if missing:
+            raise DescriptionError(where, f"uncertain symbol {missing[0]!r} has no nominal value: declare "
+                                          f"Parameter({missing[0]!r}, nominal=...)")
+
+
+def _check_links(links, values: dict[str, float]) -> None:
+    env = {sp.Symbol(k, real=True): v for k, v in values.items()}
+    for i, ln in enumerate(links):
+        mass = float(sp.sympify(ln.mass).subs(env))
+        if not mass > 0.0:
+            raise DescriptionError(f"links[{i}].mass", f"must be > 0 at the nominal values, got {mass:g} kg")
+        ixx, ixy, ixz, iyy, iyz, izz = (float(sp.sympify(v).subs(env)) for v in ln.inertia)
+        I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if isinstance(ln, InertialLink):  # about the centre of mass: I_o - m (c^T c 1 - c c^T)
+            c = np.array([float(sp.sympify(v).subs(env)) for v in ln.first_moment]) / mass
+            I = I - mass * (c @ c * np.eye(3) - np.outer(c, c))
+            I[np.abs(I) < 1e-12 * max(1.0, np.abs(I).max())] = 0.0
+        if not np.any(I):
+            continue  # a point mass
+        eig = np.linalg.eigvalsh(I)
+        if eig.min() <= 0.0:
+            raise DescriptionError(f"links[{i}].inertia", "must be positive definite (or all zero for a point "
+                                                          f"mass) at the nominal values; eigenvalues "
+                                                          f"{np.round(eig, 12).tolist()} kg m^2")
+
+
+def _srepr(obj) -> str:
+    return sp.srepr(sp.sympify(obj)) if not isinstance(obj, (tuple, list)) else \
+        "(" + ",".join(_srepr(o) for o in obj) + ")"
+
+
+def chain_description(name: str, joints: Sequence[RevoluteJoint], links: Sequence[RigidLink], tool_xyz,
+                      parameters: Sequence[Parameter], kinematic: Sequence[str], *, task_axes=(0, 1, 2),
+                      gravity_direction=(0.0, 0.0, -1.0), task_labels=None, home=(), summary: str = "",
+                      paper_theta_d=None, printed_theta_d=None) -> RobotDescription:
+    """A serial chain of rigid bodies whose task is (a subset of) the tool point's coordinates.
+
+    Entries of ``joints``, ``links`` and ``tool_xyz`` may be numbers or SymPy symbols; every symbol must
+    be one of ``parameters`` (an uncertain value with its nominal value).  ``kinematic`` lists
+    ``theta_k``; the tool position is linear in joint-origin translations, so link lengths and offsets can
+    be kinematic parameters, rotations cannot.
+    """
+    joints, links = tuple(joints), tuple(links)
+    if not joints:
+        raise DescriptionError("joints", f"{name}: a chain needs at least one joint (got a zero-length chain)")
+    if len(links) != len(joints):
+        raise DescriptionError("links", f"{name}: {len(joints)} joints but {len(links)} links; one link per joint")
+    parameters = tuple(parameters)
+    known = {p.name for p in parameters}
+    exprs = {}
+    for i, jt in enumerate(joints):
+        for f, vals in (("xyz", jt.xyz), ("rpy", jt.rpy), ("axis", jt.axis)):
+            exprs.update({f"joints[{i}].{f}[{k}]": v for k, v in enumerate(vals)})
+    for i, ln in enumerate(links):
+        exprs[f"links[{i}].mass"] = ln.mass
+        first = ("first_moment", ln.first_moment) if isinstance(ln, InertialLink) else ("com", ln.com)
+        exprs.update({f"links[{i}].{first[0]}[{k}]": v for k, v in enumerate(first[1])})
+        exprs.update({f"links[{i}].inertia[{k}]": v for k, v in enumerate(ln.inertia)})
+    exprs.update({f"tool_xyz[{k}]": v for k, v in enumerate(tool_xyz)})
+    _check_symbols(exprs, known)
+    for i, jt in enumerate(joints):
+        for f in ("rpy", "axis"):
+            if any(sp.sympify(v).free_symbols for v in getattr(jt, f)):
+                raise DescriptionError(f"joints[{i}].{f}", "joint rotations must be numbers: a kinematic "
+                                                           "parameter enters J linearly only as a translation")
+    _check_links(links, {p.name: p.nominal for p in parameters})
+    task_axes = tuple(task_axes)
+    if not task_axes or any(a not in (0, 1, 2) for a in task_axes) or len(set(task_axes)) != len(task_axes):
+        raise DescriptionError("task_axes", f"must be distinct entries of (0, 1, 2), got {task_axes}")
+    g = tuple(float(v) for v in gravity_direction)
+    syms = {p.name: p.symbol for p in parameters}
+    sub = {sp.Symbol(k): s for k, s in syms.items()}  # symbols the user made without real=True
+
+    def fix(v):
+        return sp.sympify(v).xreplace(sub)
+
+    joints_f = tuple(RevoluteJoint(tuple(map(fix, j.xyz)), tuple(map(fix, j.rpy)), tuple(map(fix, j.axis)))
+                     for j in joints)
+    links_f = tuple(type(ln)(fix(ln.mass), tuple(map(fix, link_values(ln)[1:4])), tuple(map(fix, ln.inertia)))
+                    for ln in links)
+    tool_f = tuple(map(fix, tool_xyz))
+    key = "|".join(["chain", name, _srepr([j.xyz + j.rpy + j.axis for j in joints_f]),
+                    _srepr([link_values(ln) for ln in links_f]), repr([type(ln).__name__ for ln in links_f]),
+                    _srepr(tool_f),
+                    repr([(p.name, p.nominal) for p in parameters]), repr(tuple(kinematic)), repr(task_axes),
+                    repr(g)])
+    used = set().union(*(sp.sympify(e).free_symbols for e in
+                         [v for j in joints_f for v in j.xyz] + [v for ln in links_f for v in link_values(ln)]
+                         + list(tool_f)))
+    order = tuple(syms[p.name] for p in parameters if syms[p.name] in used)
+    kin = tuple(syms[k] for k in kinematic)
+
+    def build(gravity: float) -> SymbolicArm:
+        gvec = tuple(sp.nsimplify(gravity) * sp.nsimplify(c) for c in g)
+        return chain_arm(name, joints_f, links_f, tool_f, order, kin, gravity=gvec, task_axes=task_axes)
+
+    def task_map(values):
+        S = np.zeros((len(task_axes), 3))
+        for r, a in enumerate(task_axes):
+            S[r, a] = 1.0
+        return S, np.zeros(len(task_axes))
+
+    labels = task_labels or tuple("xyz"[a] for a in task_axes)
+    return RobotDescription(
+        name=name, n=len(joints), m=len(task_axes), parameters=parameters, kinematic=tuple(kinematic), build=build,
+        key=key, task_labels=tuple(labels), home=tuple(home), paper_theta_d=paper_theta_d,
+        printed_theta_d=printed_theta_d, chain=ChainData(joints_f, links_f, tool_f, g, task_map),
+        gravity_direction=g, summary=summary)
+
+
+def _identifier(text: str) -> str:
+    s = re.sub(r"\W", "_", text)
+    return s if s and not s[0].isdigit() else f"_{s}"
+
+
+#: Inertial values ``--uncertain`` accepts for a moving URDF link: mass [kg], first moments
+#: ``m c`` [kg m] and the inertia about the joint-frame origin [kg m^2] (standard parameters).
+URDF_FIELDS = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *,
+                     gravity_direction=(0.0, 0.0, -1.0)) -> RobotDescription:
+    """A URDF serial chain, with chosen values made uncertain (nominal value: the URDF's).
+
+    ``uncertain`` names values as ``<link>.<field>`` with a field of :data:`URDF_FIELDS` — the standard
+    inertial parameters of a moving link in its joint frame (mass, first moments ``m c``, inertia about the
+    frame origin), in which the dynamics is linear — and ``<joint>.x`` (``.y``, ``.z``) or ``tool.x`` ... —
+    joint-origin translations and the tool offset, which become kinematic parameters.  ``None`` (the
+    default) makes every link's ten inertial parameters uncertain and every non-zero translation after
+    the first joint a kinematic parameter.  Values not named stay the URDF's numbers; the dynamics must
+    still be covered by uncertain values (a term no parameter multiplies is reported).
+    """
+    from .urdf import load_urdf
+
+    ch = load_urdf(path)
+    link_names = [f"link{i + 1}" for i in range(len(ch.joints))]
+    # name the moving links by their URDF names when the loader gives them; else link1..n
+    link_names = list(getattr(ch, "link_names", link_names))
+    params: list[Parameter] = []
+    kinematic: list[str] = []
+    requested = None if uncertain is None else list(uncertain)
+    taken: set[str] = set()
+
+    def maybe(label: str, value: float, unit: str, meaning: str, kin: bool, default: bool):
+        want = default if requested is None else label in requested
+        if not want:
+            return sp.Float(value) if value != int(value) else sp.Integer(int(value))
+        taken.add(label)
+        sym = _identifier(label.replace(".", "_"))
+        params.append(Parameter(sym, value, unit, meaning))
+        if kin:
+            kinematic.append(sym)
+        return sp.Symbol(sym, real=True)
+
+    joints, links = [], []
+    for i, (jt, ln, jname) in enumerate(zip(ch.joints, ch.links, ch.joint_names)):
+        xyz = tuple(maybe(f"{jname}.{c}", v, "m", f"origin of joint {jname} along {c}", True, i > 0 and v != 0.0)
+                    for c, v in zip("xyz", jt.xyz))
+        joints.append(RevoluteJoint(xyz, jt.rpy, jt.axis))
+        lname = link_names[i]
+        vals = link_values(InertialLink.from_rigid(ln))
+        units = ("kg",) + ("kg m",) * 3 + ("kg m^2",) * 6
+        entries = [maybe(f"{lname}.{f}", float(v), u, f"{f} of link {lname}", False, True)
+                   for f, v, u in zip(URDF_FIELDS, vals, units)]
+        links.append(InertialLink(entries[0], tuple(entries[1:4]), tuple(entries[4:])))
+    tool = tuple(maybe(f"tool.{c}", v, "m", f"tool offset along {c}", True, v != 0.0) for c, v in zip("xyz", ch.tool_xyz))
+    if requested is not None:
+        unknown = [u for u in requested if u not in taken]
+        if unknown:
+            fields = [f"{link_names[0]}.{URDF_FIELDS[0]}", f"{ch.joint_names[-1]}.x", "tool.x"]
+            raise DescriptionError(f"uncertain.{unknown[0]}", f"no such value in {Path(path).name}; names look like "
+                                                              f"{fields} (fields {list(URDF_FIELDS)} of a moving link, "
+                                                              "x/y/z of a joint origin or the tool)")
+    return chain_description(_identifier(ch.name), joints, links, tool, params, kinematic,
+                             gravity_direction=gravity_direction,
+                             summary=f"URDF {Path(path).name}: {len(joints)} revolute joints")
+
+
+def module_description(module, *, n: int, m: int, parameters: Sequence[Parameter], kinematic: Sequence[str],
+                       build: Callable[[float], SymbolicArm], **kw) -> RobotDescription:
+    """A built-in robot written as a datasheet module; the module's source text is its key."""
+    source = inspect.getsource(module)
+    return RobotDescription(name=module.NAME, n=n, m=m, parameters=tuple(parameters), kinematic=tuple(kinematic),
+                            build=build, key=f"module|{module.__name__}|{source}", **kw)
