@@ -79,12 +79,20 @@ def lyapunov_check(r, rel_tol: float = 1e-6) -> dict:
 
 
 def summary(r) -> dict:
-    """All metrics of one run, JSON-ready."""
+    """All metrics of one run, JSON-ready.
+
+    Task-space quantities are in the robot's task unit (``task_unit``: m, or px in image space); the
+    settling threshold is 1 mm, or 1 px in image space (keys keep the ``1mm`` name).
+    """
+    unit = r.meta.get("task_unit", "m")
+    threshold = 1e-3 if unit == "m" else 1.0
     return {
+        "task_unit": unit, "task_labels": r.meta.get("task_labels", ["x", "y"]), "settling_threshold": threshold,
+        "theta_k_names": r.meta.get("theta_k_names", []), "theta_k_true_m": r.meta.get("theta_k_true_m"),
         "rms_position_error_m": rms_position_error(r),
         "final_position_error_m": final_position_error(r),
-        "settling_time_1mm_s": settling_time(r, 1e-3),
-        "settling_time_axes_1mm_s": axis_settling_times(r, 1e-3),
+        "settling_time_1mm_s": settling_time(r, threshold),
+        "settling_time_axes_1mm_s": axis_settling_times(r, threshold),
         "final_error_axes_m": [float(v) for v in (r["x_m"][-1] - r["x_s"][-1])],
         "decay_rate_1_per_s": decay_rate(r),
         "peak_torque_Nm": peak_torque(r),

@@ -88,23 +88,28 @@ def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]])
             lines.append(f"- **Paper ({topic}):** {claim}")
         runs = [(c, metrics[f"{name}/{c}"]) for c in sc.controllers if f"{name}/{c}" in metrics]
         if runs:
-            lines += ["", "| controller | ‖Δx‖ < 1 mm after | x, y: \|Δx_i\| < 1 mm after | final Δx, Δy | RMS ‖Δx‖ "
-                          "| decay rate of ‖Δx‖ | RMS force error x, y | final l̂1, l̂2 (master; slave) |",
+            unit, labels = runs[0][1].get("task_unit", "m"), runs[0][1].get("task_labels", ["x", "y"])
+            scale, shown = (1e3, "mm") if unit == "m" else (1.0, unit)
+            axes = ", ".join(labels)
+            lines += ["", f"| controller | ‖Δx‖ < 1 {shown} after | {axes}: \\|Δx_i\\| < 1 {shown} after | final Δ{axes} "
+                          f"| RMS ‖Δx‖ | decay rate of ‖Δx‖ | RMS force error {axes} | final θ̂_k (master; slave) |",
                       "|---|---|---|---|---|---|---|---|"]
             for c, m in runs:
-                ax = m["settling_time_axes_1mm_s"]
-                fe = m["final_error_axes_m"]
                 rate = m["decay_rate_1_per_s"]
-                fr = m["rms_force_error_N"]
                 lines.append(
-                    f"| {c} | {_fmt(m['settling_time_1mm_s'], ' s')} | {_fmt(ax[0], ' s')}, {_fmt(ax[1], ' s')} "
-                    f"| {fe[0] * 1e3:+.3g} mm, {fe[1] * 1e3:+.3g} mm | {_fmt(m['rms_position_error_m'], ' mm', 1e3)} "
-                    f"| {'n/a' if rate is None else f'{rate:.3g} 1/s'} | {fr[0]:.3g} N, {fr[1]:.3g} N "
+                    f"| {c} | {_fmt(m['settling_time_1mm_s'], ' s')} "
+                    f"| {', '.join(_fmt(v, ' s') for v in m['settling_time_axes_1mm_s'])} "
+                    f"| {', '.join(f'{v * scale:+.3g} {shown}' for v in m['final_error_axes_m'])} "
+                    f"| {_fmt(m['rms_position_error_m'], ' ' + shown, scale)} "
+                    f"| {'n/a' if rate is None else f'{rate:.3g} 1/s'} "
+                    f"| {', '.join(f'{v:.3g} N' for v in m['rms_force_error_N'])} "
                     f"| {', '.join('%.4g' % v for v in m['final_theta_hat_mk'])}; "
-                    f"{', '.join('%.4g' % v for v in m['final_theta_hat_sk'])} m |")
-            lines += ["", f"α = {sc.gains['alpha_m']:g} 1/s (master), {sc.gains['alpha_s']:g} 1/s (slave); true l1, l2 = "
-                          f"{sc.master.parameters['l1']}, {sc.master.parameters['l2']} m (Remark 2: the estimates need not "
-                          "converge to them)."]
+                    f"{', '.join('%.4g' % v for v in m['final_theta_hat_sk'])} |")
+            true_k = runs[0][1].get("theta_k_true_m")
+            names = runs[0][1].get("theta_k_names", [])
+            lines += ["", f"α = {sc.gains['alpha_m']:g} 1/s (master), {sc.gains['alpha_s']:g} 1/s (slave)"
+                      + (f"; true θ_k ({', '.join(names)}) = {', '.join('%.4g' % v for v in true_k)} (master; Remark 2: "
+                         "the estimates need not converge to them)." if true_k else ".")]
         table = parameter_table(sc)
         if table:
             lines += ["", "True dynamic parameters (the scenario's physical values put into the derived vector):",

@@ -24,6 +24,42 @@ theta_hat_k_dot)`` (``J`` is linear in ``theta_k``).  The torque is affine in ``
 
     tau = A xdd_peer + tau_0,    A = M_hat J_hat^-1
 
+Redundant robots (task dimension ``m < n``)
+    ``J_hat^-1`` becomes the right pseudo-inverse ``J^+ = J^T (J J^T)^-1`` (``J = J_hat``, full row rank
+    assumed; ``m > n`` is rejected), plus an optional null-space motion::
+
+        qd_r = J^+ xd_r + N z,    N = I - J^+ J,    z = -k_N (q - q_null)
+
+    (``null_space_gain = k_N``; ``q_null`` defaults to 0).  ``J qd_r = xd_r`` still holds, and
+    ``qdd_r`` is the exact time derivative of ``qd_r`` — what ``s_dot = qdd - qdd_r`` in the proof
+    needs.  With ``Jd = d/dt J_hat``, ``A_m = (J J^T)^-1``, ``d/dt J^+ = N Jd^T A_m - J^+ Jd J^+`` and
+    ``d/dt N = -N Jd^T A_m J - J^+ Jd N`` give::
+
+        qdd_r = J^+ (xdd_r - Jd qd_r) + N (Jd^T A_m (xd_r - J z) + z_dot),
+        xdd_r = xdd_peer - alpha dxd,    z_dot = -k_N qd.
+
+    The null-space term ``N Jd^T A_m xd_r`` is there even with ``k_N = 0``.  ``qdd_r`` stays affine in
+    ``xdd_peer`` (``qdd_r = J^+ xdd_peer + qdd_r0``), so ``A = M_hat J^+`` and the split below are
+    unchanged.  With a :class:`~teleadapt.control.robust.DampedInverse`, ``J^+ = J^T (J J^T +
+    lambda^2 I)^-1`` and ``A_m = (J J^T + lambda^2 I)^-1``: the formula is then exact only while
+    ``lambda`` is constant (the rate of the damping schedule is ignored), and ``J qd_r = xd_r`` holds
+    only approximately once ``lambda > 0``.  For ``m == n`` (``N = 0``) the square code path is used
+    as is, the null-space arguments have no effect, and a damped inverse keeps the plain
+    ``J^# (xdd_r - Jd qd_r)``.
+
+    Stability: the feedback of (24) is ``-J_hat^T K (J_hat qd - xd_r) = -J_hat^T K J_hat s``, which
+    damps only the task-space part of ``s``.  The proof of (35) never inverts ``J_hat``: it uses only
+    ``J_hat qd_r = xd_r`` and ``qdd_r = d/dt qd_r``, so, as in the square case, ``V`` of (32)-(34)
+    satisfies ``V_dot <= -sum (dxd^T K dxd + alpha^2 dx^T K dx + |Y_k theta_tilde_k|_K^2) <= 0`` and
+    the task errors ``dx``, ``dxd`` converge (under the same boundedness assumptions, e.g. ``J_hat``
+    away from singularities).  What is lost is ``s -> 0``: only ``J_hat s -> 0``.  The null-space part
+    of ``s`` is bounded by ``V`` but nothing feeds it back, so ``N z`` is requested only through the
+    feed-forward ``Y_d theta_hat_d``: ``q`` need not approach ``q_null``, a persistent null-space ``s``
+    keeps ``theta_hat_d`` adapting (inside its ``V`` bound), and the self-motion can grow large.  The
+    option ``joint_damping = k_D`` [N m s/rad] adds ``-k_D s`` to ``tau``, which adds ``-k_D |s|^2`` to
+    ``V_dot`` and restores ``s -> 0`` (Slotine-Li's ``-K_D s``); it is not in the paper's law, is 0 by
+    default, and is what the redundant built-in scenario uses.
+
 :meth:`AdaptivePEB.prepare` fills a :class:`Workspace` with ``A`` and ``tau_0`` so that a simulation can
 close the algebraic loop between the two sides exactly, or feed an estimate of ``xdd_peer``;
 :meth:`AdaptivePEB.finish` then gives ``tau`` and ``theta_hat_d_dot``.  Every operation writes into the
@@ -60,13 +96,22 @@ class Workspace:
     """Every term of one side's law, in arrays allocated once (``AdaptivePEB.workspace``).
 
     :meth:`AdaptivePEB.prepare` fills the terms that do not need the peer's acceleration (``s``, ``qd_r``,
-    ``qdd_r0``, ``J_hat_inv``, ``A``, ``tau_0``, ``tau_fb``, ``theta_hat_k_dot``, ``dx``, ``dxd``);
+    ``qdd_r0``, ``J_hat_inv``, ``A``, ``tau_0``, ``tau_fb``, ``theta_hat_k_dot``, ``dx``, ``dxd``; for
+    ``m < n`` also ``A_m = (J_hat J_hat^T)^-1``, ``N`` and ``z``, which are None when ``m == n``);
     :meth:`AdaptivePEB.finish` fills ``qdd_r``, ``Y_d``, ``tau`` and ``theta_hat_d_dot``.  Reusing one
     workspace per side makes a sampled step free of NumPy array allocations.
     """
 
     def __init__(self, n: int, m: int, p_d: int, w: int):
         z = np.zeros
+        # redundant robots (m < n) only: J J^T, A_m = (J J^T)^-1 and its scratch, N, z, z_dot and scratch
+        self.redundant = m < n
+        if self.redundant:
+            self.JJt, self.A_m, self.inv_work_m = z((m, m)), z((m, m)), z((m + 1, 2 * m))
+            self.N, self.eye_n = z((n, n)), np.eye(n)
+            self.z, self.tmp_n2 = z(n), z(n)
+        else:
+            self.JJt = self.A_m = self.inv_work_m = self.N = self.eye_n = self.z = self.tmp_n2 = None
         self.dx, self.dxd, self.e, self.xd_r = z(m), z(m), z(m), z(m)
         self.tmp_m, self.tmp_m2 = z(m), z(m)
         self.J_hat, self.J_hat_dot, self.J_tmp = z((m, n)), z((m, n)), z((m, n))
@@ -127,16 +172,59 @@ class AdaptivePEB:
         ``x = h(q, theta_hat_k)``, ``xd = J_hat qd`` — how a dynamics-only scheme that "knows" its
         kinematics would run.  The peer still receives whatever this side believes its position is.
     inverse
-        ``None``: ``J_hat^-1``; a :class:`~teleadapt.control.robust.DampedInverse`: damped least squares.
+        ``None``: ``J_hat^-1`` (``m == n``) or the right pseudo-inverse ``J_hat^T (J_hat J_hat^T)^-1``
+        (``m < n``); a :class:`~teleadapt.control.robust.DampedInverse`: damped least squares.
     projection_d, projection_k
         Optional :class:`~teleadapt.control.robust.BoxProjection` of the estimates (Remark 1).
+    null_space_gain, q_null
+        ``k_N >= 0`` [1/s] and ``q_null`` (n,) [rad] of the null-space motion ``z = -k_N (q - q_null)``
+        of a redundant robot (see the module docstring); ``q_null`` defaults to zeros.  No effect when
+        ``m == n``.
+    joint_damping
+        ``k_D >= 0`` [N m s/rad]: adds ``-k_D s`` to the torque (see "Stability" in the module docstring).
+
+    Raises ``ValueError`` when the task dimension exceeds the joint count (``J_hat`` cannot have full
+    row rank) or a null-space argument is invalid.
     """
 
     def __init__(self, model: SideModel, gains: PEBGains, adapt_kinematics: bool = True,
                  task_position: str = "sensor", inverse: DampedInverse | None = None,
-                 projection_d: BoxProjection | None = None, projection_k: BoxProjection | None = None):
+                 projection_d: BoxProjection | None = None, projection_k: BoxProjection | None = None,
+                 null_space_gain: float = 0.0, q_null: np.ndarray | None = None, joint_damping: float = 0.0):
         if task_position not in TASK_POSITION:
             raise ValueError(f"task_position must be one of {TASK_POSITION}, got {task_position!r}")
+        n, m = model.n, model.m
+        if m > n:
+            raise ValueError(f"task dimension m={m} exceeds joint count n={n}: the PEB law needs J_hat to "
+                             "have full row rank")
+        try:
+            k_N = float(null_space_gain)
+        except (TypeError, ValueError):
+            raise ValueError(f"null_space_gain must be a number >= 0, got {null_space_gain!r}") from None
+        if not (np.isfinite(k_N) and k_N >= 0.0):
+            raise ValueError(f"null_space_gain must be a finite number >= 0, got {null_space_gain!r}")
+        if q_null is None:
+            q_n = np.zeros(n)
+        else:
+            q_n = np.array(q_null, dtype=float)
+            if q_n.shape != (n,):
+                raise ValueError(f"q_null must have shape ({n},) (one entry per joint), got {q_n.shape}")
+            if not np.all(np.isfinite(q_n)):
+                raise ValueError("q_null must be finite")
+        q_n.flags.writeable = False
+        self.redundant = m < n
+        if self.redundant and inverse is not None and not hasattr(inverse, "damping"):
+            raise TypeError("with m < n the inverse must be a DampedInverse (its damping enters qdd_r), "
+                            f"got {type(inverse).__name__}")
+        try:
+            k_D = float(joint_damping)
+        except (TypeError, ValueError):
+            raise ValueError(f"joint_damping must be a number >= 0, got {joint_damping!r}") from None
+        if not (np.isfinite(k_D) and k_D >= 0.0):
+            raise ValueError(f"joint_damping must be a finite number >= 0 [N m s/rad], got {joint_damping!r}")
+        self.joint_damping = k_D
+        self.null_space_gain = k_N
+        self.q_null = q_n
         self.model = model
         self.gains = gains
         self.adapt_kinematics = adapt_kinematics
@@ -180,7 +268,9 @@ class AdaptivePEB:
         np.subtract(x, x_peer, out=ws.dx)
         np.subtract(xd, xd_peer, out=ws.dxd)
         mdl.J_k(q, theta_hat_k, out=ws.J_hat)
-        if self.inverse is None:
+        if self.redundant:
+            self._right_inverse(ws)
+        elif self.inverse is None:
             _invert_into(ws.J_hat, ws.J_hat_inv, ws.inv_work)
         else:
             ws.J_hat_inv[:] = self.inverse(ws.J_hat)
@@ -199,6 +289,12 @@ class AdaptivePEB:
         np.multiply(ws.dx, -alpha, out=ws.xd_r)  # (18)
         ws.xd_r += xd_peer
         np.matmul(ws.J_hat_inv, ws.xd_r, out=ws.qd_r)  # (17)
+        k_N = self.null_space_gain
+        if self.redundant and k_N > 0.0:  # + N z, z = -k_N (q - q_null)
+            np.subtract(q, self.q_null, out=ws.z)
+            ws.z *= -k_N
+            np.matmul(ws.N, ws.z, out=ws.tmp_n)
+            ws.qd_r += ws.tmp_n
         np.subtract(qd, ws.qd_r, out=ws.s)  # (19)
         mdl.J_dot_k(q, qd, theta_hat_k, out=ws.J_hat_dot)  # d/dt J_hat = J_dot_k + J_k(theta_hat_k_dot)
         mdl.J_k(q, ws.theta_hat_k_dot, out=ws.J_tmp)
@@ -207,6 +303,19 @@ class AdaptivePEB:
         np.multiply(ws.dxd, -alpha, out=ws.tmp_m2)
         ws.tmp_m2 -= ws.tmp_m
         np.matmul(ws.J_hat_inv, ws.tmp_m2, out=ws.qdd_r0)
+        if self.redundant:  # + N (Jd^T A_m (xd_r - J z) + z_dot), z_dot = -k_N qd
+            if k_N > 0.0:
+                np.matmul(ws.J_hat, ws.z, out=ws.tmp_m)
+                np.subtract(ws.xd_r, ws.tmp_m, out=ws.tmp_m)
+            else:
+                ws.tmp_m[:] = ws.xd_r
+            np.matmul(ws.A_m, ws.tmp_m, out=ws.tmp_m2)
+            np.matmul(ws.J_hat_dot.T, ws.tmp_m2, out=ws.tmp_n)
+            if k_N > 0.0:
+                np.multiply(qd, -k_N, out=ws.tmp_n2)
+                ws.tmp_n += ws.tmp_n2
+            np.matmul(ws.N, ws.tmp_n, out=ws.tmp_n2)
+            ws.qdd_r0 += ws.tmp_n2
         mdl.Y_M(q, out=ws.Y_M)
         np.matmul(ws.Y_M, theta_hat_d, out=ws.M_hat_T)  # row j: column j of M_hat
         np.matmul(ws.J_hat, qd, out=ws.tmp_m)  # feedback of (24): J_hat qd - xd_peer + alpha dx
@@ -216,11 +325,32 @@ class AdaptivePEB:
         np.matmul(g.K, ws.tmp_m, out=ws.tmp_m2)
         np.matmul(ws.J_hat.T, ws.tmp_m2, out=ws.tau_fb)
         ws.tau_fb *= -1.0
+        if self.joint_damping:  # -k_D s: damps the part of s that J_hat^T K J_hat s does not see (m < n)
+            np.multiply(ws.s, -self.joint_damping, out=ws.tmp_n)
+            ws.tau_fb += ws.tmp_n
         mdl.Y_d(q, qd, ws.qd_r, ws.qdd_r0, out=ws.Y_d)
         np.matmul(ws.Y_d, theta_hat_d, out=ws.tau_0)
         ws.tau_0 += ws.tau_fb
         np.matmul(ws.M_hat_T.T, ws.J_hat_inv, out=ws.A)
         return ws
+
+    def _right_inverse(self, ws: Workspace) -> None:
+        """``J_hat_inv = J^T A_m``, ``A_m = (J J^T + lambda^2 I)^-1`` and ``N = I - J_hat_inv J`` (m < n).
+
+        ``lambda^2`` is 0 without a damped inverse.  No array is allocated (the damping schedule's
+        singular values aside).
+        """
+        J = ws.J_hat
+        np.matmul(J, J.T, out=ws.JJt)
+        if self.inverse is not None:
+            lam2 = self.inverse.damping(J)
+            if lam2 != 0.0:
+                for i in range(ws.JJt.shape[0]):
+                    ws.JJt[i, i] += lam2
+        _invert_into(ws.JJt, ws.A_m, ws.inv_work_m)
+        np.matmul(J.T, ws.A_m, out=ws.J_hat_inv)
+        np.matmul(ws.J_hat_inv, J, out=ws.N)
+        np.subtract(ws.eye_n, ws.N, out=ws.N)
 
     def lyapunov(self, prep: Workspace, M_true, theta_d_true, theta_k_true, theta_hat_d, theta_hat_k) -> float:
         """This side's term of (32): (33) for the master, (34) for the slave [J].
@@ -268,7 +398,8 @@ CONTROLLERS = {
 def make_controller(name: str, model: SideModel, gains: PEBGains, **protection) -> AdaptivePEB:
     """``"proposed"`` (Section 3.3), ``"baseline"`` or ``"baseline_nominal"`` (the scheme of [6]).
 
-    ``protection`` passes ``inverse``, ``projection_d`` and ``projection_k`` on to :class:`AdaptivePEB`.
+    ``protection`` passes ``inverse``, ``projection_d`` and ``projection_k`` (and, for a redundant robot,
+    ``null_space_gain`` and ``q_null``) on to :class:`AdaptivePEB`.
     """
     if name not in CONTROLLERS:
         raise ValueError(f"controller must be one of {sorted(CONTROLLERS)}, got {name!r}")

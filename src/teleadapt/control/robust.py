@@ -14,7 +14,10 @@ Damped least squares (singularity-robust inverse of J_hat)
     ``J_hat^# = J_hat^T (J_hat J_hat^T + lambda^2 I)^-1`` with the schedule of Nakamura & Hanafusa /
     Chiaverini: ``lambda^2 = lambda_max^2 (1 - (sigma_min / epsilon)^2)`` when the smallest singular
     value ``sigma_min < epsilon``, and 0 otherwise — the exact inverse away from singularities, a
-    bounded one near them.
+    bounded one near them.  The same formula serves a redundant robot (``J_hat`` of shape (m, n) with
+    ``m < n``): with ``lambda = 0`` it is the right pseudo-inverse ``J_hat^T (J_hat J_hat^T)^-1``, and
+    ``sigma_min`` is the smallest of its ``m`` singular values.  ``m > n`` is rejected (``J_hat J_hat^T``
+    is then singular).
 """
 
 from __future__ import annotations
@@ -75,13 +78,16 @@ class DampedInverse:
             raise ValueError("damped inverse: need epsilon > 0 and lambda_max >= 0")
 
     def damping(self, J: np.ndarray) -> float:
-        """``lambda^2`` for this Jacobian."""
+        """``lambda^2`` for this Jacobian (shape (m, n), ``m <= n``)."""
+        if J.shape[0] > J.shape[1]:
+            raise ValueError(f"damped inverse: J has more rows than columns {J.shape}; need m <= n")
         sigma_min = np.linalg.svd(J, compute_uv=False)[-1]
         if sigma_min >= self.epsilon:
             return 0.0
         return self.lambda_max**2 * (1.0 - (sigma_min / self.epsilon) ** 2)
 
     def __call__(self, J: np.ndarray) -> np.ndarray:
+        """``J^T (J J^T + lambda^2 I)^-1`` (``J^-1`` when square and undamped)."""
         lam2 = self.damping(J)
         if lam2 == 0.0 and J.shape[0] == J.shape[1]:
             return np.linalg.inv(J)

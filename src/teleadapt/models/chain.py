@@ -143,7 +143,6 @@ class _TrigRing:
         self.R, *g = ring(gens, QQ if exact else RR)
         self.s, self.c = g[:n], g[n:2 * n]
         self.qd = g[2 * n + len(params):]
-        self.pythag = [self.s[k] ** 2 + self.c[k] ** 2 - 1 for k in range(n)]
         self.back = {**{self.s_syms[k]: sp.sin(q[k]) for k in range(n)},
                      **{self.c_syms[k]: sp.cos(q[k]) for k in range(n)}}
 
@@ -164,11 +163,24 @@ class _TrigRing:
         """
         if not p:
             return p
-        p = p.rem(self.pythag)
-        if not self.exact and p:
-            cut = 1e-13 * max(abs(v) for v in p.values())
-            p = self.R({k: v for k, v in p.items() if abs(v) > cut})
-        return p
+        out: dict = {}
+        stack = list(p.items())
+        while stack:  # s_k^2 -> 1 - c_k^2 until no sine appears squared
+            monom, coeff = stack.pop()
+            k = next((k for k in range(self.n) if monom[k] >= 2), None)
+            if k is None:
+                out[monom] = out.get(monom, 0) + coeff
+                continue
+            lower = monom[:k] + (monom[k] - 2,) + monom[k + 1:]
+            j = self.n + k
+            stack.append((lower, coeff))
+            stack.append((lower[:j] + (lower[j] + 2,) + lower[j + 1:], -coeff))
+        if not self.exact and out:
+            cut = 1e-13 * max(abs(v) for v in out.values())
+            out = {k: v for k, v in out.items() if abs(v) > cut}
+        else:
+            out = {k: v for k, v in out.items() if v}
+        return self.R(out) if out else self.R.zero
 
     def dq(self, p, k: int):
         return self.c[k] * p.diff(self.s[k]) - self.s[k] * p.diff(self.c[k])

@@ -18,7 +18,7 @@ import numpy as np
 from ..control.peb import CONTROLLERS
 from ..interaction.forces import (FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce,
                                   ZeroForce)
-from ..models.model import PARAMETERIZATIONS, ROBOTS
+from ..models.model import PARAMETERIZATIONS, ROBOTS, default_parameterization
 from ..models.regressor import ParameterizationError
 from ..sim.closed_loop import PEER_ACCELERATION
 
@@ -226,21 +226,29 @@ def _interaction(table: Any, field: str, dim: int) -> InteractionSpec:
 
 
 def _side(table: Any, tag: str, robot: str) -> SideSpec:
+    """One side; vector lengths follow the robot: ``x0`` has m entries, ``theta_hat_k0`` one per theta_k."""
     if not isinstance(table, dict):
         raise ScenarioError(tag, "must be a table")
+    desc = ROBOTS[robot]
     contact = "operator" if tag == "master" else "environment"
     _no_extra(table, {"parameters", "x0", "elbow", "theta_hat_d0", "theta_hat_k0", contact, "friction"}, tag)
-    params_t = _take(table, "parameters", tag)
+    params_t = _take(table, "parameters", tag, {})
     if not isinstance(params_t, dict):
         raise ScenarioError(f"{tag}.parameters", "must be a table of parameter values")
-    names = ROBOTS[robot].parameter_names
+    names = desc.parameter_names
     _no_extra(params_t, set(names), f"{tag}.parameters")
-    params = {k: _number(_take(params_t, k, f"{tag}.parameters"), f"{tag}.parameters.{k}",
-                         low=0.0, low_open=True) for k in names}
-    x0 = _vector(_take(table, "x0", tag), f"{tag}.x0", 2)
+    params = {}
+    for p in desc.parameters:  # values not given are the datasheet's nominal ones
+        field = f"{tag}.parameters.{p.name}"
+        v = params_t.get(p.name, p.nominal)
+        params[p.name] = _number(v, field) if p.unit == "rad" else _number(v, field, low=0.0, low_open=True)
+    for name, value in desc.values(params).items():
+        if not math.isfinite(value):
+            raise ScenarioError(f"{tag}.parameters", f"the derived quantity {name} is not finite with these values")
+    x0 = _vector(_take(table, "x0", tag), f"{tag}.x0", desc.m)
     elbow = _choice(_take(table, "elbow", tag, "positive"), f"{tag}.elbow", _ELBOWS)
     try:
-        ROBOTS[robot].initial_joints(x0, params, elbow)
+        desc.initial_joints(x0, params, elbow)
     except ValueError as exc:
         raise ScenarioError(f"{tag}.x0", str(exc)) from None
     th_d = _take(table, "theta_hat_d0", tag)
@@ -252,9 +260,9 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
         x0=x0,
         elbow=elbow,
         theta_hat_d0=_vector(th_d, f"{tag}.theta_hat_d0", len(th_d)),
-        theta_hat_k0=_vector(_take(table, "theta_hat_k0", tag), f"{tag}.theta_hat_k0", 2),
-        interaction=_interaction(table.get(contact), f"{tag}.{contact}", 2),
-        friction=_friction(table.get("friction"), f"{tag}.friction"),
+        theta_hat_k0=_vector(_take(table, "theta_hat_k0", tag), f"{tag}.theta_hat_k0", len(desc.kinematic)),
+        interaction=_interaction(table.get(contact), f"{tag}.{contact}", desc.m),
+        friction=_friction(table.get("friction"), f"{tag}.friction", desc.n),
     )
 
 
@@ -273,12 +281,13 @@ def parse_scenario(data: dict) -> Scenario:
     controllers = tuple(_choice(c, f"controllers[{i}]", sorted(CONTROLLERS)) for i, c in enumerate(ctrls))
     robot = _choice(_take(data, "robot", ""), "robot", sorted(ROBOTS))
     gravity = _number(_take(data, "gravity", "", 0.0), "gravity", low=0.0)
-    parameterization = _choice(_take(data, "parameterization", "", "paper"), "parameterization",
-                               PARAMETERIZATIONS)
+    parameterization = _choice(_take(data, "parameterization", "", default_parameterization(robot)),
+                               "parameterization", PARAMETERIZATIONS)
     master = _side(_take(data, "master", ""), "master", robot)
     slave = _side(_take(data, "slave", ""), "slave", robot)
 
-    gains = _gains(_take(data, "gains", ""), master, slave)
+    desc = ROBOTS[robot]
+    gains = _gains(_take(data, "gains", ""), master, slave, desc.m, len(desc.kinematic), desc.n)
 
     s = data.get("simulation", {})
     if not isinstance(s, dict):
@@ -322,22 +331,25 @@ def parse_scenario(data: dict) -> Scenario:
     return scenario
 
 
-def _gains(g: Any, master: SideSpec, slave: SideSpec) -> dict[str, Any]:
+def _gains(g: Any, master: SideSpec, slave: SideSpec, m: int, w: int, n: int) -> dict[str, Any]:
     """Table 2 form (``alpha``, ``K_m``, ``K_s``) or Table 4 form (``K_mv, K_mp, K_sv, K_sp``).
 
     The Table 4 form is ``K_v dxd + K_p dx = K_v (dxd + alpha dx)`` with ``alpha = K_p / K_v`` per side
-    (Section 5.2), so ``K_p`` must be a scalar multiple of ``K_v``.
+    (Section 5.2), so ``K_p`` must be a scalar multiple of ``K_v``.  ``K`` gains are (m, m), ``L_*k``
+    (w, w), ``L_*d`` one per dynamic parameter.  A redundant robot (m < n) may add ``null_space_gain``
+    [1/s] (>= 0) and ``q_null`` (n joint angles [rad]): ``qd_r`` gains ``-k_N (I - J^+ J)(q - q_null)``;
+    ``joint_damping`` [N m s/rad] (>= 0, any robot) adds ``-k_D s`` to the torque.
     """
     if not isinstance(g, dict):
         raise ScenarioError("gains", "must be a table")
-    common = {"L_md", "L_sd", "L_mk", "L_sk"}
+    common = {"L_md", "L_sd", "L_mk", "L_sk", "null_space_gain", "q_null", "joint_damping"}
     table4 = any(k in g for k in ("K_mv", "K_mp", "K_sv", "K_sp"))
     out: dict[str, Any] = {}
     if table4:
         _no_extra(g, common | {"K_mv", "K_mp", "K_sv", "K_sp"}, "gains")
         for tag in ("m", "s"):
-            K_v = _spd(_take(g, f"K_{tag}v", "gains"), f"gains.K_{tag}v", 2)
-            K_p = _spd(_take(g, f"K_{tag}p", "gains"), f"gains.K_{tag}p", 2)
+            K_v = _spd(_take(g, f"K_{tag}v", "gains"), f"gains.K_{tag}v", m)
+            K_p = _spd(_take(g, f"K_{tag}p", "gains"), f"gains.K_{tag}p", m)
             ratio = K_p[0, 0] / K_v[0, 0]
             if not np.allclose(K_p, ratio * K_v, rtol=1e-12, atol=0.0):
                 raise ScenarioError(f"gains.K_{tag}p", f"must be a scalar multiple of gains.K_{tag}v "
@@ -349,9 +361,14 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec) -> dict[str, Any]:
         for tag in ("m", "s"):
             key = f"alpha_{tag}" if f"alpha_{tag}" in g else "alpha"
             out[f"alpha_{tag}"] = _number(_take(g, key, "gains"), f"gains.{key}", low=0.0, low_open=True)
-            out[f"K_{tag}"] = _spd(_take(g, f"K_{tag}", "gains"), f"gains.K_{tag}", 2)
+            out[f"K_{tag}"] = _spd(_take(g, f"K_{tag}", "gains"), f"gains.K_{tag}", m)
     for key in ("L_mk", "L_sk"):
-        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", 2)
+        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", w)
+    out["null_space_gain"] = _number(g.get("null_space_gain", 0.0), "gains.null_space_gain", low=0.0)
+    if out["null_space_gain"] > 0.0 and m == n:
+        raise ScenarioError("gains.null_space_gain", f"needs a redundant robot (task dimension m < n); here m = n = {n}")
+    out["q_null"] = _vector(g.get("q_null", [0.0] * n), "gains.q_null", n)
+    out["joint_damping"] = _number(g.get("joint_damping", 0.0), "gains.joint_damping", low=0.0)
     for key, side in (("L_md", master), ("L_sd", slave)):
         out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", len(side.theta_hat_d0))
     return out
@@ -439,21 +456,21 @@ def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
         v = t.get(f"tau_max_{tag}")
         if v is not None:
             v = tuple(_number(x, f"protection.tau_max_{tag}[{j}]", low=0.0, low_open=True)
-                      for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", 2)))
+                      for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", len(master.friction[0]))))
         tau[tag] = v
     return ProtectionSpec(bounds=bounds, damped_inverse=dls, tau_max_m=tau["m"], tau_max_s=tau["s"])
 
 
-def _friction(t: Any, field: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def _friction(t: Any, field: str, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if t is None:
-        return (0.0, 0.0), (0.0, 0.0)
+        return (0.0,) * n, (0.0,) * n
     if not isinstance(t, dict):
         raise ScenarioError(field, "must be a table with viscous and coulomb")
     _no_extra(t, {"viscous", "coulomb"}, field)
     vis = tuple(_number(v, f"{field}.viscous[{j}]", low=0.0)
-                for j, v in enumerate(_vector(t.get("viscous", [0.0, 0.0]), f"{field}.viscous", 2)))
+                for j, v in enumerate(_vector(t.get("viscous", [0.0] * n), f"{field}.viscous", n)))
     cou = tuple(_number(v, f"{field}.coulomb[{j}]", low=0.0)
-                for j, v in enumerate(_vector(t.get("coulomb", [0.0, 0.0]), f"{field}.coulomb", 2)))
+                for j, v in enumerate(_vector(t.get("coulomb", [0.0] * n), f"{field}.coulomb", n)))
     return vis, cou
 
 

@@ -40,8 +40,12 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
         # terms that are zero in the scenario are not parameters of the model at all
         values.update({k: v for k, v in zip(_IMPEDANCE_NAMES[model.kind], (it.m, it.b, it.k)) if v != 0.0})
         gains = PEBGains(alpha=g[f"alpha_{tag}"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
+        null = {"joint_damping": g["joint_damping"]}
+        if model.m < model.n:
+            null.update(null_space_gain=g["null_space_gain"], q_null=np.array(g["q_null"]))
         law = make_controller(controller, model, gains, inverse=inverse,
-                              projection_d=_box(prot.bounds[f"{tag}d"]), projection_k=_box(prot.bounds[f"{tag}k"]))
+                              projection_d=_box(prot.bounds[f"{tag}d"]), projection_k=_box(prot.bounds[f"{tag}k"]),
+                              **null)
         sides.append(Side(model=model, p=model.parameter_vector(values), force=spec.force,
                           impedance=(it.m, it.b, it.k), controller=law,
                           friction=Friction(viscous=spec.friction[0], coulomb=spec.friction[1])))

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..models.model import ROBOTS
 from .build import build_loop, build_sampled, initial_state
 from .closed_loop import SimulationError
 from .result import Result
@@ -62,10 +63,17 @@ def simulate(sc, controller: str, *, duration: float | None = None,
         "method": sim.method, "rtol": sim.rtol, "atol": sim.atol, "output_dt": sim.output_dt,
         "peer_acceleration": sim.peer_acceleration, "nfev": int(sol.nfev), "wall_s": wall,
         "theta_md_names": list(m.theta_d_names), "theta_sd_names": list(s.theta_d_names),
-        "theta_k_names": list(m.theta_k_names),
+        "theta_k_names": list(m.theta_k_names), **_task_meta(sc),
         "adapt_kinematics": loop.master.controller.adapt_kinematics, "timing": "continuous",
     }
     return Result(t=sol.t.copy(), signals=signals, meta=meta)
+
+
+def _task_meta(sc) -> dict:
+    desc = ROBOTS[sc.robot]
+    return {"robot": sc.robot, "task_labels": list(desc.task_labels), "task_unit": desc.task_unit,
+            "theta_k_true_m": [float(v) for v in desc.theta_k_values(sc.master.parameters)],
+            "theta_k_true_s": [float(v) for v in desc.theta_k_values(sc.slave.parameters)]}
 
 
 def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
@@ -84,7 +92,7 @@ def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
                               if sc.simulation.peer_acceleration == "filtered" else "left out (zero)"),
         "nfev": 4 * tm.substeps * round(T / tm.dt), "timing": "sampled", "dt": tm.dt,
         "theta_md_names": list(master.model.theta_d_names), "theta_sd_names": list(slave.model.theta_d_names),
-        "theta_k_names": list(master.model.theta_k_names),
+        "theta_k_names": list(master.model.theta_k_names), **_task_meta(sc),
         "adapt_kinematics": master.controller.adapt_kinematics,
     }
     try:
