@@ -36,8 +36,9 @@ EXACT_TOL = 1e-9
 DERIVATIVE_TOL = 1e-7
 
 
-def load_description(spec: str | Path | RobotDescription, uncertain=None) -> RobotDescription:
-    """A built-in robot name, a URDF path (with ``uncertain`` value names), or a description."""
+def load_description(spec: str | Path | RobotDescription, uncertain=None, task_axes=None) -> RobotDescription:
+    """A built-in robot name, a URDF path (with ``uncertain`` value names and ``task_axes``), or a
+    description."""
     if isinstance(spec, RobotDescription):
         return spec
     spec = str(spec)
@@ -50,7 +51,7 @@ def load_description(spec: str | Path | RobotDescription, uncertain=None) -> Rob
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.exists():
             raise DescriptionError("description", f"file not found: {path}")
-        return urdf_description(path, uncertain)
+        return urdf_description(path, uncertain, task_axes=task_axes)
     raise DescriptionError("description", f"{spec!r} is neither a built-in robot ({sorted(ROBOTS)}) nor a URDF file")
 
 
@@ -122,9 +123,9 @@ class RobotModel:
 
 def load_model(spec, uncertain=None, *, gravity: float = 9.81, kind: str = "environment",
                active=(False, False, False), parameterization: str = "base",
-               values: dict[str, float] | None = None) -> RobotModel:
+               values: dict[str, float] | None = None, task_axes=None) -> RobotModel:
     """Compile a description (``kind``/``active``: the robot alone by default) with its values."""
-    desc = load_description(spec, uncertain)
+    desc = load_description(spec, uncertain, task_axes)
     if not desc.gravity_direction:
         gravity = 0.0  # a horizontal robot
     side = side_model(desc, kind, gravity=gravity, active=active, parameterization=parameterization)

@@ -1,4 +1,4 @@
-"""``teleadapt`` command line: ``teleadapt reproduce [--out DIR]``."""
+"""``teleadapt`` command line: ``teleadapt reproduce [--out DIR]``, ``teleadapt check-model DESCRIPTION``."""
 
 from __future__ import annotations
 
@@ -103,6 +103,35 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _check_model(args) -> int:
+    """Compile a robot and print the worst residual of every identity; exit 1 when one fails."""
+    from .check import check_model, load_model
+    from .models.description import DescriptionError
+    from .models.regressor import ParameterizationError
+    from .models.urdf import URDFError
+
+    if args.task_axes is not None and (not args.task_axes or set(args.task_axes) - set("xyz")
+                                       or len(set(args.task_axes)) != len(args.task_axes)):
+        print(f"teleadapt check-model: --task-axes must be distinct letters of xyz, got {args.task_axes!r}",
+              file=sys.stderr)
+        return 2
+    try:
+        axes = None if args.task_axes is None else tuple("xyz".index(c) for c in args.task_axes)
+        model = load_model(args.description, args.uncertain or None, gravity=args.gravity,
+                           parameterization=args.parameterization, task_axes=axes)
+    except (DescriptionError, URDFError, ParameterizationError, ValueError) as exc:
+        print(f"teleadapt check-model: {exc}", file=sys.stderr)
+        return 2
+    report = check_model(model, samples=args.samples, seed=args.seed, pinocchio=not args.no_pinocchio)
+    print(report.format())
+    if args.show_parameters:
+        print("dynamic parameters:")
+        for line in model.base_parameters():
+            print(f"  {line}")
+        print("kinematic parameters: " + ", ".join(model.side.theta_k_names))
+    return 0 if report.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="teleadapt", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -115,6 +144,21 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override every scenario's duration [s] (for quick looks)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
+    chk = sub.add_parser("check-model", help="compile a robot and check its identities and Pinocchio agreement")
+    chk.add_argument("description", metavar="DESCRIPTION", help="a built-in robot name or a URDF file")
+    chk.add_argument("--uncertain", nargs="+", metavar="NAME", default=[],
+                     help="URDF values to make uncertain: LINK.mass, LINK.mx|my|mz, LINK.ixx..izz, JOINT.x|y|z, "
+                          "tool.x|y|z (default: every link's inertial values and the non-zero link translations)")
+    chk.add_argument("--task-axes", default=None, metavar="AXES",
+                     help="tool coordinates forming the task of a URDF, e.g. xy (default: xyz)")
+    chk.add_argument("--gravity", type=float, default=9.81, help="[m/s^2] along the robot's gravity direction")
+    chk.add_argument("--parameterization", default="base", choices=("base", "grouped", "paper"))
+    chk.add_argument("--samples", type=int, default=20, help="random states per identity (default 20)")
+    chk.add_argument("--seed", type=int, default=0)
+    chk.add_argument("--no-pinocchio", action="store_true", help="skip the comparison with Pinocchio")
+    chk.add_argument("--show-parameters", action="store_true",
+                     help="print which physical combination each dynamic parameter is")
+    chk.set_defaults(func=_check_model)
     return parser
 
 

@@ -341,7 +341,7 @@ URDF_FIELDS = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz
 
 
 def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *,
-                     gravity_direction=(0.0, 0.0, -1.0)) -> RobotDescription:
+                     gravity_direction=(0.0, 0.0, -1.0), task_axes: Sequence[int] | None = None) -> RobotDescription:
     """A URDF serial chain, with chosen values made uncertain (nominal value: the URDF's).
 
     ``uncertain`` names values as ``<link>.<field>`` with a field of :data:`URDF_FIELDS` — the standard
@@ -350,7 +350,8 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
     joint-origin translations and the tool offset, which become kinematic parameters.  ``None`` (the
     default) makes every link's ten inertial parameters uncertain and every non-zero translation after
     the first joint a kinematic parameter.  Values not named stay the URDF's numbers; the dynamics must
-    still be covered by uncertain values (a term no parameter multiplies is reported).
+    still be covered by uncertain values (a term no parameter multiplies is reported).  ``task_axes``
+    picks tool coordinates (0, 1, 2 for x, y, z); the default is all three, which needs ``n >= 3``.
     """
     from .urdf import load_urdf
 
@@ -393,8 +394,13 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
             raise DescriptionError(f"uncertain.{unknown[0]}", f"no such value in {Path(path).name}; names look like "
                                                               f"{fields} (fields {list(URDF_FIELDS)} of a moving link, "
                                                               "x/y/z of a joint origin or the tool)")
+    axes = (0, 1, 2) if task_axes is None else tuple(task_axes)
+    if len(axes) > len(joints):
+        raise DescriptionError("task_axes", f"{Path(path).name} has {len(joints)} joints, fewer than the "
+                                            f"{len(axes)} task axes {axes}; choose at most {len(joints)} "
+                                            "(e.g. --task-axes xy)")
     return chain_description(_identifier(ch.name), joints, links, tool, params, kinematic,
-                             gravity_direction=gravity_direction,
+                             gravity_direction=gravity_direction, task_axes=axes,
                              summary=f"URDF {Path(path).name}: {len(joints)} revolute joints")
 
 
