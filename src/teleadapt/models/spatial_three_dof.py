@@ -15,7 +15,8 @@ m3
 Joint 1 turns the turret about the vertical z axis; joints 2 (shoulder) and 3 (elbow) pitch about the
 turret's y axis — the yaw/pitch/pitch layout of PHANToM-type haptic devices.  Lengths and masses are
 round numbers of that device's size, not a vendor datasheet.  The turret is a rod along z of length
-``d0``; upper arm and forearm are rods along x (radius 0.01 m).  Task: the tip's ``(x, y, z)`` [m];
+``d0`` and radius 0.04 m (its yaw inertia keeps the yaw mode from becoming stiff when the arm points
+up); upper arm and forearm are rods along x of radius 0.01 m.  Task: the tip's ``(x, y, z)`` [m];
 ``theta_k = [d0, a1, a2]``; gravity along ``-z``.
 """
 
@@ -29,11 +30,8 @@ from .description import Parameter, chain_description
 __all__ = ["NAME", "DESCRIPTION"]
 
 NAME = "spatial_three_dof"
-_R = sp.Rational(1, 100)  # rod radius [m]
-
-
-def _rod(m, length, axis: int) -> RigidLink:
-    ia, it = m * _R**2 / 2, m * (3 * _R**2 + length**2) / 12
+def _rod(m, length, axis: int, radius) -> RigidLink:
+    ia, it = m * radius**2 / 2, m * (3 * radius**2 + length**2) / 12
     com, diag = [0, 0, 0], [it, it, it]
     com[axis], diag[axis] = length / 2, ia
     return RigidLink(m, tuple(com), (diag[0], 0, 0, diag[1], 0, diag[2]))
@@ -45,7 +43,8 @@ DESCRIPTION = chain_description(
     NAME,
     joints=[RevoluteJoint((0, 0, 0), axis=(0, 0, 1)), RevoluteJoint((0, 0, _d0), axis=(0, 1, 0)),
             RevoluteJoint((_a1, 0, 0), axis=(0, 1, 0))],
-    links=[_rod(_m1, _d0, 2), _rod(_m2, _a1, 0), _rod(_m3, _a2, 0)],
+    links=[_rod(_m1, _d0, 2, sp.Rational(1, 25)), _rod(_m2, _a1, 0, sp.Rational(1, 100)),
+           _rod(_m3, _a2, 0, sp.Rational(1, 100))],
     tool_xyz=(_a2, 0, 0),
     parameters=(Parameter("d0", 0.10, "m", "shoulder height above the yaw joint"),
                 Parameter("a1", 0.21, "m", "upper-arm length"), Parameter("a2", 0.21, "m", "forearm length"),
