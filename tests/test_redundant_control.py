@@ -350,3 +350,29 @@ def test_closed_loop_redundant_teleoperation(planar3, k_N, T, factor):
     assert err[-1] < err[0] / factor, f"task error {err[0]:.3g} -> {err[-1]:.3g}"
     assert np.max(np.diff(V)) <= 1e-6, f"V increased by {np.max(np.diff(V)):.3g}"
     assert V[0] - V[-1] > 0.5  # not vacuous: s, dx and theta_tilde_k terms fall from about 1
+
+
+# -- joint damping: -k_D s, the extension that damps the null-space part of s ---------------------------
+
+def test_joint_damping_adds_minus_k_D_s(planar3):
+    mdl, p = planar3
+    rng = np.random.default_rng(5)
+    q, qd, x, xd, x_p, xd_p, th_d, th_k = _random_inputs(rng, mdl, p)
+    xdd_p = rng.normal(size=mdl.m)
+    plain, damped = _law(mdl, null_space_gain=1.0), _law(mdl, null_space_gain=1.0, joint_damping=2.5)
+    ws0 = plain.prepare(q, qd, x, xd, x_p, xd_p, th_d, th_k)
+    tau0 = plain.finish(ws0, q, qd, xdd_p, th_d)[0].copy()
+    ws1 = damped.prepare(q, qd, x, xd, x_p, xd_p, th_d, th_k)
+    tau1, th_d_dot1, _ = damped.finish(ws1, q, qd, xdd_p, th_d)
+    assert np.linalg.norm(ws1.s) > 1e-3  # a non-trivial s, so the check below can fail
+    np.testing.assert_allclose(tau1 - tau0, -2.5 * ws1.s, rtol=1e-12, atol=1e-12)
+    # the adaptation law and the reference motion are untouched
+    np.testing.assert_array_equal(ws1.qd_r, ws0.qd_r)
+    np.testing.assert_allclose(th_d_dot1, ws0.theta_hat_d_dot, rtol=1e-14, atol=0.0)
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), "x"])
+def test_joint_damping_rejects_bad_values(planar3, bad):
+    mdl, _ = planar3
+    with pytest.raises(ValueError, match="joint_damping"):
+        _law(mdl, joint_damping=bad)
