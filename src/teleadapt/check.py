@@ -68,6 +68,7 @@ class RobotModel:
     side: SideModel
     values: dict[str, float]
     gravity: float
+    parameterization: str = "base"
     p: np.ndarray = field(init=False)
 
     def __post_init__(self):
@@ -132,7 +133,7 @@ def load_model(spec, uncertain=None, *, gravity: float = 9.81, kind: str = "envi
     vals = desc.values(values)
     for name, v in zip(("m_e", "b_e", "k_e") if kind == "environment" else ("m_h", "b_h", "k_h"), (2.0, 5.0, 50.0)):
         vals.setdefault(name, v)  # a representative operator/environment when its terms are active
-    return RobotModel(desc, side, vals, gravity)
+    return RobotModel(desc, side, vals, gravity, parameterization or "base")
 
 
 @dataclass(frozen=True)
@@ -192,14 +193,18 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
     lhs = [model.Y_k(q, qd) @ model.theta_k for q, qd, *_ in states]
     rhs = [model.jacobian(q) @ qd for q, qd, *_ in states]
     lines.append(_line("Y_k theta_k = J qd", _rel([a - b for a, b in zip(lhs, rhs)], rhs), EXACT_TOL))
-    # Property 2: x^T (M_dot - 2C) x = 0, and M symmetric positive definite
+    # Property 2 (robot) / 4 (combined): M_dot - 2C skew-symmetric; on a combined model with damping b
+    # its symmetric part is -2 b J^T J (docs/paper-errata.md, entry 8), which is taken out first
+    b = next((model.values[k] for k in ("b_e", "b_h") if k in model.side.parameter_names), 0.0)
     skew, Ms = [], []
     for q, qd, x, _ in states:
         Md = _d(model.M, q, qd)
-        S = Md - 2 * model.C(q, qd)
+        J = model.jacobian(q)
+        S = Md - 2 * model.C(q, qd) + 2 * b * J.T @ J
         skew.append(S + S.T)
         Ms.append(Md)
-    lines.append(_line("M_dot - 2C skew-symmetric", _rel(skew, Ms), DERIVATIVE_TOL, "M_dot by differences"))
+    label = "M_dot - 2C skew-symmetric" if b == 0.0 else "M_dot - 2C + 2 b J^T J skew-symmetric (damping b)"
+    lines.append(_line(label, _rel(skew, Ms), DERIVATIVE_TOL, "M_dot by differences"))
     eig = min(float(np.linalg.eigvalsh(model.M(q)).min()) for q, *_ in states)
     asym = _rel([model.M(q) - model.M(q).T for q, *_ in states], [model.M(q) for q, *_ in states])
     lines.append(CheckLine("M symmetric positive definite", asym, EXACT_TOL,
@@ -221,7 +226,7 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
     ratio = float(sv[-1] / sv[0])
     lines.append(CheckLine(f"Y_d columns full rank ({Y.shape[1]} parameters)", ratio, 1e-8,
                            "pass" if ratio > 1e-8 else "FAIL",
-                           f"smallest/largest singular value of the scaled stack; {model.side.dynamic.name} set"))
+                           f"smallest/largest singular value of the scaled stack; {model.parameterization} set"))
     lines.extend(_pinocchio_lines(model, states) if pinocchio else
                  [CheckLine("Pinocchio agreement", None, EXACT_TOL, "skip", "not requested")])
     header = (f"{model.description.name}: n = {n} joints, m = {m} task axes, {model.side.p_d} dynamic and "

@@ -109,6 +109,10 @@ def _stack(Y_fn, s, count: int, rng: np.random.Generator) -> np.ndarray:
     return np.vstack([Y_fn(*x) for x in _state_samples(s, count, rng)])
 
 
+#: Columns whose norm is below this fraction of the largest one are numerically zero.
+_VANISHING_COLUMN = 1e-12
+
+
 def _independent_columns(A: np.ndarray, tol: float) -> list[int]:
     """Indices of the columns of ``A`` (unit norm) that raise the rank, in order (Gram-Schmidt, twice)."""
     Q = np.empty((A.shape[0], 0))
@@ -166,7 +170,11 @@ def base_parameters(model: CombinedModel, name: str = "base", *, seed: int = 0) 
 
     A = _stack(Y_fn, s, max(3, math.ceil(3 * p / n)), rng)
     scale = np.linalg.norm(A, axis=0)
-    scale[scale == 0.0] = 1.0  # a column that vanishes numerically is dependent on anything
+    # A column of round-off (a floating-point model's leftover sin^2 + cos^2 - 1, ~1e-16 of the others)
+    # must not count as independent once normalised: it vanishes, and is dependent on anything.
+    vanishing = scale <= _VANISHING_COLUMN * scale.max()
+    A[:, vanishing] = 0.0
+    scale[vanishing] = 1.0
     A = A / scale
     kept = _independent_columns(A, RANK_TOLERANCE)
     dependent = [j for j in range(p) if j not in kept]

@@ -62,7 +62,11 @@ class Parameter:
             raise DescriptionError("parameters", f"a parameter name must be an identifier, got {self.name!r}")
         if self.nominal is None:
             raise DescriptionError(f"parameters.{self.name}", "an uncertain value needs a nominal value")
-        v = float(self.nominal)
+        try:
+            v = float(self.nominal)
+        except (TypeError, ValueError):
+            raise DescriptionError(f"parameters.{self.name}", f"nominal value must be a number, "
+                                                              f"got {self.nominal!r}") from None
         if not math.isfinite(v):
             raise DescriptionError(f"parameters.{self.name}", f"nominal value must be finite, got {self.nominal!r}")
         object.__setattr__(self, "nominal", v)
@@ -229,10 +233,13 @@ def _check_links(links, values: dict[str, float]) -> None:
     env = {sp.Symbol(k, real=True): v for k, v in values.items()}
     for i, ln in enumerate(links):
         mass = float(sp.sympify(ln.mass).subs(env))
-        if not mass > 0.0:
-            raise DescriptionError(f"links[{i}].mass", f"must be > 0 at the nominal values, got {mass:g} kg")
         ixx, ixy, ixz, iyy, iyz, izz = (float(sp.sympify(v).subs(env)) for v in ln.inertia)
         I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if mass == 0.0 and not np.any(I):
+            continue  # a massless link (e.g. between two joints of a wrist)
+        if not mass > 0.0:
+            raise DescriptionError(f"links[{i}].mass", f"must be > 0 at the nominal values (or the link entirely "
+                                                       f"massless), got {mass:g} kg")
         if isinstance(ln, InertialLink):  # about the centre of mass: I_o - m (c^T c 1 - c c^T)
             c = np.array([float(sp.sympify(v).subs(env)) for v in ln.first_moment]) / mass
             I = I - mass * (c @ c * np.eye(3) - np.outer(c, c))

@@ -135,6 +135,9 @@ def load_urdf(path: str | Path) -> UrdfChain:
         else:
             raise URDFError(f"joint '{jname}': type {jtype!r} is not supported (revolute, continuous, fixed)")
         link = child
+    stray = sorted(set(links) - seen - {roots[0]})
+    if stray:
+        raise URDFError(f"links {stray} are not reached from the root '{roots[0]}': the links do not form a tree")
     if not chain_j:
         raise URDFError(f"{path}: the chain has no moving joint")
     tool_xyz = tuple(float(v) for v in tool[:3, 3])
