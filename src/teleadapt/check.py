@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import sympy as sp
 
 from .models.chain import InertialLink, RigidLink
 from .models.description import DescriptionError, RobotDescription, urdf_description
@@ -236,14 +235,7 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
 
 
 def _rigid(link, values: dict) -> RigidLink:
-    if not isinstance(link, InertialLink):
-        return link
-    env = {sp.Symbol(k, real=True): v for k, v in values.items()}
-    m = float(sp.sympify(link.mass).subs(env))
-    c = np.array([float(sp.sympify(h).subs(env)) for h in link.first_moment]) / m
-    ixx, ixy, ixz, iyy, iyz, izz = (float(sp.sympify(v).subs(env)) for v in link.inertia)
-    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) - m * (c @ c * np.eye(3) - np.outer(c, c))
-    return RigidLink(m, tuple(c), (I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2]))
+    return link.to_rigid(values) if isinstance(link, InertialLink) else link
 
 
 def _pinocchio_lines(model: RobotModel, states) -> list[CheckLine]:

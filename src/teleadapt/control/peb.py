@@ -154,6 +154,17 @@ def _invert_into(A: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     out[:] = aug[:, n:]
 
 
+def _nonnegative(name: str, value, unit: str) -> float:
+    """``value`` as a finite float >= 0, or a ``ValueError`` naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number >= 0 [{unit}], got {value!r}") from None
+    if not (np.isfinite(v) and v >= 0.0):
+        raise ValueError(f"{name} must be a finite number >= 0 [{unit}], got {value!r}")
+    return v
+
+
 class AdaptivePEB:
     """One side of the adaptive PEB teleoperation controller (24)-(29).
 
@@ -197,12 +208,7 @@ class AdaptivePEB:
         if m > n:
             raise ValueError(f"task dimension m={m} exceeds joint count n={n}: the PEB law needs J_hat to "
                              "have full row rank")
-        try:
-            k_N = float(null_space_gain)
-        except (TypeError, ValueError):
-            raise ValueError(f"null_space_gain must be a number >= 0, got {null_space_gain!r}") from None
-        if not (np.isfinite(k_N) and k_N >= 0.0):
-            raise ValueError(f"null_space_gain must be a finite number >= 0, got {null_space_gain!r}")
+        k_N = _nonnegative("null_space_gain", null_space_gain, "1/s")
         if q_null is None:
             q_n = np.zeros(n)
         else:
@@ -216,13 +222,7 @@ class AdaptivePEB:
         if self.redundant and inverse is not None and not hasattr(inverse, "damping"):
             raise TypeError("with m < n the inverse must be a DampedInverse (its damping enters qdd_r), "
                             f"got {type(inverse).__name__}")
-        try:
-            k_D = float(joint_damping)
-        except (TypeError, ValueError):
-            raise ValueError(f"joint_damping must be a number >= 0, got {joint_damping!r}") from None
-        if not (np.isfinite(k_D) and k_D >= 0.0):
-            raise ValueError(f"joint_damping must be a finite number >= 0 [N m s/rad], got {joint_damping!r}")
-        self.joint_damping = k_D
+        self.joint_damping = _nonnegative("joint_damping", joint_damping, "N m s/rad")
         self.null_space_gain = k_N
         self.q_null = q_n
         self.model = model

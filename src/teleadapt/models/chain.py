@@ -65,6 +65,18 @@ class InertialLink:
     def com(self) -> tuple:
         return tuple(sp.sympify(h) / sp.sympify(self.mass) for h in self.first_moment)
 
+    def to_rigid(self, values: dict[str, float]) -> RigidLink:
+        """The numeric :class:`RigidLink` (inertia about the COM, ``I_o - m (c^T c 1 - c c^T)``) at ``values``
+        (names to floats); the link must have mass > 0."""
+        env = {sp.Symbol(k, real=True): v for k, v in values.items()}
+        m = float(sp.sympify(self.mass).subs(env))
+        c = [float(sp.sympify(h).subs(env)) / m for h in self.first_moment]
+        I = [float(sp.sympify(v).subs(env)) for v in self.inertia]
+        cc = sum(x * x for x in c)
+        ixx, iyy, izz = (I[0] - m * (cc - c[0] ** 2), I[3] - m * (cc - c[1] ** 2), I[5] - m * (cc - c[2] ** 2))
+        ixy, ixz, iyz = I[1] + m * c[0] * c[1], I[2] + m * c[0] * c[2], I[4] + m * c[1] * c[2]
+        return RigidLink(m, tuple(c), (ixx, ixy, ixz, iyy, iyz, izz))
+
 
 def link_values(link) -> tuple:
     """The ten inertial entries of a link, in its own form (for keys and checks)."""

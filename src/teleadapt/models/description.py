@@ -234,15 +234,15 @@ def _check_links(links, values: dict[str, float]) -> None:
     for i, ln in enumerate(links):
         mass = float(sp.sympify(ln.mass).subs(env))
         ixx, ixy, ixz, iyy, iyz, izz = (float(sp.sympify(v).subs(env)) for v in ln.inertia)
-        I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        if mass == 0.0 and not np.any(I):
+        if mass == 0.0 and not any((ixx, ixy, ixz, iyy, iyz, izz)):
             continue  # a massless link (e.g. between two joints of a wrist)
         if not mass > 0.0:
             raise DescriptionError(f"links[{i}].mass", f"must be > 0 at the nominal values (or the link entirely "
                                                        f"massless), got {mass:g} kg")
-        if isinstance(ln, InertialLink):  # about the centre of mass: I_o - m (c^T c 1 - c c^T)
-            c = np.array([float(sp.sympify(v).subs(env)) for v in ln.first_moment]) / mass
-            I = I - mass * (c @ c * np.eye(3) - np.outer(c, c))
+        I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if isinstance(ln, InertialLink):  # about the centre of mass, less the parallel-axis round-off
+            ixx, ixy, ixz, iyy, iyz, izz = ln.to_rigid(values).inertia
+            I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
             I[np.abs(I) < 1e-12 * max(1.0, np.abs(I).max())] = 0.0
         if not np.any(I):
             continue  # a point mass
@@ -363,9 +363,7 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
     from .urdf import load_urdf
 
     ch = load_urdf(path)
-    link_names = [f"link{i + 1}" for i in range(len(ch.joints))]
-    # name the moving links by their URDF names when the loader gives them; else link1..n
-    link_names = list(getattr(ch, "link_names", link_names))
+    link_names = [f"link{i + 1}" for i in range(len(ch.joints))]  # the moving links, in chain order
     params: list[Parameter] = []
     kinematic: list[str] = []
     requested = None if uncertain is None else list(uncertain)

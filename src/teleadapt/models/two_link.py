@@ -50,13 +50,19 @@ PRINTED_THETA_D = {
 }
 
 
+def link_ends(q1, q2, l1, l2) -> tuple[sp.Matrix, sp.Matrix]:
+    """Positions [m] of the elbow and of the tip (the distal ends of links 1 and 2); Examples 2 and 3
+    build on the same arm."""
+    elbow = sp.Matrix([l1 * sp.cos(q1), l1 * sp.sin(q1)])
+    return elbow, elbow + sp.Matrix([l2 * sp.cos(q1 + q2), l2 * sp.sin(q1 + q2)])
+
+
 def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
     """Derive the arm from its point masses; ``gravity`` [m/s^2] acts along ``-y``."""
     s = ArmSymbols.make(2)
     q1, q2 = s.q
     l1, l2, m1, m2 = sp.symbols("l1 l2 m1 m2", positive=True)
-    elbow = sp.Matrix([l1 * sp.cos(q1), l1 * sp.sin(q1)])
-    tip = elbow + sp.Matrix([l2 * sp.cos(q1 + q2), l2 * sp.sin(q1 + q2)])
+    elbow, tip = link_ends(q1, q2, l1, l2)
     g = sp.nsimplify(gravity)
     return point_mass_arm(
         NAME,

@@ -31,7 +31,7 @@ import sympy as sp
 
 from .description import Parameter, module_description
 from .symbolic import ArmSymbols, SymbolicArm, point_mass_arm
-from .two_link import _point_mass_chain
+from .two_link import _point_mass_chain, link_ends
 
 __all__ = ["NAME", "DESCRIPTION", "symbolic_arm"]
 
@@ -45,8 +45,7 @@ def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
     s = ArmSymbols.make(2)
     q1, q2 = s.q
     l1, l2, m1, m2, k11, k12, k21, k22 = sp.symbols("l1 l2 m1 m2 k11 k12 k21 k22", real=True)
-    elbow = sp.Matrix([l1 * sp.cos(q1), l1 * sp.sin(q1)])
-    tip = elbow + sp.Matrix([l2 * sp.cos(q1 + q2), l2 * sp.sin(q1 + q2)])
+    elbow, tip = link_ends(q1, q2, l1, l2)
     image = sp.Matrix([k11 * sp.cos(q1) + k12 * sp.cos(q1 + q2), k21 * sp.sin(q1) + k22 * sp.sin(q1 + q2)])
     return point_mass_arm(NAME, s, parameters=(l1, l2, m1, m2, k11, k12, k21, k22),
                           kinematic_parameters=(k11, k12, k21, k22), masses=[(m1, elbow), (m2, tip)], h=image,

@@ -31,6 +31,7 @@ import sympy as sp
 from .chain import RevoluteJoint, RigidLink
 from .description import ChainData, Parameter, module_description
 from .symbolic import ArmSymbols, SymbolicArm, point_mass_arm
+from .two_link import link_ends
 
 __all__ = ["NAME", "DESCRIPTION", "symbolic_arm"]
 
@@ -44,8 +45,7 @@ def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
     s = ArmSymbols.make(2)
     q1, q2 = s.q
     l1, l2, m1, m2, m0, l0c, l0s = sp.symbols("l1 l2 m1 m2 m0 l0c l0s", real=True)
-    elbow = sp.Matrix([l1 * sp.cos(q1), l1 * sp.sin(q1)])
-    wrist = elbow + sp.Matrix([l2 * sp.cos(q1 + q2), l2 * sp.sin(q1 + q2)])
+    elbow, wrist = link_ends(q1, q2, l1, l2)  # Example 1's arm; the object is held at its tip
     c12, s12 = sp.cos(q1 + q2), sp.sin(q1 + q2)
     tip = wrist + sp.Matrix([l0c * c12 - l0s * s12, l0c * s12 + l0s * c12])  # l0 [c120, s120]
     return point_mass_arm(NAME, s, parameters=(l1, l2, m1, m2, m0, l0c, l0s), kinematic_parameters=(l1, l2, l0c, l0s),
