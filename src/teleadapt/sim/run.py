@@ -76,6 +76,27 @@ def _task_meta(sc) -> dict:
             "theta_k_true_s": [float(v) for v in desc.theta_k_values(sc.slave.parameters)]}
 
 
+def output_every(sc) -> int:
+    """Samples between recorded signals of a sampled-time scenario."""
+    return max(1, round(sc.simulation.output_dt / sc.timing.dt))
+
+
+def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "numpy") -> dict:
+    """``Result.meta`` of a sampled-time run of ``sc`` (``master``, ``slave``: its :class:`Side` objects)."""
+    tm = sc.timing
+    return {
+        "scenario": sc.name, "title": sc.title, "controller": controller, "duration": T,
+        "method": f"RK4 x{tm.substeps} per sample, ZOH", "rtol": None, "atol": None,
+        "output_dt": output_every(sc) * tm.dt,
+        "peer_acceleration": (f"filtered difference {tm.acceleration_cutoff_hz:g} Hz"
+                              if sc.simulation.peer_acceleration == "filtered" else "left out (zero)"),
+        "nfev": 4 * tm.substeps * round(T / tm.dt), "timing": "sampled", "dt": tm.dt, "engine": engine,
+        "theta_md_names": list(master.model.theta_d_names), "theta_sd_names": list(slave.model.theta_d_names),
+        "theta_k_names": list(master.model.theta_k_names), **_task_meta(sc),
+        "adapt_kinematics": master.controller.adapt_kinematics,
+    }
+
+
 def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
     """Fixed-rate controllers with ZOH torques; plants by RK4 between samples (see sim.sampled)."""
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
@@ -83,18 +104,9 @@ def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
     tm, se = sc.timing, sc.sensors
     sensors = SensorModel(encoder_counts=se.encoder_counts, joint_noise_std=se.joint_noise_std,
                           task_noise_std=se.task_noise_std, measure_velocity=se.measure_velocity, seed=se.seed)
-    every = max(1, round(sc.simulation.output_dt / tm.dt))
+    every = output_every(sc)
     wall = time.perf_counter()
-    meta = {
-        "scenario": sc.name, "title": sc.title, "controller": controller, "duration": T,
-        "method": f"RK4 x{tm.substeps} per sample, ZOH", "rtol": None, "atol": None,
-        "output_dt": every * tm.dt, "peer_acceleration": (f"filtered difference {tm.acceleration_cutoff_hz:g} Hz"
-                              if sc.simulation.peer_acceleration == "filtered" else "left out (zero)"),
-        "nfev": 4 * tm.substeps * round(T / tm.dt), "timing": "sampled", "dt": tm.dt,
-        "theta_md_names": list(master.model.theta_d_names), "theta_sd_names": list(slave.model.theta_d_names),
-        "theta_k_names": list(master.model.theta_k_names), **_task_meta(sc),
-        "adapt_kinematics": master.controller.adapt_kinematics,
-    }
+    meta = sampled_meta(sc, controller, T, master, slave)
     try:
         r = simulate_sampled(master, slave, ctrl_m, ctrl_s, x0["q_m"], x0["q_s"], x0, T, tm.dt,
                              substeps=tm.substeps, sensors=sensors, output_every=every, progress=progress,

@@ -1,0 +1,323 @@
+"""Compiled sampled-data simulation: one run (:func:`simulate_compiled`) or a batch (:func:`run_batch`).
+
+The numerics are those of :func:`teleadapt.sim.sampled.simulate_sampled` with
+:class:`teleadapt.control.sampled.SampledPEB` — the NumPy reference — executed by Numba kernels generated
+for the scenario's two side models (:mod:`teleadapt.fast.codegen`).  Nothing runs in Python per step.
+
+Side buffers
+    :func:`side_buffer` fills one side's flat buffer (slots in the side module's ``LAYOUT``) from the same
+    objects the reference uses: a :class:`~teleadapt.sim.closed_loop.Side` (true plant, force profile,
+    friction, :class:`~teleadapt.control.peb.AdaptivePEB`), a
+    :class:`~teleadapt.control.sampled.SampledPEB` (dt, filter poles, saturation) and the sensors.
+
+Warm-up
+    The first use of a pair of side models generates and compiles their modules (seconds to tens of
+    seconds); Numba's on-disk cache makes later processes load them in well under a second.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from ..control.peb import AdaptivePEB
+from ..control.sampled import SampledPEB
+from ..interaction.forces import (
+    ConstantForce,
+    ForceProfile,
+    OffsetForce,
+    RaisedCosineForce,
+    ZeroForce,
+)
+from ..models.model import SideModel
+from ..scenarios.schema import TimingSpec
+from ..sim.closed_loop import Side, SimulationError
+from ..sim.result import Result
+from .codegen import load_module, loop_module_source, side_module_source
+
+__all__ = [
+    "BATCH_METRICS",
+    "BatchJob",
+    "as_sampled",
+    "loop_module",
+    "prepare_batch",
+    "run_batch",
+    "settling_threshold",
+    "side_buffer",
+    "side_module",
+    "simulate_compiled",
+]
+
+_SIDE_MODULES: dict[int, object] = {}
+
+
+def side_module(model: SideModel):
+    """The compiled module of one side model (generated and imported once per process)."""
+    key = id(model)
+    if key not in _SIDE_MODULES:
+        _SIDE_MODULES[key] = (model, load_module("side", side_module_source(model)))
+    return _SIDE_MODULES[key][1]
+
+
+def loop_module(master: SideModel, slave: SideModel):
+    """The compiled loop of a master and a slave model: ``(loop, master module, slave module)``."""
+    sm, ss = side_module(master), side_module(slave)
+    return load_module("loop", loop_module_source(sm.__name__, ss.__name__)), sm, ss
+
+
+def _force_terms(force: ForceProfile, m: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(F_C, F_A, omega)`` with ``f*(t) = F_C + F_A (1 - cos(omega t))``."""
+    if isinstance(force, ZeroForce):
+        return np.zeros(m), np.zeros(m), 0.0
+    if isinstance(force, ConstantForce):
+        return np.array(force.value, float), np.zeros(m), 0.0
+    if isinstance(force, RaisedCosineForce):
+        return np.zeros(m), np.array(force.amplitude, float), float(force.omega)
+    if isinstance(force, OffsetForce):
+        c, a, w = _force_terms(force.base, m)
+        return c + np.array(force.offset, float), a, w
+    raise TypeError(f"the compiled engine supports zero, constant and raised-cosine forces (with an offset), "
+                    f"not {type(force).__name__}")
+
+
+def _put(mod, b: np.ndarray, name: str, value) -> None:
+    off, size = mod.LAYOUT[name]
+    v = np.ravel(np.asarray(value, dtype=float))
+    if v.size != size:
+        raise ValueError(f"{name}: expected {size} values, got {v.size}")
+    b[off:off + size] = v
+
+
+def _law_slots(mod, b: np.ndarray, law: AdaptivePEB) -> None:
+    """The configuration slots of an :class:`AdaptivePEB` (gains, options, projections)."""
+    g = law.gains
+    put = lambda name, value: _put(mod, b, name, value)
+    put("alpha", g.alpha)
+    put("null_space_gain", law.null_space_gain)
+    put("joint_damping", law.joint_damping)
+    put("adapt_kinematics", float(law.adapt_kinematics))
+    put("nominal_task", float(law.task_position == "nominal"))
+    put("inverse_epsilon", 0.0 if law.inverse is None else law.inverse.epsilon)
+    put("inverse_lambda_max", 0.0 if law.inverse is None else law.inverse.lambda_max)
+    put("K", g.K)
+    put("L_d", g.L_d)
+    put("L_k", g.L_k)
+    put("L_d_inv", np.linalg.inv(g.L_d))
+    put("L_k_inv", np.linalg.inv(g.L_k))
+    put("q_null", law.q_null)
+    for tag, proj, size in (("d", law.projection_d, mod.PD), ("k", law.projection_k, mod.W)):
+        put(f"projection_{tag}", float(proj is not None))
+        put(f"theta_{tag}_low", np.zeros(size) if proj is None else proj.low)
+        put(f"theta_{tag}_high", np.zeros(size) if proj is None else proj.high)
+
+
+def side_buffer(mod, side: Side, ctrl: SampledPEB, sensors, q0, theta_hat_d0, theta_hat_k0) -> np.ndarray:
+    """One side's buffer for the compiled loop, from the objects the NumPy reference runs.
+
+    ``sensors`` has the fields of :class:`teleadapt.sim.sampled.SensorModel`; ``q0`` [rad] is the plant's
+    initial joint position (at rest), ``theta_hat_*0`` the initial estimates.
+    """
+    b = np.zeros(mod.SIZE)
+    put = lambda name, value: _put(mod, b, name, value)
+    _law_slots(mod, b, side.controller)
+    put("a_v", ctrl.a_v)
+    put("a_a", ctrl.a_a)
+    put("peer_filtered", float(ctrl.peer_acceleration == "filtered"))
+    put("dt", ctrl.dt)
+    put("saturate", float(ctrl.tau_max is not None))
+    put("tau_max", np.zeros(mod.N) if ctrl.tau_max is None else ctrl.tau_max)
+    model = side.model
+    put("p", side.p)
+    put("force_index", np.array(model.force_index, float))
+    f_c, f_a, omega = _force_terms(side.force, model.m)
+    put("force_constant", f_c)
+    put("force_amplitude", f_a)
+    put("force_omega", omega)
+    fr = side.friction
+    put("viscous", np.broadcast_to(np.asarray(fr.viscous, float), (mod.N,)))
+    put("coulomb", np.broadcast_to(np.asarray(fr.coulomb, float), (mod.N,)))
+    put("v_c", fr.v_c)
+    put("impedance", side.impedance)
+    put("operator", float(model.kind == "operator"))
+    put("encoder_step", 0.0 if sensors.encoder_counts is None else 2.0 * math.pi / sensors.encoder_counts)
+    put("joint_noise_std", sensors.joint_noise_std)
+    put("task_noise_std", sensors.task_noise_std)
+    put("measure_velocity", float(sensors.measure_velocity))
+    put("q", q0)
+    put("theta_hat_d", theta_hat_d0)
+    put("theta_hat_k", theta_hat_k0)
+    for name, proj in (("theta_hat_d0", side.controller.projection_d), ("theta_hat_k0", side.controller.projection_k)):
+        if proj is not None:
+            proj.check_contains(theta_hat_d0 if name.endswith("d0") else theta_hat_k0, name)
+    return b
+
+
+def as_sampled(sc, dt: float = 1e-3, substeps: int = 1, peer_acceleration: str = "filtered"):
+    """A continuous-time scenario as a sampled-data one (``dt`` [s]), e.g. the contact motion at 1 kHz.
+
+    The peer's acceleration comes from a filtered difference (there is no exact one in sampled time), the
+    plants take ``substeps`` RK4 steps per sample: one 1 ms step is ample for the paper's arms (the 40 s
+    contact motion with 1 and with 8 substeps differs by 2.5e-11 m in ``x_m``).  A scenario that is
+    already sampled is returned unchanged.
+    """
+    if sc.timing.policy == "sampled":
+        return sc
+    timing = TimingSpec(policy="sampled", dt=dt, substeps=substeps, velocity_cutoff_hz=sc.timing.velocity_cutoff_hz,
+                        acceleration_cutoff_hz=sc.timing.acceleration_cutoff_hz)
+    every = max(1, round(sc.simulation.output_dt / dt))
+    sim = dataclasses.replace(sc.simulation, peer_acceleration=peer_acceleration, output_dt=every * dt)
+    return dataclasses.replace(sc, timing=timing, simulation=sim)
+
+
+def settling_threshold(task_unit: str) -> float:
+    """The settling threshold of :mod:`teleadapt.analysis.metrics`: 1 mm, or 1 px in image space."""
+    return 1.0 if task_unit == "px" else 1e-3
+
+
+def _prepare(sc, controller: str):
+    from ..sim.build import build_sampled, initial_state
+
+    if sc.timing.policy != "sampled":
+        raise ValueError(f"{sc.name}: the compiled engine runs sampled-data scenarios (timing.policy = 'sampled'); "
+                         "use teleadapt.fast.as_sampled(scenario) for a continuous one")
+    master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
+    loop, sm, ss = loop_module(master.model, slave.model)
+    x0 = initial_state(sc)
+    bm = side_buffer(sm, master, ctrl_m, sc.sensors, x0["q_m"], x0["theta_hat_md"], x0["theta_hat_mk"])
+    bs = side_buffer(ss, slave, ctrl_s, sc.sensors, x0["q_s"], x0["theta_hat_sd"], x0["theta_hat_sk"])
+    return loop, sm, ss, master, slave, bm, bs
+
+
+def _steps(sc, duration: float | None) -> tuple[float, int]:
+    T = sc.duration if duration is None else float(duration)
+    steps = round(T / sc.timing.dt)
+    if not T > 0.0 or abs(steps * sc.timing.dt - T) > 1e-9 * max(1.0, T):
+        raise ValueError(f"duration must be > 0 s and a whole number of samples dt = {sc.timing.dt:g} s, got {T!r}")
+    return T, steps
+
+
+def simulate_compiled(sc, controller: str, *, duration: float | None = None) -> Result:
+    """Run sampled-time scenario ``sc`` under ``controller`` with the compiled loop; same signals as
+    :func:`teleadapt.sim.run.simulate`.
+
+    Raises :class:`~teleadapt.sim.closed_loop.SimulationError` when the estimated Jacobian becomes singular or
+    the state non-finite (the message says when).
+    """
+    from ..sim.run import output_every, sampled_meta
+
+    T, steps = _steps(sc, duration)
+    loop, sm, ss, master, slave, bm, bs = _prepare(sc, controller)
+    every = output_every(sc)
+    rows = steps // every + 1
+    rec = np.zeros((rows, sm.RECORD_WIDTH + ss.RECORD_WIDTH + 1))
+    se = sc.sensors
+    per = sum(int(std > 0.0) * size for std, size in ((se.joint_noise_std, sm.N), (se.task_noise_std, sm.MT)))
+    noise = np.random.default_rng(se.seed).standard_normal((steps + 1) * 2 * per) if per else np.zeros(0)
+    metrics = np.zeros(len(loop.METRICS))
+    wall = time.perf_counter()
+    from ..models.model import ROBOTS
+
+    threshold = settling_threshold(ROBOTS[sc.robot].task_unit)
+    status, k = loop.run(bm, bs, steps, sc.timing.dt, sc.timing.substeps, every, rec, noise, False, 0,
+                         threshold, metrics)
+    wall = time.perf_counter() - wall
+    if status != loop.OK:
+        why = "the estimated Jacobian became singular" if status == loop.SINGULAR else "the state became non-finite"
+        raise SimulationError(f"{sc.name}/{controller}: t = {k * sc.timing.dt:.6g} s: {why}")
+    meta = sampled_meta(sc, controller, T, master, slave, engine="numba")
+    meta["wall_s"] = wall
+    return Result(t=np.arange(rows) * every * sc.timing.dt, signals=_signals(rec, sm, ss), meta=meta)
+
+
+def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
+    out = {"loop_cond": np.full((rec.shape[0], 1), np.nan)}
+    col = 0
+    for mod, tag in ((sm, "m"), (ss, "s")):
+        for name, width in mod.RECORD:
+            key = {"theta_hat_d": f"theta_hat_{tag}d", "theta_hat_k": f"theta_hat_{tag}k",
+                   "theta_d": f"theta_{tag}d", "f": "f_h" if mod.KIND == "operator" else "f_e"}.get(name, f"{name}_{tag}")
+            out[key] = rec[:, col:col + width].copy()
+            col += width
+    out["V"] = rec[:, col:col + 1].copy()
+    return out
+
+
+#: Columns of :func:`run_batch`'s result.
+BATCH_METRICS = ("settling_time_s", "rms_position_error", "final_position_error", "max_position_error",
+                 "peak_torque", "diverged", "samples")
+
+
+@dataclasses.dataclass
+class BatchJob:
+    """Packed runs of :func:`prepare_batch`, ready for :meth:`run` (which advances them in place)."""
+
+    loop: object
+    bm_all: np.ndarray  # (runs, master buffer)
+    bs_all: np.ndarray  # (runs, slave buffer)
+    steps: int
+    dt: float
+    substeps: int
+    seeds: np.ndarray
+    threshold: float
+
+    def run(self, threads: int | None = None) -> np.ndarray:
+        """Advance every run; returns the metrics, shape ``(runs, len(BATCH_METRICS))``."""
+        import numba
+
+        metrics = np.zeros((self.bm_all.shape[0], len(BATCH_METRICS)))
+        if metrics.shape[0] == 0:
+            return metrics
+        previous = numba.get_num_threads()
+        if threads is not None:
+            numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        try:
+            self.loop.batch(self.bm_all, self.bs_all, self.steps, self.dt, self.substeps, self.seeds,
+                            self.threshold, metrics)
+        finally:
+            numba.set_num_threads(previous)
+        return metrics
+
+
+def prepare_batch(scenarios, controller: str, *, duration: float | None = None) -> BatchJob:
+    """Pack many runs of one structure for :meth:`BatchJob.run` (see :func:`run_batch`)."""
+    from ..models.model import ROBOTS
+
+    scenarios = list(scenarios)
+    if not scenarios:
+        return BatchJob(None, np.zeros((0, 0)), np.zeros((0, 0)), 0, 1.0, 1, np.zeros(0, np.int64), 1.0)
+    first = scenarios[0]
+    _, steps = _steps(first, duration)
+    loop = None
+    rows_m, rows_s = [], []
+    for sc in scenarios:
+        if (sc.timing, sc.robot, sc.gravity, sc.parameterization) != (first.timing, first.robot, first.gravity,
+                                                                       first.parameterization):
+            raise ValueError(f"{sc.name}: a batch needs one timing, robot, gravity and parameterization")
+        lp, _, _, _, _, bm, bs = _prepare(sc, controller)
+        if loop is None:
+            loop = lp
+        elif lp is not loop:
+            raise ValueError(f"{sc.name}: a batch needs the same side models in every run "
+                             "(the same interaction terms and force axes)")
+        rows_m.append(bm)
+        rows_s.append(bs)
+    seeds = np.array([sc.sensors.seed + i for i, sc in enumerate(scenarios)], dtype=np.int64)
+    return BatchJob(loop, np.array(rows_m), np.array(rows_s), steps, first.timing.dt, first.timing.substeps, seeds,
+                    settling_threshold(ROBOTS[first.robot].task_unit))
+
+
+def run_batch(scenarios, controller: str, *, duration: float | None = None, threads: int | None = None) -> np.ndarray:
+    """Metrics of many runs advanced together in one compiled, parallel loop: shape ``(runs, 7)``.
+
+    Every scenario must share the two side models (same robot, gravity, interaction terms and
+    parameterization) and the timing; values may differ (initial estimates, gains, true parameters,
+    forces, sensors).  Columns: :data:`BATCH_METRICS` — settling time [s] to ``||x_m - x_s||`` below 1 mm
+    (1 px in image space) and staying there, NaN if never; RMS, final and largest ``||x_m - x_s||`` over the
+    samples; largest ``|tau|`` [N m]; 1.0 if the run diverged (metrics NaN); samples done.  Sensor noise is
+    drawn per run from Numba's generator seeded with the scenario's ``sensors.seed`` plus its index.
+    ``threads``: Numba threads (default: all cores).
+    """
+    return prepare_batch(scenarios, controller, duration=duration).run(threads)

@@ -1,0 +1,133 @@
+"""The sampled-data master-slave loop in compiled form, one run or a batch of runs.
+
+A *template* (see :mod:`teleadapt.fast.codegen`): the generated module imports the master side's module
+as ``SM`` and the slave side's as ``SS`` (both made from :mod:`teleadapt.fast.side_template`) and pastes
+the text below the marker.  The timing is that of :mod:`teleadapt.sim.sampled`: at sample ``k`` both
+plants are read, each controller steps with the peer's message of sample ``k - 1``, the torques are held
+while each plant takes ``substeps`` RK4 steps.
+
+Streaming metrics (``METRICS``) are accumulated at every sample from the true task positions, so a batch
+run needs no recorded signals.
+"""
+
+# ruff: noqa: F821 (SM and SS are imported by the generated module)
+import math
+
+import numpy as np
+from numba import prange
+
+# --- template ---
+#: Per-run results of :func:`run`, in this order.
+METRICS = ("settling_time_s", "rms_position_error", "final_position_error", "max_position_error",
+           "peak_torque", "diverged", "samples")
+#: Status codes of :func:`run`.
+OK, SINGULAR, NONFINITE = 0, 1, 2
+
+
+def _copy(src, o_src, dst, o_dst, size):
+    for i in range(size):
+        dst[o_dst + i] = src[o_src + i]
+
+
+def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, metrics):
+    """Advance one master-slave run ``steps`` samples of ``dt`` [s]; returns ``(status, sample)``.
+
+    ``bm``, ``bs``: the side buffers, with plant state ``Q, QD``, estimates ``TH_D, TH_K`` and every
+    configuration slot filled.  ``every > 0``: signals are recorded every ``every`` samples into ``rec``
+    (:data:`SM.RECORD` of the master, then of the slave, then ``V``).  Sensor noise: ``draw = False`` reads
+    standard normal draws from ``noise`` in order (NumPy's stream, for agreement with ``sim.sampled``);
+    ``draw = True`` draws them here from Numba's generator seeded with ``seed`` (a batch).
+    ``metrics`` receives :data:`METRICS`; errors are those of the true task positions ``||x_m - x_s||``.
+    """
+    per_m, per_s = SM.noise_per_sample(bm), SS.noise_per_sample(bs)
+    fresh = np.empty(per_m + per_s)
+    if draw:
+        np.random.seed(seed)
+    msg_m, msg_s = np.empty(2 * SM.MT), np.empty(2 * SS.MT)
+    SM.true_task(bm, 0.0)
+    SS.true_task(bs, 0.0)
+    _copy(bm, SM.Q, bm, SM.M_Q, SM.N)  # SampledPEB.init(q0, h(q0)) with exact values
+    _copy(bm, SM.X_T, bm, SM.M_X, SM.MT)
+    _copy(bs, SS.Q, bs, SS.M_Q, SS.N)
+    _copy(bs, SS.X_T, bs, SS.M_X, SS.MT)
+    SM.controller_init(bm)
+    SS.controller_init(bs)
+    _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)  # X_EST and XD_EST are adjacent slots
+    _copy(bs, SS.X_EST, msg_s, 0, 2 * SS.MT)
+    sum_sq, e_max, e, peak, last_above = 0.0, 0.0, 0.0, 0.0, -1
+    status, k, row, o_noise = OK, 0, 0, 0
+    for k in range(steps + 1):
+        t = k * dt
+        SM.true_task(bm, t)
+        SS.true_task(bs, t)
+        if draw:
+            for i in range(per_m + per_s):
+                fresh[i] = np.random.standard_normal()
+            SS.sense(bs, fresh, SM.sense(bm, fresh, 0))
+        else:
+            o_noise = SS.sense(bs, noise, SM.sense(bm, noise, o_noise))
+        _copy(msg_s, 0, bm, SM.M_XP, SM.MT)
+        _copy(msg_s, SS.MT, bm, SM.M_XDP, SM.MT)
+        _copy(msg_m, 0, bs, SS.M_XP, SS.MT)
+        _copy(msg_m, SM.MT, bs, SS.M_XDP, SS.MT)
+        if not (SM.controller_step(bm) and SS.controller_step(bs)):
+            status = SINGULAR
+            break
+        e2 = 0.0
+        for i in range(SM.MT):
+            d = bm[SM.X_T + i] - bs[SS.X_T + i]
+            e2 += d * d
+        e = math.sqrt(e2)
+        sum_sq += e2
+        e_max = max(e_max, e)
+        if e >= threshold:
+            last_above = k
+        for i in range(SM.N):
+            peak = max(peak, abs(bm[SM.TAU + i]))
+        for i in range(SS.N):
+            peak = max(peak, abs(bs[SS.TAU + i]))
+        if every > 0 and k % every == 0:
+            _copy(bs, SS.X_T, bm, SM.M_XP, SM.MT)  # the peer's true task signals, for V
+            _copy(bs, SS.XD_T, bm, SM.M_XDP, SM.MT)
+            _copy(bm, SM.X_T, bs, SS.M_XP, SS.MT)
+            _copy(bm, SM.XD_T, bs, SS.M_XDP, SS.MT)
+            v = SM.record(bm, t, SM.M_XP, SM.M_XDP, rec, row, 0)
+            v += SS.record(bs, t, SS.M_XP, SS.M_XDP, rec, row, SM.RECORD_WIDTH)
+            rec[row, SM.RECORD_WIDTH + SS.RECORD_WIDTH] = v
+            row += 1
+        _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)
+        _copy(bs, SS.X_EST, msg_s, 0, 2 * SS.MT)
+        if k == steps:
+            break
+        if not (SM.advance(bm, t, dt, substeps) and SS.advance(bs, t, dt, substeps)):
+            status = NONFINITE
+            break
+    nan = math.nan
+    if status == OK:
+        metrics[0] = 0.0 if last_above < 0 else (nan if last_above == steps else (last_above + 1) * dt)
+        metrics[1] = math.sqrt(sum_sq / (steps + 1))
+        metrics[2] = e
+        metrics[3] = e_max
+        metrics[4] = peak
+        metrics[5] = 0.0
+    else:
+        for i in range(5):
+            metrics[i] = nan
+        metrics[5] = 1.0
+    metrics[6] = k + 1
+    return status, k
+
+
+def batch(bm_all, bs_all, steps, dt, substeps, seeds, threshold, metrics):
+    """:func:`run` for every row of ``bm_all``, ``bs_all`` (one run each), in parallel over the cores.
+
+    Rows are advanced in place; ``metrics[r]`` receives run ``r``'s :data:`METRICS`.  Sensor noise is
+    drawn from Numba's generator seeded with ``seeds[r]`` (a stream of its own, not NumPy's).
+    """
+    rec = np.empty((1, 1))
+    none = np.empty(0)
+    for r in prange(bm_all.shape[0]):
+        run(bm_all[r], bs_all[r], steps, dt, substeps, 0, rec, none, True, seeds[r], threshold, metrics[r])
+
+
+batch.parallel = True

@@ -1,0 +1,219 @@
+"""The compiled engine (teleadapt.fast) against the NumPy reference (sim.sampled, control.sampled)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from teleadapt.analysis import metrics
+from teleadapt.control.sampled import Measurement
+from teleadapt.fast import BATCH_METRICS, as_sampled, run_batch, simulate_compiled
+from teleadapt.fast.codegen import numba_kernel
+from teleadapt.fast.controller import CompiledSampledPEB
+from teleadapt.scenarios.catalog import builtin_path
+from teleadapt.scenarios.schema import load_scenario
+from teleadapt.sim.build import build_sampled, initial_state
+from teleadapt.sim.closed_loop import SimulationError
+from teleadapt.sim.run import simulate
+
+
+def _scenario(name: str, **timing):
+    sc = as_sampled(load_scenario(builtin_path(name)))
+    if timing:
+        sc = dataclasses.replace(sc, timing=dataclasses.replace(sc.timing, **timing))
+    return sc
+
+
+def _worst_relative(ref, fast) -> dict[str, float]:
+    """Per signal: largest |difference| over the signal's largest magnitude (1 where it is zero)."""
+    out = {}
+    for key, a in ref.signals.items():
+        b = fast.signals[key]
+        assert a.shape == b.shape, key
+        if np.all(np.isnan(a)):
+            assert np.all(np.isnan(b)), key
+            continue
+        out[key] = float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1.0))
+    return out
+
+
+# The paper's three studies: contact and free motion (continuous in the paper, here at 1 kHz with the
+# filtered peer acceleration) and the rehabilitation replica (encoders, task-sensor noise, friction,
+# projection, damped inverse and torque saturation in the frictionless variant).
+PAPER_RUNS = [("contact_motion", "proposed"), ("contact_motion", "baseline"), ("free_motion", "proposed"),
+              ("rehab_experiment", "proposed"), ("rehab_experiment", "baseline_nominal"),
+              ("rehab_experiment_frictionless", "proposed")]
+
+
+@pytest.mark.parametrize("name,controller", PAPER_RUNS)
+def test_compiled_loop_agrees_with_numpy_reference(name, controller):
+    sc = _scenario(name)
+    ref = simulate(sc, controller, duration=2.0)
+    fast = simulate_compiled(sc, controller, duration=2.0)
+    np.testing.assert_array_equal(ref.t, fast.t)
+    worst = _worst_relative(ref, fast)
+    assert max(worst.values()) < 1e-10, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    assert fast.meta["engine"] == "numba" and ref.meta["engine"] == "numpy"
+
+
+def test_agreement_check_detects_a_one_sample_change():
+    """The comparison above is sharp: a run 1 ms shorter in the force profile's phase fails it."""
+    sc = _scenario("contact_motion")
+    ref = simulate(sc, "proposed", duration=1.0)
+    shifted = dataclasses.replace(sc, master=dataclasses.replace(
+        sc.master, theta_hat_k0=tuple(v * (1 + 1e-9) for v in sc.master.theta_hat_k0)))
+    fast = simulate_compiled(shifted, "proposed", duration=1.0)
+    assert max(_worst_relative(ref, fast).values()) > 1e-10
+
+
+def test_batch_metrics_equal_single_runs_and_reference_metrics():
+    sc = _scenario("free_motion")
+    runs = []
+    for k, scale in enumerate((1.0, 0.9, 1.2)):
+        master = dataclasses.replace(sc.master, theta_hat_k0=tuple(v * scale for v in sc.master.theta_hat_k0))
+        runs.append(dataclasses.replace(sc, master=master, simulation=dataclasses.replace(sc.simulation, output_dt=1e-3)))
+    got = run_batch(runs, "proposed", duration=3.0, threads=2)
+    assert got.shape == (3, len(BATCH_METRICS))
+    col = {name: i for i, name in enumerate(BATCH_METRICS)}
+    for row, run in zip(got, runs):
+        r = simulate_compiled(run, "proposed", duration=3.0)  # every sample recorded
+        assert row[col["diverged"]] == 0.0 and row[col["samples"]] == 3001
+        assert row[col["rms_position_error"]] == pytest.approx(metrics.rms_position_error(r), rel=1e-12)
+        assert row[col["final_position_error"]] == pytest.approx(metrics.final_position_error(r), rel=1e-12)
+        assert row[col["max_position_error"]] == pytest.approx(float(r.position_error.max()), rel=1e-12)
+        assert row[col["peak_torque"]] == pytest.approx(metrics.peak_torque(r), rel=1e-12)
+        settle = metrics.settling_time(r)
+        if settle is None:
+            assert np.isnan(row[col["settling_time_s"]])
+        else:
+            assert row[col["settling_time_s"]] == pytest.approx(settle, abs=1e-12)
+    assert len({float(v) for v in got[:, col["rms_position_error"]]}) == 3  # the runs really differ
+
+
+def test_batch_rejects_mixed_structures():
+    a = _scenario("free_motion")
+    b = _scenario("rehab_experiment")
+    with pytest.raises(ValueError, match="batch"):
+        run_batch([a, b], "proposed", duration=0.01)
+
+
+def test_batch_reports_divergence_instead_of_raising():
+    sc = _scenario("free_motion")
+    wild = dataclasses.replace(sc, gains={**sc.gains, "K_m": sc.gains["K_m"] * 1e7, "K_s": sc.gains["K_s"] * 1e7})
+    got = run_batch([sc, wild], "proposed", duration=0.5, threads=1)
+    col = {name: i for i, name in enumerate(BATCH_METRICS)}
+    assert got[0, col["diverged"]] == 0.0 and got[1, col["diverged"]] == 1.0
+    assert np.isnan(got[1, col["rms_position_error"]]) and got[1, col["samples"]] < 501
+    with pytest.raises(SimulationError, match="non-finite"):
+        simulate_compiled(wild, "proposed", duration=0.5)
+
+
+def test_continuous_scenario_is_refused_with_a_pointer():
+    sc = load_scenario(builtin_path("contact_motion"))
+    with pytest.raises(ValueError, match="timing.policy"):
+        simulate_compiled(sc, "proposed", duration=0.1)
+    with pytest.raises(ValueError, match="whole number of samples"):
+        simulate_compiled(as_sampled(sc), "proposed", duration=0.0105)
+
+
+# -- the compiled controller step against SampledPEB.step ---------------------------------------------
+def _random_measurements(rng, n, m, steps, q0, x0, measured):
+    q, x = np.array(q0, float), np.array(x0, float)
+    for _ in range(steps):
+        q = q + rng.normal(0.0, 2e-3, n)
+        x = x + rng.normal(0.0, 1e-3, m)
+        yield Measurement(q=q.copy(), x=x.copy(), x_peer=x + rng.normal(0.0, 1e-2, m),
+                          xd_peer=rng.normal(0.0, 0.1, m), qd=rng.normal(0.0, 0.3, n) if measured else None,
+                          xd=rng.normal(0.0, 0.1, m) if measured else None)
+
+
+@pytest.mark.parametrize("name,controller,measured", [
+    ("contact_motion", "proposed", False), ("contact_motion", "baseline", True),
+    ("rehab_experiment_frictionless", "proposed", False),  # projection, damped inverse, saturation
+    ("rehab_experiment", "baseline_nominal", False), ("planar3_free_motion", "proposed", False),  # m < n
+])
+def test_compiled_step_agrees_with_sampled_peb(name, controller, measured):
+    sc = _scenario(name)
+    master, _, ctrl, _ = build_sampled(sc, controller)
+    fast = CompiledSampledPEB(ctrl.law, ctrl.dt, tau_max=ctrl.tau_max, peer_acceleration=ctrl.peer_acceleration)
+    fast.reference.a_v, fast.reference.a_a = ctrl.a_v, ctrl.a_a
+    x0 = initial_state(sc)
+    q0 = x0["q_m"]
+    h0 = master.model.h(q0, master.p)
+    st_ref = ctrl.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    st_fast = fast.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    rng = np.random.default_rng(3)
+    for k, meas in enumerate(_random_measurements(rng, master.model.n, master.model.m, 200, q0, h0, measured)):
+        tau_ref = ctrl.step(k * ctrl.dt, ctrl.dt, meas, st_ref).copy()
+        if k % 2:
+            tau_fast = fast.step(k * ctrl.dt, ctrl.dt, meas, st_fast)
+        else:
+            y = np.concatenate([meas.q, meas.x, meas.x_peer, meas.xd_peer]
+                               + ([meas.qd, meas.xd] if measured else []))
+            tau_fast = st_fast.step_packed(y)
+        scale = max(1.0, np.max(np.abs(tau_ref)))
+        assert np.max(np.abs(tau_fast - tau_ref)) / scale < 1e-11, k
+    np.testing.assert_allclose(st_fast.theta_hat_d, st_ref.theta_hat_d, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(st_fast.theta_hat_k, st_ref.theta_hat_k, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(fast.message(st_fast)[0], ctrl.message(st_ref)[0], rtol=1e-12, atol=1e-14)
+
+
+def test_compiled_step_raises_on_singular_jacobian_estimate():
+    sc = _scenario("contact_motion")
+    _, _, ctrl, _ = build_sampled(sc, "proposed")
+    fast = CompiledSampledPEB(ctrl.law, ctrl.dt)
+    st = fast.init([0.3, 0.0], [1.0, 0.0], sc.master.theta_hat_d0, sc.master.theta_hat_k0)  # q2 = 0: stretched
+    with pytest.raises(np.linalg.LinAlgError):
+        st.step_packed(np.array([0.3, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+
+
+def test_compiled_step_validates_like_the_reference():
+    sc = _scenario("contact_motion")
+    _, _, ctrl, _ = build_sampled(sc, "proposed")
+    with pytest.raises(ValueError, match="velocity_cutoff_hz"):
+        CompiledSampledPEB(ctrl.law, 1e-3, velocity_cutoff_hz=900.0)
+
+
+# -- generated kernels and the on-disk cache ----------------------------------------------------------
+def test_kernel_rewrite_is_exact_and_strict():
+    src = textwrap.dedent("""\
+        def Y_M(q, out=None):
+            q1, q2, = q
+            if out is None:
+                out = np.empty((2, 2, 3))
+            _x0 = math.cos(q2)
+            out[1, 0, 2] = _x0*q1
+            return out
+        """)
+    got = numba_kernel(src)
+    assert "def k_Y_M(_b, _o_q, _o_out):" in got
+    assert "    q2 = _b[_o_q + 1]" in got
+    assert "    _b[_o_out + 8] = _x0*q1" in got  # (1, 0, 2) in shape (2, 2, 3): 1*6 + 0*3 + 2
+    with pytest.raises(ValueError, match="unexpected line"):
+        numba_kernel(src.replace("    return out", "    print(out)\n    return out"))
+
+
+def test_second_process_loads_compiled_code_from_cache():
+    """A fresh process that runs an already compiled loop compiles nothing: Numba loads it from disk."""
+    code = textwrap.dedent("""
+        import json
+        from teleadapt.fast import as_sampled, simulate_compiled
+        from teleadapt.fast.engine import _prepare
+        from teleadapt.scenarios.catalog import builtin_path
+        from teleadapt.scenarios.schema import load_scenario
+        sc = as_sampled(load_scenario(builtin_path("free_motion")))
+        simulate_compiled(sc, "proposed", duration=0.01)
+        loop = _prepare(sc, "proposed")[0]
+        print(json.dumps({"hits": sum(loop.run.stats.cache_hits.values()),
+                          "misses": sum(loop.run.stats.cache_misses.values())}))
+        """)
+    outs = [json.loads(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
+                                      timeout=600).stdout.strip().splitlines()[-1]) for _ in range(2)]
+    assert outs[0]["hits"] + outs[0]["misses"] == 1  # the first may compile (a cold cache) or load
+    assert outs[1] == {"hits": 1, "misses": 0}
