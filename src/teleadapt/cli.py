@@ -1,4 +1,4 @@
-"""``teleadapt`` command line: ``teleadapt reproduce [--out DIR]``, ``teleadapt check-model DESCRIPTION``."""
+"""``teleadapt`` command line: ``reproduce``, ``check-model``, ``sweep`` and ``bench``."""
 
 from __future__ import annotations
 
@@ -159,6 +159,12 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--show-parameters", action="store_true",
                      help="print which physical combination each dynamic parameter is")
     chk.set_defaults(func=_check_model)
+    from .sweep.cli import add_parser as add_sweep
+
+    add_sweep(sub)
+    from .bench.cli import add_parser as add_bench
+
+    add_bench(sub)
     return parser
 
 

@@ -1,0 +1,260 @@
+"""The benchmark suite of ``teleadapt bench``: compiled paths against the NumPy reference, in one run.
+
+Every figure is reported as a ratio against the plain NumPy/SciPy implementation of the same computation,
+measured in the same process just before (the reference is the library's own NumPy code:
+:class:`~teleadapt.control.sampled.SampledPEB` for a controller step and
+:func:`~teleadapt.sim.sampled.simulate_sampled` for a run), plus the absolute time on this machine as
+context.  Timings are the median of several repeats; warm-up (Numba compilation, or loading it from
+Numba's cache) is measured separately and never enters a steady-state figure.
+
+Units
+    A *closed-loop step* advances one master-slave pair by one control period: both controllers (law,
+    both update laws, projection where configured) and both plants (RK4 with the scenario's substeps).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["TARGETS", "run_suite"]
+
+#: The issue's targets: (key, description, limit, "max" if the figure must stay below it else "min").
+TARGETS = (
+    ("step_2dof_us", "2-DOF controller step callable from Python [us]", 1.0, "max"),
+    ("step_6dof_us", "6-DOF controller step callable from Python [us]", 5.0, "max"),
+    ("contact_40s_ms", "40 s contact motion at 1 kHz after warm-up [ms]", 10.0, "max"),
+    ("contact_40s_ratio", "40 s contact motion, speed-up over NumPy in the same run", 100.0, "min"),
+    ("batch_steps_per_s", "2-DOF closed-loop batch throughput [steps/s]", 2e7, "min"),
+)
+
+
+def _per_call_us(fn, calls: int, repeats: int = 5) -> float:
+    """Median over ``repeats`` of the mean time of one call [us]."""
+    fn()
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        out.append((time.perf_counter() - t) / calls * 1e6)
+    return statistics.median(out)
+
+
+def _wall(fn, repeats: int) -> float:
+    """Median wall time of ``fn()`` [s] over ``repeats``."""
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return statistics.median(out)
+
+
+def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) -> dict:
+    from ..control.sampled import Measurement, SampledPEB
+    from ..fast.controller import CompiledSampledPEB
+
+    n, m = law.model.n, law.model.m
+    ref = SampledPEB(law, dt)
+    t = time.perf_counter()
+    fast = CompiledSampledPEB(law, dt)
+    st_fast = fast.init(q0, x0, th_d, th_k)
+    warm = time.perf_counter() - t
+    st_ref = ref.init(q0, x0, th_d, th_k)
+    rng = np.random.default_rng(0)
+    q = np.array(q0, float) + rng.normal(0.0, 1e-3, n)
+    meas = Measurement(q=q, x=np.array(x0, float) + 1e-3, x_peer=np.array(x0, float), xd_peer=np.full(m, 0.01))
+    y = np.concatenate([meas.q, meas.x, meas.x_peer, meas.xd_peer])
+    st_fast.step_packed(y)  # compiles (or loads) step_packed
+    # Every call repeats one sample's computation on an evolving state; the estimates drift by the
+    # update laws, which is the work a real step does.
+    ref_us = _per_call_us(lambda: ref.step(0.0, dt, meas, st_ref), max(calls // 20, 200))
+    packed_us = _per_call_us(lambda: st_fast.step_packed(y), calls)
+    step_us = _per_call_us(lambda: fast.step(0.0, dt, meas, st_fast), calls)
+    say(f"  step {label}: NumPy {ref_us:8.1f} us | compiled {packed_us:6.3f} us packed, {step_us:6.3f} us "
+        f"via Measurement | x{ref_us / packed_us:,.0f}")
+    return {"model": label, "n": n, "m": m, "p_d": law.model.p_d, "w": law.model.w,
+            "numpy_us": ref_us, "compiled_packed_us": packed_us, "compiled_measurement_us": step_us,
+            "ratio": ref_us / packed_us, "warmup_s": warm}
+
+
+def _controller_steps(quick: bool, say) -> list[dict]:
+    from ..bench.robots import ur5_like
+    from ..control.peb import AdaptivePEB, PEBGains
+    from ..models.model import side_model
+    from ..scenarios.catalog import builtin_path
+    from ..scenarios.schema import load_scenario
+    from ..sim.build import build_sampled, initial_state
+
+    calls = 2000 if quick else 20000
+    out = []
+    for label, name in (("2-DOF", "contact_motion"), ("3-DOF", "spatial3_free_motion")):
+        from ..fast import as_sampled
+
+        sc = as_sampled(load_scenario(builtin_path(name)))
+        master, _, ctrl, _ = build_sampled(sc, "proposed")
+        x0 = initial_state(sc)
+        q0 = x0["q_m"]
+        out.append(_step_case(label, ctrl.law, 1e-3, q0, master.model.h(q0, master.p), x0["theta_hat_md"],
+                              x0["theta_hat_mk"], calls, say))
+    if not quick:
+        desc = ur5_like()
+        say("  6-DOF model: deriving or loading from the kernel cache (minutes on first use)...")
+        model = side_model(desc, "operator", gravity=9.81, active=(False, False, False))
+        gains = PEBGains(alpha=1.0, K=100.0 * np.eye(3), L_d=np.eye(model.p_d), L_k=np.eye(model.w))
+        law = AdaptivePEB(model, gains)
+        q0 = np.array(desc.home, float)
+        p = model.parameter_vector(desc.values({}))
+        th_d, th_k = model.theta_d(p), model.theta_k(p)
+        out.append(_step_case("6-DOF", law, 1e-3, q0, model.h(q0, p), th_d, th_k, calls, say))
+    return out
+
+
+def _contact_motion(quick: bool, say) -> dict:
+    from ..fast import as_sampled, run_batch, simulate_compiled
+    from ..scenarios.catalog import builtin_path
+    from ..scenarios.schema import load_scenario
+    from ..sim.run import simulate
+
+    sc = as_sampled(load_scenario(builtin_path("contact_motion")))
+    T = 40.0
+    t = time.perf_counter()
+    simulate_compiled(sc, "proposed", duration=0.01)
+    warm = time.perf_counter() - t
+    compiled = _wall(lambda: simulate_compiled(sc, "proposed", duration=T), 3 if quick else 5)
+    bare = _wall(lambda: run_batch([sc], "proposed", duration=T, threads=1), 3 if quick else 5)
+    T_ref = 4.0 if quick else T
+    ref = _wall(lambda: simulate(sc, "proposed", duration=T_ref), 1) * (T / T_ref)
+    say(f"  contact motion 40 s at 1 kHz: NumPy {ref:.2f} s{' (from a 4 s run)' if quick else ''} | compiled "
+        f"{compiled * 1e3:.1f} ms with signals at 100 Hz, {bare * 1e3:.1f} ms metrics only | "
+        f"{T / bare:,.0f}x real time | x{ref / compiled:,.0f}")
+    return {"duration_s": T, "dt_s": sc.timing.dt, "substeps": sc.timing.substeps, "numpy_s": ref,
+            "numpy_measured_duration_s": T_ref, "compiled_s": compiled, "compiled_metrics_only_s": bare,
+            "real_time_factor": T / bare, "ratio": ref / compiled, "ratio_metrics_only": ref / bare,
+            "warmup_s": warm}
+
+
+def _batch(quick: bool, say) -> list[dict]:
+    import dataclasses
+
+    import numba
+
+    from ..fast import as_sampled, prepare_batch, run_batch
+    from ..scenarios.catalog import builtin_path
+    from ..scenarios.schema import load_scenario
+    from ..sim.run import simulate
+
+    base = as_sampled(load_scenario(builtin_path("contact_motion")))
+    T = 0.2 if quick else 1.0
+    steps = round(T / base.timing.dt) + 1
+    one = dataclasses.replace(base, simulation=dataclasses.replace(base.simulation, output_dt=T))  # no recording
+    ref_rate = steps / _wall(lambda: simulate(one, "proposed", duration=T), 1)
+    rng = np.random.default_rng(1)
+    out = []
+    for B in ((1, 100, 1000) if quick else (1, 100, 10000)):
+        runs = [dataclasses.replace(base, master=dataclasses.replace(
+            base.master, theta_hat_k0=tuple(float(v) for v in rng.uniform(0.8, 1.2, 2))))
+            for _ in range(B)]
+        run_batch(runs[:1], "proposed", duration=T)  # warm
+        t = time.perf_counter()
+        job = prepare_batch(runs, "proposed", duration=T)
+        setup = time.perf_counter() - t
+        t = time.perf_counter()
+        job.run()
+        wall = time.perf_counter() - t
+        rate = B * steps / wall
+        say(f"  batch {B:>6} runs x {T:g} s: {rate:,.0f} closed-loop steps/s (NumPy {ref_rate:,.0f}) | "
+            f"x{rate / ref_rate:,.0f} | {wall:.3f} s, plus {setup:.3f} s packing in Python")
+        out.append({"runs": B, "duration_s": T, "wall_s": wall, "setup_s": setup, "steps_per_s": rate,
+                    "steps_per_s_with_setup": B * steps / (wall + setup), "numpy_steps_per_s": ref_rate,
+                    "ratio": rate / ref_rate, "threads": numba.get_num_threads()})
+    return out
+
+
+_SECOND_PROCESS = """
+import time
+t0 = time.perf_counter()
+from teleadapt.fast import as_sampled, simulate_compiled
+from teleadapt.fast.engine import _prepare
+from teleadapt.scenarios.catalog import builtin_path
+from teleadapt.scenarios.schema import load_scenario
+sc = as_sampled(load_scenario(builtin_path("contact_motion")))
+simulate_compiled(sc, "proposed", duration=0.01)
+loop = _prepare(sc, "proposed")[0]
+print(time.perf_counter() - t0, sum(loop.run.stats.cache_hits.values()), sum(loop.run.stats.cache_misses.values()))
+"""
+
+
+def _second_process(say) -> dict:
+    res = subprocess.run([sys.executable, "-c", _SECOND_PROCESS], capture_output=True, text=True, timeout=900,
+                         check=False)
+    if res.returncode != 0:
+        return {"error": res.stderr.strip().splitlines()[-1] if res.stderr.strip() else "failed"}
+    seconds, hits, misses = res.stdout.split()
+    say(f"  a second process: import, load and first 10 ms run in {float(seconds):.2f} s "
+        f"(Numba cache hits {hits}, misses {misses})")
+    return {"start_to_first_run_s": float(seconds), "cache_hits": int(hits), "cache_misses": int(misses)}
+
+
+def _targets(res: dict) -> list[dict]:
+    steps = {c["model"]: c["compiled_packed_us"] for c in res["controller_step"]}
+    figures = {
+        "step_2dof_us": steps.get("2-DOF"),
+        "step_6dof_us": steps.get("6-DOF"),
+        "contact_40s_ms": res["contact_motion_1khz"]["compiled_metrics_only_s"] * 1e3,
+        "contact_40s_ratio": res["contact_motion_1khz"]["ratio_metrics_only"],
+        "batch_steps_per_s": max(b["steps_per_s"] for b in res["batch"]),
+    }
+    out = []
+    for key, what, limit, sense in TARGETS:
+        v = figures[key]
+        met = None if v is None else (v <= limit if sense == "max" else v >= limit)
+        out.append({"target": key, "what": what, "limit": limit, "value": v, "met": met})
+    return out
+
+
+def run_suite(quick: bool = False, say=print) -> dict:
+    """Run every benchmark; returns the JSON-ready results (``say`` prints progress lines)."""
+    import numba
+
+    t0 = time.perf_counter()
+    say(f"teleadapt bench{' --quick' if quick else ''}: {os.cpu_count()} cores, Numba {numba.__version__}, "
+        f"{numba.get_num_threads()} threads")
+    res = {"meta": {"quick": quick, "python": platform.python_version(), "numpy": np.__version__,
+                    "numba": numba.__version__, "cpu_count": os.cpu_count(), "machine": platform.machine(),
+                    "processor": platform.processor(), "commit": _commit(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}}
+    res["controller_step"] = _controller_steps(quick, say)
+    res["contact_motion_1khz"] = _contact_motion(quick, say)
+    res["batch"] = _batch(quick, say)
+    res["second_process"] = _second_process(say)
+    res["targets"] = _targets(res)
+    for t in res["targets"]:
+        v = "not measured (--quick)" if t["value"] is None else f"{t['value']:,.3g}"
+        mark = "-" if t["met"] is None else ("met" if t["met"] else "NOT met")
+        say(f"  target {t['what']}: {v} ({'<=' if t['target'].endswith(('us', 'ms')) else '>='} {t['limit']:g}) {mark}")
+    res["meta"]["wall_s"] = time.perf_counter() - t0
+    return res
+
+
+def _commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5, check=False,
+                              cwd=os.path.dirname(__file__)).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def write_json(res: dict, path) -> None:
+    """Write ``res`` atomically as JSON."""
+    tmp = f"{path}.partial"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(res, fh, indent=2)
+    os.replace(tmp, path)
