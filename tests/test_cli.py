@@ -86,3 +86,24 @@ def test_non_positive_duration_is_rejected(tmp_path):
     proc = _run("reproduce", "--out", str(tmp_path / "o"), "--duration", "0", "--quiet")
     assert proc.returncode == 2 and "--duration" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_bench_rejects_a_json_path_in_a_missing_folder(tmp_path, capsys):
+    from teleadapt.cli import main
+
+    assert main(["bench", "--quick", "--json", str(tmp_path / "nope" / "b.json")]) == 2
+    assert "--json" in capsys.readouterr().err
+
+
+def test_bench_targets_are_judged_against_the_issue_limits():
+    from teleadapt.bench.suite import _targets
+
+    res = {"controller_step": [{"model": "2-DOF", "compiled_packed_us": 0.9},
+                               {"model": "6-DOF", "compiled_packed_us": 6.0}],
+           "contact_motion_1khz": {"compiled_metrics_only_s": 0.009, "ratio_metrics_only": 99.0},
+           "batch": [{"steps_per_s": 1e6}, {"steps_per_s": 3e7}]}
+    met = {t["target"]: t["met"] for t in _targets(res)}
+    assert met == {"step_2dof_us": True, "step_6dof_us": False, "contact_40s_ms": True, "contact_40s_ratio": False,
+                   "batch_steps_per_s": True}
+    res["controller_step"].pop()
+    assert {t["target"]: t["met"] for t in _targets(res)}["step_6dof_us"] is None  # --quick: not measured

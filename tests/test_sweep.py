@@ -1,6 +1,7 @@
 """``teleadapt sweep``: specs, the output folder, bad input, and an interrupted sweep resumed for real."""
 
 import hashlib
+import json
 import math
 import os
 import signal
@@ -294,3 +295,21 @@ def test_existing_scheduler_and_a_failing_run(tmp_path, scheduler, capsys, monke
     assert main(args + ["--out", str(tmp_path / "bad")]) == 1
     assert "engine exploded" in capsys.readouterr().err
     assert not (tmp_path / "bad" / "results.parquet").exists()
+
+
+def test_a_thousand_run_sweep_completes_on_the_embedded_cluster(tmp_path, capsys):
+    """1,000 Monte Carlo runs x 2 controllers through the compiled batch engine and two worker processes."""
+    from teleadapt.cli import main
+
+    out = tmp_path / "big"
+    code = main(["sweep", "free_motion", "--vary", "both.theta_hat_k0[0]=uniform(0.9,1.1)",
+                 "--vary", "gains.alpha=uniform(0.2,0.3)", "--runs", "1000", "--duration", "0.05",
+                 "--chunk-size", "100", "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    table = pq.read_table(out / "results.parquet")
+    assert table.num_rows == 2000
+    assert sorted(set(table.column("run_id").to_pylist())) == list(range(1000))
+    assert sum(table.column("diverged").to_pylist()) == 0
+    rms = np.array(table.column("rms_position_error").to_pylist())
+    assert np.all(rms > 0) and np.unique(rms).size > 1900  # every run really computed with its own values
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
