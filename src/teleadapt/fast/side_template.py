@@ -111,6 +111,25 @@ def mat_t_vec(b, o_a, rows, cols, o_x, o_y):
         b[o_y + j] = acc
 
 
+def _pivot(b, w, width, n, c):
+    """Partial pivoting of the ``n``-row augmented matrix at ``w``: move the row with the largest ``|entry|``
+    of column ``c`` (from row ``c`` on) into row ``c``; False if that entry is zero or not finite."""
+    piv = c
+    best = abs(b[w + c * width + c])
+    for r in range(c + 1, n):
+        if abs(b[w + r * width + c]) > best:
+            piv = r
+            best = abs(b[w + r * width + c])
+    if not (best > 0.0 and math.isfinite(best)):
+        return False
+    if piv != c:
+        for j in range(width):
+            tmp = b[w + c * width + j]
+            b[w + c * width + j] = b[w + piv * width + j]
+            b[w + piv * width + j] = tmp
+    return True
+
+
 def gauss_jordan(b, o_a, n, o_out):
     """``out = A^-1`` by Gauss-Jordan with partial pivoting (as ``control.peb._invert_into``); False if singular."""
     w = INV_W
@@ -120,19 +139,8 @@ def gauss_jordan(b, o_a, n, o_out):
             b[w + i * width + j] = b[o_a + i * n + j]
             b[w + i * width + n + j] = 1.0 if i == j else 0.0
     for c in range(n):
-        piv = c
-        best = abs(b[w + c * width + c])
-        for r in range(c + 1, n):
-            if abs(b[w + r * width + c]) > best:
-                piv = r
-                best = abs(b[w + r * width + c])
-        if not (best > 0.0 and math.isfinite(best)):
+        if not _pivot(b, w, width, n, c):
             return False
-        if piv != c:
-            for j in range(width):
-                tmp = b[w + c * width + j]
-                b[w + c * width + j] = b[w + piv * width + j]
-                b[w + piv * width + j] = tmp
         d = b[w + c * width + c]
         for j in range(width):
             b[w + c * width + j] /= d
@@ -156,19 +164,8 @@ def solve(b, o_a, o_rhs, o_x):
             b[w + i * width + j] = b[o_a + i * N + j]
         b[w + i * width + N] = b[o_rhs + i]
     for c in range(N):
-        piv = c
-        best = abs(b[w + c * width + c])
-        for r in range(c + 1, N):
-            if abs(b[w + r * width + c]) > best:
-                piv = r
-                best = abs(b[w + r * width + c])
-        if not (best > 0.0 and math.isfinite(best)):
+        if not _pivot(b, w, width, N, c):
             return False
-        if piv != c:
-            for j in range(width):
-                tmp = b[w + c * width + j]
-                b[w + c * width + j] = b[w + piv * width + j]
-                b[w + piv * width + j] = tmp
         for r in range(c + 1, N):
             f = b[w + r * width + c] / b[w + c * width + c]
             if f != 0.0:
@@ -606,7 +603,7 @@ def record(b, t, o_xp, o_xdp, rec, row, col):
 
 
 #: Small functions Numba inlines into their callers (a call per matrix-vector product would dominate).
-INLINE = ("k_M", "k_C", "k_G", "k_h", "k_J", "mat_vec", "mat_t_vec", "p_at", "_stage", "acceleration", "solve",
+INLINE = ("k_M", "k_C", "k_G", "k_h", "k_J", "mat_vec", "mat_t_vec", "p_at", "_stage", "acceleration", "solve", "_pivot",
           "filtered_difference", "rate_projection", "task_state")
 
 
