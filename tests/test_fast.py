@@ -62,8 +62,8 @@ def test_compiled_loop_agrees_with_numpy_reference(name, controller):
     assert fast.meta["engine"] == "numba" and ref.meta["engine"] == "numpy"
 
 
-def test_agreement_check_detects_a_one_sample_change():
-    """The comparison above is sharp: a run 1 ms shorter in the force profile's phase fails it."""
+def test_agreement_check_detects_a_tiny_change():
+    """The comparison above is sharp: initial kinematic estimates changed by 1e-9 (relative) fail it."""
     sc = _scenario("contact_motion")
     ref = simulate(sc, "proposed", duration=1.0)
     shifted = dataclasses.replace(sc, master=dataclasses.replace(
