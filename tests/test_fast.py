@@ -141,8 +141,7 @@ def _random_measurements(rng, n, m, steps, q0, x0, measured):
 def test_compiled_step_agrees_with_sampled_peb(name, controller, measured):
     sc = _scenario(name)
     master, _, ctrl, _ = build_sampled(sc, controller)
-    fast = CompiledSampledPEB(ctrl.law, ctrl.dt, tau_max=ctrl.tau_max, peer_acceleration=ctrl.peer_acceleration)
-    fast.reference.a_v, fast.reference.a_a = ctrl.a_v, ctrl.a_a
+    fast = CompiledSampledPEB.from_sampled(ctrl)
     x0 = initial_state(sc)
     q0 = x0["q_m"]
     h0 = master.model.h(q0, master.p)

@@ -9,8 +9,18 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rms_position_error", "final_position_error", "settling_time", "axis_settling_times", "decay_rate", "peak_torque", "rms_force_error",
-           "lyapunov_check", "summary"]
+__all__ = [
+    "axis_settling_times",
+    "decay_rate",
+    "final_position_error",
+    "lyapunov_check",
+    "peak_torque",
+    "rms_force_error",
+    "rms_position_error",
+    "settling_threshold",
+    "settling_time",
+    "summary",
+]
 
 
 def rms_position_error(r) -> float:
@@ -78,6 +88,11 @@ def lyapunov_check(r, rel_tol: float = 1e-6) -> dict:
             "V_0": float(V[0]), "V_end": float(V[-1]), "rel_tol": rel_tol}
 
 
+def settling_threshold(task_unit: str) -> float:
+    """The settling threshold in the task unit: 1 mm, or 1 px in image space."""
+    return 1e-3 if task_unit == "m" else 1.0
+
+
 def summary(r) -> dict:
     """All metrics of one run, JSON-ready.
 
@@ -85,7 +100,7 @@ def summary(r) -> dict:
     settling threshold is 1 mm, or 1 px in image space (keys keep the ``1mm`` name).
     """
     unit = r.meta.get("task_unit", "m")
-    threshold = 1e-3 if unit == "m" else 1.0
+    threshold = settling_threshold(unit)
     return {
         "task_unit": unit, "task_labels": r.meta.get("task_labels", ["x", "y"]), "settling_threshold": threshold,
         "theta_k_names": r.meta.get("theta_k_names", []), "theta_k_true_m": r.meta.get("theta_k_true_m"),

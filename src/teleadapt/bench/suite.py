@@ -65,7 +65,7 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) 
     n, m = law.model.n, law.model.m
     ref = SampledPEB(law, dt)
     t = time.perf_counter()
-    fast = CompiledSampledPEB(law, dt)
+    fast = CompiledSampledPEB.from_sampled(ref)
     st_fast = fast.init(q0, x0, th_d, th_k)
     warm = time.perf_counter() - t
     st_ref = ref.init(q0, x0, th_d, th_k)
@@ -87,8 +87,8 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) 
 
 
 def _controller_steps(quick: bool, say) -> list[dict]:
-    from ..bench.robots import ur5_like
     from ..control.peb import AdaptivePEB, PEBGains
+    from ..fast import as_sampled
     from ..models.model import side_model
     from ..scenarios.catalog import builtin_path
     from ..scenarios.schema import load_scenario
@@ -96,9 +96,9 @@ def _controller_steps(quick: bool, say) -> list[dict]:
 
     calls = 2000 if quick else 20000
     out = []
-    for label, name in (("2-DOF", "contact_motion"), ("3-DOF", "spatial3_free_motion")):
-        from ..fast import as_sampled
+    from .robots import ur5_like
 
+    for label, name in (("2-DOF", "contact_motion"), ("3-DOF", "spatial3_free_motion")):
         sc = as_sampled(load_scenario(builtin_path(name)))
         master, _, ctrl, _ = build_sampled(sc, "proposed")
         x0 = initial_state(sc)

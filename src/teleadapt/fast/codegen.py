@@ -33,7 +33,7 @@ import numba
 
 from ..models import cache as kernel_cache
 
-__all__ = ["KERNELS", "load_module", "module_dir", "numba_kernel", "side_module_source"]
+__all__ = ["KERNELS", "load_module", "loop_module_source", "module_dir", "numba_kernel", "side_module_source"]
 
 #: Kernels a side module needs, with the argument names of their generated Python form.
 KERNELS = ("h", "J", "J_dot", "M", "C", "G", "Y_d", "Y_M", "Y_k", "J_k", "J_dot_k", "h_k", "theta_d", "theta_k")
@@ -127,8 +127,6 @@ def _jit_all():
             _opts = dict(cache=True, error_model="numpy")
             if getattr(_fn, "parallel", False):
                 _opts["parallel"] = True
-            if getattr(_fn, "nogil", False):
-                _opts["nogil"] = True
             if _name in _INLINE:
                 _opts["inline"] = "always"
             globals()[_name] = njit(**_opts)(_fn)

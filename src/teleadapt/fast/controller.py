@@ -54,10 +54,19 @@ class CompiledSampledPEB:
     def __init__(self, law: AdaptivePEB, dt: float, velocity_cutoff_hz: float = 50.0,
                  acceleration_cutoff_hz: float = 20.0, tau_max: np.ndarray | None = None,
                  peer_acceleration: str = "filtered"):
-        self.reference = SampledPEB(law, dt, velocity_cutoff_hz, acceleration_cutoff_hz, tau_max,
-                                    peer_acceleration)  # validates every argument
-        self.law, self.dt = law, self.reference.dt
-        self.module = side_module(law.model)
+        self._bind(SampledPEB(law, dt, velocity_cutoff_hz, acceleration_cutoff_hz, tau_max,
+                              peer_acceleration))  # validates every argument
+
+    @classmethod
+    def from_sampled(cls, ctrl: SampledPEB) -> CompiledSampledPEB:
+        """The compiled twin of an existing :class:`SampledPEB` (its law, dt, filters, saturation)."""
+        obj = cls.__new__(cls)
+        obj._bind(ctrl)
+        return obj
+
+    def _bind(self, reference: SampledPEB) -> None:
+        self.reference, self.law, self.dt = reference, reference.law, reference.dt
+        self.module = side_module(reference.law.model)
 
     def init(self, q0, x0, theta_hat_d0, theta_hat_k0) -> CompiledState:
         """State at rest at ``q0`` / ``x0``; raises ``ValueError`` if an estimate is outside its box."""

@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from ..analysis.metrics import settling_threshold
 from ..control.peb import AdaptivePEB
 from ..control.sampled import SampledPEB
 from ..interaction.forces import (
@@ -45,7 +46,6 @@ __all__ = [
     "loop_module",
     "prepare_batch",
     "run_batch",
-    "settling_threshold",
     "side_buffer",
     "side_module",
     "simulate_compiled",
@@ -149,9 +149,11 @@ def side_buffer(mod, side: Side, ctrl: SampledPEB, sensors, q0, theta_hat_d0, th
     put("q", q0)
     put("theta_hat_d", theta_hat_d0)
     put("theta_hat_k", theta_hat_k0)
-    for name, proj in (("theta_hat_d0", side.controller.projection_d), ("theta_hat_k0", side.controller.projection_k)):
-        if proj is not None:
-            proj.check_contains(theta_hat_d0 if name.endswith("d0") else theta_hat_k0, name)
+    law = side.controller
+    if law.projection_d is not None:  # as SampledPEB.init
+        law.projection_d.check_contains(np.asarray(theta_hat_d0, float), "theta_hat_d0")
+    if law.projection_k is not None:
+        law.projection_k.check_contains(np.asarray(theta_hat_k0, float), "theta_hat_k0")
     return b
 
 
@@ -170,11 +172,6 @@ def as_sampled(sc, dt: float = 1e-3, substeps: int = 1, peer_acceleration: str =
     every = max(1, round(sc.simulation.output_dt / dt))
     sim = dataclasses.replace(sc.simulation, peer_acceleration=peer_acceleration, output_dt=every * dt)
     return dataclasses.replace(sc, timing=timing, simulation=sim)
-
-
-def settling_threshold(task_unit: str) -> float:
-    """The settling threshold of :mod:`teleadapt.analysis.metrics`: 1 mm, or 1 px in image space."""
-    return 1.0 if task_unit == "px" else 1e-3
 
 
 def _prepare(sc, controller: str):

@@ -581,7 +581,6 @@ def record(b, t, o_xp, o_xdp, rec, row, col):
     k_theta_d(b, P_T, TH_D_TRUE)
     k_theta_k(b, P_T, TH_K_TRUE)
     prepare(b, Q, QD, X_T, XD_T, o_xp, o_xdp, TH_D, TH_K, False)
-    k_M(b, Q, P_T, MM)
     v = lyapunov(b, TH_D, TH_K)
     c = col
     for o, size in ((Q, N), (QD, N), (QDD, N), (X_T, MT), (XD_T, MT), (XDD_T, MT), (TAU, N), (S, N)):
@@ -596,7 +595,8 @@ def record(b, t, o_xp, o_xdp, rec, row, col):
         c += size
     m_i, b_i, k_i = b[IMP], b[IMP + 1], b[IMP + 2]
     for a in range(MT):
-        f_star = b[F_C + a] + b[F_A + a] * (1.0 - math.cos(b[F_OMEGA] * t)) if int(b[F_IDX + a]) >= 0 else 0.0
+        idx = int(b[F_IDX + a])
+        f_star = b[P_T + idx] if idx >= 0 else 0.0  # f*(t), put into P_T by p_at
         imp = m_i * b[XDD_T + a] + b_i * b[XD_T + a] + k_i * b[X_T + a]
         rec[row, c + a] = f_star - imp if b[OPERATOR] != 0.0 else f_star + imp
     return v

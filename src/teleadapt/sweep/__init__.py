@@ -6,9 +6,7 @@
 * :mod:`.runner` -- the Dask client (embedded cluster or ``--scheduler``) and the chunk tasks;
 * :mod:`.summary` -- ``summary.md`` and ``summary.png``;
 * :mod:`.cli` -- the ``sweep`` sub-command.
+
+Nothing is imported here, so that building the ``teleadapt`` command line stays cheap (the simulator and
+Numba load only when a sweep runs).
 """
-
-from .evaluate import METRICS
-from .spec import SweepError, make_plan, parse_vary
-
-__all__ = ["METRICS", "SweepError", "make_plan", "parse_vary"]

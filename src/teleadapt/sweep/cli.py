@@ -72,6 +72,7 @@ def handle(args) -> int:
 
 
 def _sweep(args) -> int:
+    from ..analysis.metrics import settling_threshold
     from ..models.model import ROBOTS
     from ..scenarios.catalog import BUILTIN_SCENARIOS, resolve
     from ..scenarios.schema import parse_scenario
@@ -103,7 +104,7 @@ def _sweep(args) -> int:
     unit = ROBOTS[sc.robot].task_unit
     info = {"scenario": sc.name, "scenario_file": str(path), "n_runs": plan.n_runs, "runs": plan.runs,
             "seed": plan.seed, "vary": [[v.name, v.spec] for v in plan.varies], "controllers": list(controllers),
-            "duration": args.duration, "task_unit": unit, "threshold": 1e-3 if unit == "m" else 1.0,
+            "duration": args.duration, "task_unit": unit, "threshold": settling_threshold(unit),
             "columns": ["run_id", "controller", *plan.names, *METRICS]}
     if state == "complete":
         return _report(store, info, args, already=True)
