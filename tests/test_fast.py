@@ -78,21 +78,19 @@ def test_batch_metrics_equal_single_runs_and_reference_metrics():
     for k, scale in enumerate((1.0, 0.9, 1.2)):
         master = dataclasses.replace(sc.master, theta_hat_k0=tuple(v * scale for v in sc.master.theta_hat_k0))
         runs.append(dataclasses.replace(sc, master=master, simulation=dataclasses.replace(sc.simulation, output_dt=1e-3)))
-    got = run_batch(runs, "proposed", duration=3.0, threads=2)
+    got = run_batch(runs, "proposed", duration=25.0, threads=2)  # long enough to settle (about 20 s)
     assert got.shape == (3, len(BATCH_METRICS))
     col = {name: i for i, name in enumerate(BATCH_METRICS)}
     for row, run in zip(got, runs):
-        r = simulate_compiled(run, "proposed", duration=3.0)  # every sample recorded
-        assert row[col["diverged"]] == 0.0 and row[col["samples"]] == 3001
+        r = simulate_compiled(run, "proposed", duration=25.0)  # every sample recorded
+        assert row[col["diverged"]] == 0.0 and row[col["samples"]] == 25001
         assert row[col["rms_position_error"]] == pytest.approx(metrics.rms_position_error(r), rel=1e-12)
         assert row[col["final_position_error"]] == pytest.approx(metrics.final_position_error(r), rel=1e-12)
         assert row[col["max_position_error"]] == pytest.approx(float(r.position_error.max()), rel=1e-12)
         assert row[col["peak_torque"]] == pytest.approx(metrics.peak_torque(r), rel=1e-12)
         settle = metrics.settling_time(r)
-        if settle is None:
-            assert np.isnan(row[col["settling_time_s"]])
-        else:
-            assert row[col["settling_time_s"]] == pytest.approx(settle, abs=1e-12)
+        assert settle is not None and 5.0 < settle < 25.0  # a real crossing of 1 mm, not the first sample
+        assert row[col["settling_time_s"]] == pytest.approx(settle, abs=1e-12)
     assert len({float(v) for v in got[:, col["rms_position_error"]]}) == 3  # the runs really differ
 
 
@@ -161,6 +159,31 @@ def test_compiled_step_agrees_with_sampled_peb(name, controller, measured):
     np.testing.assert_allclose(st_fast.theta_hat_d, st_ref.theta_hat_d, rtol=1e-11, atol=1e-13)
     np.testing.assert_allclose(st_fast.theta_hat_k, st_ref.theta_hat_k, rtol=1e-11, atol=1e-13)
     np.testing.assert_allclose(fast.message(st_fast)[0], ctrl.message(st_ref)[0], rtol=1e-12, atol=1e-14)
+
+
+def test_compiled_step_projects_like_sampled_peb_when_the_boxes_bind():
+    """Boxes so tight that every estimate sits on a bound: clipping is exercised at every step."""
+    from teleadapt.control.robust import BoxProjection
+
+    sc = _scenario("rehab_experiment_frictionless")
+    master, _, ctrl, _ = build_sampled(sc, "proposed")
+    x0 = initial_state(sc)
+    th_d, th_k = x0["theta_hat_md"], x0["theta_hat_mk"]
+    ctrl.law.projection_d = BoxProjection(th_d - 1e-9, th_d + 1e-9)
+    ctrl.law.projection_k = BoxProjection(th_k - 1e-9, th_k + 1e-9)
+    fast = CompiledSampledPEB.from_sampled(ctrl)
+    q0 = x0["q_m"]
+    h0 = master.model.h(q0, master.p)
+    st_ref, st_fast = ctrl.init(q0, h0, th_d, th_k), fast.init(q0, h0, th_d, th_k)
+    on_bound = 0
+    for k, meas in enumerate(_random_measurements(np.random.default_rng(5), 2, 2, 100, q0, h0, False)):
+        ctrl.step(k * ctrl.dt, ctrl.dt, meas, st_ref)
+        fast.step(k * ctrl.dt, ctrl.dt, meas, st_fast)
+        np.testing.assert_array_equal(st_fast.theta_hat_k, st_ref.theta_hat_k)
+        np.testing.assert_allclose(st_fast.theta_hat_d, st_ref.theta_hat_d, rtol=0, atol=1e-15)
+        box = ctrl.law.projection_k
+        on_bound += int(np.any((st_ref.theta_hat_k == box.low) | (st_ref.theta_hat_k == box.high)))
+    assert on_bound > 50  # the boxes really bind
 
 
 def test_compiled_step_raises_on_singular_jacobian_estimate():

@@ -6,6 +6,8 @@ For a user's own real-time loop::
     state = ctrl.init(q0, x0, theta_hat_d0, theta_hat_k0)
     tau = ctrl.step(t, dt, Measurement(...), state)  # drop-in for SampledPEB.step
 
+(``CompiledSampledPEB.from_sampled(sampled_peb)`` compiles an existing ``SampledPEB`` as configured)
+
 and, where every microsecond counts, one packed measurement vector and no Python object per step::
 
     y = np.empty(state.packed_size)                  # (q, x, x_peer, xd_peer[, qd, xd])
