@@ -57,12 +57,12 @@ def test_reproduce_metrics_and_report(reproduced):
     metrics = json.loads((reproduced / "metrics.json").read_text())
     assert set(metrics) == {f"{s}/{c}" for s, cs in RUNS.items() for c in cs}
     m = metrics["free_motion/proposed"]
-    for key in ("rms_position_error_m", "final_position_error_m", "settling_time_1mm_s", "peak_torque_Nm",
-                "rms_force_error_N", "force_error_sign", "lyapunov"):
+    for key in ("rms_position_error", "final_position_error", "settling_time_s", "settling_threshold", "task_unit",
+                "peak_torque_Nm", "rms_transparency_error", "transparency_error_sign", "lyapunov"):
         assert key in m
     assert m["lyapunov"]["non_increasing"] is True
-    assert m["rms_force_error_N"] == [0.0, 0.0]
-    assert metrics["contact_motion/proposed"]["rms_force_error_N"][0] > 0.0
+    assert m["rms_transparency_error"] == [0.0, 0.0]
+    assert metrics["contact_motion/proposed"]["rms_transparency_error"][0] > 0.0
     report = (reproduced / "report.md").read_text()
     assert "about 20 s" in report and "free_motion/baseline" in report
     assert "rehab_experiment/baseline_nominal" in report and "never converges" in report

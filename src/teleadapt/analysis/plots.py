@@ -1,9 +1,13 @@
 """Figures in the spirit of Figs 5-8: position tracking, force tracking, kinematic estimates, V.
 
 Each function takes results and returns a :class:`matplotlib.figure.Figure`; saving is the caller's.
+Values are in the run's task unit (``meta["task_unit"]``: m, or px in image space); titles are wrapped to
+the figure's width.  Every function accepts a short run (one or two samples, e.g. a run that failed).
 """
 
 from __future__ import annotations
+
+import textwrap
 
 import matplotlib
 
@@ -11,64 +15,121 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["position_figure", "force_figure", "estimates_figure", "comparison_figure"]
+from ..sim.result import force_unit  # noqa: E402
+from .metrics import display_unit, environment_force, settling_threshold, transparency_error  # noqa: E402
 
-def _axis_figure(r, signals, labels, quantity, unit, title):
-    """One panel per task axis (labels and unit from the robot's description)."""
-    m = r[signals[0]].shape[1]
-    names = r.meta.get("task_labels") or [f"x{i + 1}" for i in range(m)]
-    fig, axs = plt.subplots(m, 1, figsize=(7, 2.5 * m), sharex=True, constrained_layout=True, squeeze=False)
-    axs = axs[:, 0]
+__all__ = ["position_figure", "force_figure", "estimates_figure", "comparison_figure", "fit_title"]
+
+#: Part of the figure width a title may take.
+_TITLE_WIDTH = 0.95
+
+
+def fit_title(fig, text: str):
+    """``fig.suptitle(text)``, wrapped at word boundaries into as few lines as fit the figure's width."""
+    title = fig.suptitle(text)
+    renderer = fig.canvas.get_renderer()
+    limit = _TITLE_WIDTH * fig.bbox.width
+    width = len(text)
+    while width > 1 and title.get_window_extent(renderer).width > limit:
+        width -= 1
+        title.set_text(textwrap.fill(text, width=width, break_long_words=False))
+    return title
+
+
+def _run_title(r, what: str) -> str:
+    return f"{what} — {r.meta['title']}, {r.meta['controller']}"
+
+
+def _unit(r) -> str:
+    return r.meta.get("task_unit", "m")
+
+
+def _stacked(n: int):
+    """A figure of ``n`` panels above each other sharing the time axis."""
+    fig, axs = plt.subplots(n, 1, figsize=(7, 2.5 * n), sharex=True, constrained_layout=True, squeeze=False)
+    return fig, axs[:, 0]
+
+
+def _task_names(r, m: int) -> list[str]:
+    return list(r.meta.get("task_labels") or [f"x{i + 1}" for i in range(m)])
+
+
+def _per_axis(axs, r, curves, quantity: str, unit: str) -> None:
+    """On panel ``i``, column ``i`` of each ``(data, style, label)`` curve."""
+    names = _task_names(r, curves[0][0].shape[1])
     for i, ax in enumerate(axs):
-        for style, key, label in zip(("-", "--"), signals, labels):
-            ax.plot(r.t, r[key][:, i], style, label=label)
+        for data, style, label in curves:
+            ax.plot(r.t, data[:, i], style, label=label)
         ax.set_ylabel(f"{names[i]}{quantity} [{unit}]")
         ax.grid(True, alpha=0.3)
     axs[0].legend(loc="best")
+
+
+def _finish(fig, axs, title: str) -> None:
     axs[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{title} — {r.meta['title']}, {r.meta['controller']}")
-    return fig
+    fit_title(fig, title)
 
 
 def position_figure(r):
     """Master and slave task positions per axis (Figs 5a-8, 10a, 11)."""
-    return _axis_figure(r, ("x_m", "x_s"), ("master $x_m$", "slave $x_s$"), "", r.meta.get("task_unit", "m"),
-                        "Position tracking")
+    curves = [(r["x_m"], "-", "master $x_m$"), (r["x_s"], "--", "slave $x_s$")]
+    fig, axs = _stacked(r["x_m"].shape[1])
+    _per_axis(axs, r, curves, "", _unit(r))
+    _finish(fig, axs, _run_title(r, "Position tracking"))
+    return fig
 
 
 def force_figure(r):
-    """Operator force on the master ``f_h`` and slave force on the environment ``f_e`` (Figs 5b, 6b)."""
-    return _axis_figure(r, ("f_h", "f_e"), ("$f_h$ (operator on master)", "$f_e$ (slave on environment)"),
-                            " force", "N", "Force tracking")
+    """Force tracking (Figs 5b, 6b): per axis, the force of the operator on the master ``f_h`` and the force
+    of the environment on the slave ``f_env = -f_e``, which overlap when the operator feels the environment;
+    below them the transparency error ``e_f = f_h - f_env`` of every axis."""
+    unit = force_unit(_unit(r))
+    m = r["f_h"].shape[1]
+    curves = [(r["f_h"], "-", "$f_h$: operator on master"),
+              (environment_force(r), "--", "$f_{env} = -f_e$: environment on slave")]
+    fig, axs = _stacked(m + 1)
+    _per_axis(axs[:m], r, curves, " force", unit)
+    e_f = transparency_error(r)
+    for name, column in zip(_task_names(r, m), e_f.T):
+        axs[m].plot(r.t, column, label=name)
+    axs[m].set_ylabel(f"$e_f = f_h - f_{{env}}$ [{unit}]")
+    axs[m].grid(True, alpha=0.3)
+    axs[m].legend(loc="best")
+    _finish(fig, axs, _run_title(r, "Force tracking"))
+    return fig
 
 
 def estimates_figure(r):
     """Kinematic estimates and the Lyapunov function ``V`` (32)."""
-    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True, constrained_layout=True)
+    fig, axs = _stacked(2)
     names = r.meta["theta_k_names"]
     for j, name in enumerate(names):
         axs[0].plot(r.t, r["theta_hat_mk"][:, j], label=f"master $\\hat{{{name}}}$")
         axs[0].plot(r.t, r["theta_hat_sk"][:, j], "--", label=f"slave $\\hat{{{name}}}$")
-    axs[0].set_ylabel(f"kinematic estimate [{r.meta.get('task_unit', 'm')}]")
+    axs[0].set_ylabel(f"kinematic estimate [{_unit(r)}]")
     axs[0].legend(loc="best", ncol=2)
     axs[1].semilogy(r.t, np.maximum(r["V"][:, 0], 1e-300))
     axs[1].set_ylabel("V [J]")
-    axs[-1].set_xlabel("time [s]")
     for ax in axs:
         ax.grid(True, alpha=0.3)
-    fig.suptitle(f"Estimates — {r.meta['title']}, {r.meta['controller']}")
+    _finish(fig, axs, _run_title(r, "Estimates"))
     return fig
 
 
 def comparison_figure(results):
-    """``||x_m - x_s||`` of several runs of one scenario on a log scale, with the 1 mm line."""
+    """``||x_m - x_s||`` of several runs of one scenario on a log scale, with the settling threshold (the
+    scenario's ``settling_threshold``, else 1 mm or 1 px) in the task unit."""
+    first = results[0]
+    unit = _unit(first)
+    threshold = settling_threshold(unit, first.meta.get("settling_threshold"))
     fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
     for r in results:
         ax.semilogy(r.t, np.maximum(r.position_error, 1e-12), label=r.meta["controller"])
-    ax.axhline(1e-3, color="k", lw=0.8, ls=":", label="1 mm")
+    scale, shown = display_unit(unit)
+    ax.axhline(threshold, color="k", lw=0.8, ls=":", label=f"{threshold * scale:g} {shown}")
     ax.set_xlabel("time [s]")
-    ax.set_ylabel(f"$||x_m - x_s||$ [{results[0].meta.get('task_unit', 'm')}]")
+    ax.set_ylabel(f"$||x_m - x_s||$ [{unit}]")
     ax.grid(True, alpha=0.3, which="both")
     ax.legend(loc="best")
-    ax.set_title(f"Position error — {results[0].meta['title']}")
+    fit_title(fig, f"Position error — {first.meta['title']}")
     return fig

@@ -1,8 +1,22 @@
-"""``report.md``: our measured numbers beside what the paper claims."""
+"""``report.md``: our measured numbers beside what the paper claims.
+
+Task-space values are shown in the run's task unit (mm for a task in metres, px in image space), forces
+in N (N m/px in image space).  A run whose metrics say ``"status": "failed"`` is marked FAILED with when
+and why, and no claim is judged on it; a run missing from ``metrics`` (interrupted) is listed as not run.
+"""
 
 from __future__ import annotations
 
+from .metrics import CLEARLY_LARGER, display_unit, force_tracking_claims
+
 __all__ = ["render_report", "parameter_table"]
+
+#: Meaning of the transparency error, as the report states it.
+TRANSPARENCY_TEXT = ("Forces: `f_h` is the force of the operator on the master ((1), (7)), `f_e` the force of the "
+                     "slave on the environment ((2), (8)), so the environment applies `f_env = −f_e` to the slave. "
+                     "The transparency error is `e_f = f_h − f_env = f_h + f_e`, the force the operator applies "
+                     "minus the force the environment applies; it is zero when the operator feels the "
+                     "environment (docs/paper-errata.md, entry 10).")
 
 
 def _fmt(v, unit="", scale=1.0, digits=3):
@@ -12,11 +26,43 @@ def _fmt(v, unit="", scale=1.0, digits=3):
 
 
 def _solver(sv) -> str:
+    """The integrator of a run; entries the run did not record are left out."""
+    def given(fmt: str, *keys: str) -> list[str]:
+        return [fmt.format(*(sv[k] for k in keys))] if all(sv.get(k) is not None for k in keys) else []
+
     if sv.get("timing") == "sampled":
-        return (f"sampled dt = {sv['dt'] * 1e3:g} ms, plants {sv['method']}, peer acceleration: "
-                f"{sv['peer_acceleration']}, {sv['wall_s']:.1f} s")
-    return (f"{sv['method']} rtol={sv['rtol']:g} atol={sv['atol']:g}, q̈ᵣ: {sv['peer_acceleration']}, "
-            f"{sv['nfev']} RHS evaluations, {sv['wall_s']:.1f} s")
+        parts = ["sampled"] + given("dt = {:g} ms", "dt") + given("plants {}", "method")
+        parts += given("peer acceleration: {}", "peer_acceleration")
+    else:
+        parts = given("{}", "method") + given("rtol={:g} atol={:g}", "rtol", "atol")
+        parts += given("q̈ᵣ: {}", "peer_acceleration") + given("{} RHS evaluations", "nfev")
+    return ", ".join(parts + given("{:.1f} s", "wall_s")) or "—"
+
+
+def _failed(m: dict) -> bool:
+    return m.get("status") == "failed"
+
+
+def _failure_text(m: dict) -> str:
+    """``FAILED at t = … s: reason`` of a failed run's metrics."""
+    f = m.get("failure") or {}
+    when = "at an unknown time" if f.get("time_s") is None else f"at t = {f['time_s']:.4g} s"
+    reason = str(f.get("reason") or "no reason recorded").replace("|", "\\|").replace("\n", " ")
+    return f"**FAILED** {when}: {reason}"
+
+
+def _threshold_text(m: dict) -> str:
+    """``1 mm`` or ``1 px``: the run's settling threshold in its display unit."""
+    scale, shown = display_unit(m.get("task_unit", "m"))
+    return f"{m['settling_threshold'] * scale:g} {shown}"
+
+
+def _has_force(m: dict) -> bool:
+    return any(v > 0.0 for v in m["rms_operator_force"] + m["rms_environment_force"])
+
+
+def _forces(values, m: dict) -> str:
+    return ", ".join(f"{v:#.3g} {m.get('force_unit', 'N')}" for v in values)
 
 
 def parameter_table(sc) -> list[str]:
@@ -60,60 +106,146 @@ def parameter_table(sc) -> list[str]:
     return rows
 
 
-def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]]) -> str:
-    """Markdown report from ``metrics`` (``"scenario/controller" -> summary``), the scenarios run
-    (name -> Scenario) and the figure files written per run."""
+def _has_result(m: dict | None) -> bool:
+    """Did the run finish with metrics (not failed, not missing)?"""
+    return m is not None and not _failed(m) and "rms_position_error" in m
+
+
+def _no_result_text(m: dict | None) -> str:
+    """What the tables say of a run without a result."""
+    if m is None:
+        return "not run (interrupted)"
+    return _failure_text(m) if _failed(m) else "no result"
+
+
+def _transparency_cell(m: dict) -> str:
+    return _forces(m["rms_transparency_error"], m) if _has_force(m) else "— (no contact)"
+
+
+def _run_row(key: str, m: dict) -> str:
+    """One row of the per-run table."""
+    if not _has_result(m):
+        return f"| {key} | {_no_result_text(m)} |" + " — |" * 8
+    scale, shown = display_unit(m.get("task_unit", "m"))
+    lv = m["lyapunov"]
+    return (f"| {key} | ok | {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
+            f"| {_fmt(m['final_position_error'], ' ' + shown, scale)} "
+            f"| {_fmt(m['settling_time_s'], ' s')} (< {_threshold_text(m)}) | {_fmt(m['peak_torque_Nm'], ' N m')} "
+            f"| {_transparency_cell(m)} | {'yes' if lv['non_increasing'] else 'no'} | {lv['max_increase']:.2e} J "
+            f"| {_solver(m['solver'])} |")
+
+
+def _controller_row(c: str, m: dict | None, scale: float, shown: str) -> str:
+    """One row of a scenario's table."""
+    if not _has_result(m):
+        return f"| {c} | {_no_result_text(m)} |" + " — |" * 6
+    rate = m["decay_rate_1_per_s"]
+    return (f"| {c} | {_fmt(m['settling_time_s'], ' s')} "
+            f"| {', '.join(_fmt(v, ' s') for v in m['settling_time_axes_s'])} "
+            f"| {', '.join(f'{v * scale:+.3g} {shown}' for v in m['final_error_axes'])} "
+            f"| {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
+            f"| {'n/a' if rate is None else f'{rate:.3g} 1/s'} | {_transparency_cell(m)} "
+            f"| {', '.join('%.4g' % v for v in m['final_theta_hat_mk'])}; "
+            f"{', '.join('%.4g' % v for v in m['final_theta_hat_sk'])} |")
+
+
+def _scenario_table(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
+    """The table of a scenario's controllers (``None``: not run) in its task unit, and the gains line."""
+    done = [m for _, m in runs if _has_result(m)]
+    if not done:
+        return ["", "No run of this scenario has a result."]
+    first = done[0]
+    scale, shown = display_unit(first.get("task_unit", "m"))
+    axes, thr = ", ".join(first.get("task_labels", ["x", "y"])), _threshold_text(first)
+    lines = ["", f"| controller | ‖Δx‖ stays < {thr} after | {axes}: \\|Δx_i\\| stays < {thr} after "
+                 f"| final Δ{axes} | RMS ‖Δx‖ | decay rate of ‖Δx‖ | RMS transparency error e_f {axes} "
+                 "| final θ̂_k (master; slave) |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [_controller_row(c, m, scale, shown) for c, m in runs]
+    true_k, names = first.get("theta_k_true_m"), first.get("theta_k_names", [])
+    gains = f"α = {sc.gains['alpha_m']:g} 1/s (master), {sc.gains['alpha_s']:g} 1/s (slave)"
+    if true_k:
+        gains += (f"; true θ_k ({', '.join(names)}) = {', '.join('%.4g' % v for v in true_k)} (master; Remark 2: "
+                  "the estimates need not converge to them).")
+    return lines + ["", gains if true_k else gains + "."]
+
+
+_CLAIM_TEXT = {"y": "good force tracking in y with the proposed scheme, not with [6]",
+               "x": "errors in x with both schemes, smaller overall with the proposed scheme"}
+
+
+def _claim_line(axis: str, v: dict, unit: str) -> str:
+    nums = f"proposed {v['proposed']:#.3g} {unit}, [6] (baseline) {v['baseline']:#.3g} {unit}"
+    if v["ratio"] is not None:
+        nums += f", ratio {v['ratio']:#.3g}"
+    if axis == "y":
+        why = (f"the baseline's error is at least {CLEARLY_LARGER:g} times the proposed scheme's" if v["holds"]
+               else f"the baseline's error is not at least {CLEARLY_LARGER:g} times the proposed scheme's")
+    else:
+        why = ("the proposed scheme's error is the smaller one" if v["holds"]
+               else "the proposed scheme's error is not smaller than the baseline's")
+    verdict = "holds" if v["holds"] else "does not hold"
+    return f"- {axis}: {nums}. The paper's claim ({_CLAIM_TEXT[axis]}) **{verdict}** as measured: {why}."
+
+
+def force_claim_lines(runs: dict[str, dict | None]) -> list[str]:
+    """The verdict on the paper's force-tracking claims (Section 5.1.1) from the metrics of the
+    ``proposed`` and ``baseline`` runs of one contact scenario (``None``: not run)."""
+    lines = ["", "Force tracking, as measured: RMS over the run of the transparency error "
+                 "`e_f = f_h − f_env = f_h + f_e` per axis (Figs 5b, 6b; zero is perfect tracking)."]
+    for c in ("proposed", "baseline"):
+        if not _has_result(runs.get(c)):
+            return lines + [f"- The force claims cannot be checked: the {c} run: {_no_result_text(runs.get(c))}."]
+    claims = force_tracking_claims(runs["proposed"], runs["baseline"])
+    unit = runs["proposed"].get("force_unit", "N")
+    return lines + [_claim_line(axis, claims[axis], unit) for axis in ("y", "x") if axis in claims]
+
+
+def _is_contact(sc) -> bool:
+    return any(sc.master.interaction.active) or any(sc.slave.interaction.active)
+
+
+def _header(metrics: dict, scenarios: dict) -> list[str]:
+    """Title, and a warning line when a run failed or was not run."""
     lines = ["# teleadapt reproduction of Liu, Tao, Tavakoli — Section 5", ""]
+    failed = [k for k, m in metrics.items() if _failed(m)]
+    expected = [f"{name}/{c}" for name, sc in scenarios.items() for c in sc.controllers]
+    missing = [k for k in expected if k not in metrics]
+    if failed:
+        lines += [f"**{len(failed)} of {len(expected)} runs FAILED:** {', '.join(failed)}; they are marked in the "
+                  "tables and no claim is judged on them.", ""]
+    if missing:
+        lines += [f"**{len(missing)} of {len(expected)} runs were not run** (interrupted): {', '.join(missing)}.", ""]
+    return lines
+
+
+def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]]) -> str:
+    """Markdown report from ``metrics`` (``"scenario/controller" -> summary``, with ``status`` and, for a
+    failed run, ``failure``), the scenarios run (name -> Scenario; runs missing from ``metrics`` are listed
+    as not run) and the figure files written per run."""
+    lines = _header(metrics, scenarios)
     lines += [
         "Simulation of both closed loops, in continuous time (Section 5.1) or sampled at 1 kHz (the replica "
-        "of Section 5.2); integrator, tolerances and the way q̈ᵣ is obtained are listed per run. Sign convention: `f_h` is the force of the operator on the master "
-        "(7), `f_e` the force of the slave on the environment (8); the force error is `f_h − f_e`.", "",
-        "| run | RMS ‖x_m−x_s‖ | final ‖x_m−x_s‖ | stays < 1 mm after | peak torque | RMS force error x, y "
-        "| V non-increasing | max ΔV | solver |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "of Section 5.2); integrator, tolerances and the way q̈ᵣ is obtained are listed per run. Positions "
+        "are in each task's unit (mm, or px in image space). " + TRANSPARENCY_TEXT, "",
+        "| run | status | RMS ‖x_m−x_s‖ | final ‖x_m−x_s‖ | ‖x_m−x_s‖ stays below the threshold after | peak torque "
+        "| RMS transparency error e_f per axis | V non-increasing | max ΔV | solver |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for key, m in metrics.items():
-        fe = m["rms_force_error_N"]
-        lv = m["lyapunov"]
-        sv = m["solver"]
-        lines.append(
-            f"| {key} | {_fmt(m['rms_position_error_m'], ' mm', 1e3)} | {_fmt(m['final_position_error_m'], ' mm', 1e3)} "
-            f"| {_fmt(m['settling_time_1mm_s'], ' s')} | {_fmt(m['peak_torque_Nm'], ' N m')} "
-            f"| {fe[0]:.3g} N, {fe[1]:.3g} N | {'yes' if lv['non_increasing'] else 'no'} | {lv['max_increase']:.2e} J "
-            f"| {_solver(sv)} |")
+    lines += [_run_row(key, m) for key, m in metrics.items()]
     lines += ["", "## Beside the paper's claims", ""]
     for name, sc in scenarios.items():
         lines += [f"### {sc.title}", ""]
         for topic, claim in sc.claims.items():
             lines.append(f"- **Paper ({topic}):** {claim}")
-        runs = [(c, metrics[f"{name}/{c}"]) for c in sc.controllers if f"{name}/{c}" in metrics]
-        if runs:
-            unit, labels = runs[0][1].get("task_unit", "m"), runs[0][1].get("task_labels", ["x", "y"])
-            scale, shown = (1e3, "mm") if unit == "m" else (1.0, unit)
-            axes = ", ".join(labels)
-            lines += ["", f"| controller | ‖Δx‖ < 1 {shown} after | {axes}: \\|Δx_i\\| < 1 {shown} after | final Δ{axes} "
-                          f"| RMS ‖Δx‖ | decay rate of ‖Δx‖ | RMS force error {axes} | final θ̂_k (master; slave) |",
-                      "|---|---|---|---|---|---|---|---|"]
-            for c, m in runs:
-                rate = m["decay_rate_1_per_s"]
-                lines.append(
-                    f"| {c} | {_fmt(m['settling_time_1mm_s'], ' s')} "
-                    f"| {', '.join(_fmt(v, ' s') for v in m['settling_time_axes_1mm_s'])} "
-                    f"| {', '.join(f'{v * scale:+.3g} {shown}' for v in m['final_error_axes_m'])} "
-                    f"| {_fmt(m['rms_position_error_m'], ' ' + shown, scale)} "
-                    f"| {'n/a' if rate is None else f'{rate:.3g} 1/s'} "
-                    f"| {', '.join(f'{v:.3g} N' for v in m['rms_force_error_N'])} "
-                    f"| {', '.join('%.4g' % v for v in m['final_theta_hat_mk'])}; "
-                    f"{', '.join('%.4g' % v for v in m['final_theta_hat_sk'])} |")
-            true_k = runs[0][1].get("theta_k_true_m")
-            names = runs[0][1].get("theta_k_names", [])
-            lines += ["", f"α = {sc.gains['alpha_m']:g} 1/s (master), {sc.gains['alpha_s']:g} 1/s (slave)"
-                      + (f"; true θ_k ({', '.join(names)}) = {', '.join('%.4g' % v for v in true_k)} (master; Remark 2: "
-                         "the estimates need not converge to them)." if true_k else ".")]
-        table = parameter_table(sc)
-        if table:
+        runs = [(c, metrics.get(f"{name}/{c}")) for c in sc.controllers]
+        lines += _scenario_table(sc, runs)
+        if _is_contact(sc) and {"proposed", "baseline"} <= set(sc.controllers):
+            lines += force_claim_lines(dict(runs))
+        params = parameter_table(sc)
+        if params:
             lines += ["", "True dynamic parameters (the scenario's physical values put into the derived vector):",
-                      ""] + table
+                      ""] + params
         lines.append("")
     lines += ["## Figures", ""]
     for key, files in figures.items():

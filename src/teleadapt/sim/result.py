@@ -9,21 +9,36 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "SIGNAL_UNITS", "CSV_SIGNALS"]
+__all__ = ["Result", "SIGNAL_UNITS", "CSV_SIGNALS", "force_unit", "signal_units"]
 
-#: Units of every recorded signal (``_m``: master side, ``_s``: slave side).
-SIGNAL_UNITS = {
-    "x_m": "m", "x_s": "m", "xd_m": "m/s", "xd_s": "m/s", "xdd_m": "m/s^2", "xdd_s": "m/s^2",
-    "q_m": "rad", "q_s": "rad", "qd_m": "rad/s", "qd_s": "rad/s", "qdd_m": "rad/s^2", "qdd_s": "rad/s^2",
-    "tau_m": "N m", "tau_s": "N m",
-    "f_h": "N (operator on master, (7))", "f_e": "N (slave on environment, (8))",
-    "s_m": "rad/s", "s_s": "rad/s",
-    "theta_hat_md": "see theta_d_names", "theta_hat_sd": "see theta_d_names",
-    "theta_md": "true value", "theta_sd": "true value",
-    "theta_hat_mk": "m", "theta_hat_sk": "m",
-    "V": "J (Lyapunov function (32))", "V_m": "J (33)", "V_s": "J (34)",
-    "loop_cond": "condition number of the q_ddot algebraic loop (nan: not solved)",
-}
+
+def force_unit(task_unit: str) -> str:
+    """Unit of a task-space force, the conjugate of the task unit (work ``f . dx`` in J): N for a task in
+    metres, ``N m/<unit>`` otherwise (N m/px in image space)."""
+    return "N" if task_unit == "m" else f"N m/{task_unit}"
+
+
+def signal_units(task_unit: str = "m") -> dict[str, str]:
+    """Units of every recorded signal (``_m``: master side, ``_s``: slave side) for a task in ``task_unit``
+    (``Result.meta["task_unit"]``: m, or px in image space)."""
+    u, f = task_unit, force_unit(task_unit)
+    return {
+        "x_m": u, "x_s": u, "xd_m": f"{u}/s", "xd_s": f"{u}/s", "xdd_m": f"{u}/s^2", "xdd_s": f"{u}/s^2",
+        "q_m": "rad", "q_s": "rad", "qd_m": "rad/s", "qd_s": "rad/s", "qdd_m": "rad/s^2", "qdd_s": "rad/s^2",
+        "tau_m": "N m", "tau_s": "N m",
+        "f_h": f"{f} (force of the operator on the master, (1), (7))",
+        "f_e": f"{f} (force of the slave on the environment, (2), (8); the environment applies -f_e to the slave)",
+        "s_m": "rad/s", "s_s": "rad/s",
+        "theta_hat_md": "see theta_d_names", "theta_hat_sd": "see theta_d_names",
+        "theta_md": "true value", "theta_sd": "true value",
+        "theta_hat_mk": u, "theta_hat_sk": u,
+        "V": "J (Lyapunov function (32))", "V_m": "J (33)", "V_s": "J (34)",
+        "loop_cond": "condition number of the q_ddot algebraic loop (nan: not solved)",
+    }
+
+
+#: Units of every recorded signal of a task in metres (:func:`signal_units` for other task units).
+SIGNAL_UNITS = signal_units("m")
 
 #: Columns written to CSV, in order.
 CSV_SIGNALS = ("x_m", "x_s", "f_h", "f_e", "xd_m", "xd_s", "q_m", "q_s", "qd_m", "qd_s", "tau_m", "tau_s",
@@ -46,8 +61,13 @@ class Result:
 
     @property
     def position_error(self) -> np.ndarray:
-        """``||x_m - x_s||`` [m], shape ``(T,)``."""
+        """``||x_m - x_s||`` [task unit], shape ``(T,)``."""
         return np.linalg.norm(self.signals["x_m"] - self.signals["x_s"], axis=1)
+
+    @property
+    def units(self) -> dict[str, str]:
+        """Units of the signals, in this run's task unit (``meta["task_unit"]``, m when absent)."""
+        return signal_units(self.meta.get("task_unit", "m"))
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Flat column names (``x_m_1``, ``x_m_2``, ..., scalars unsuffixed) and the data matrix."""
