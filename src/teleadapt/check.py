@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import sympy as sp
 
 from .models.chain import InertialLink, RigidLink
 from .models.description import DescriptionError, RobotDescription, urdf_description
@@ -89,29 +90,31 @@ class RobotModel:
     def theta_k(self) -> np.ndarray:
         return self.side.theta_k(self.p)
 
+    # The compiled kernels return a one-column matrix as a vector (a 1-DOF arm's M is (1,)); these
+    # methods always give the shapes documented above.
     def fk(self, q):
-        return self.side.h(np.asarray(q, float), self.p)
+        return self.side.h(np.asarray(q, float), self.p).reshape(self.m)
 
     def jacobian(self, q):
-        return self.side.J(np.asarray(q, float), self.p)
+        return self.side.J(np.asarray(q, float), self.p).reshape(self.m, self.n)
 
     def jacobian_dot(self, q, qd):
-        return self.side.J_dot(np.asarray(q, float), np.asarray(qd, float), self.p)
+        return self.side.J_dot(np.asarray(q, float), np.asarray(qd, float), self.p).reshape(self.m, self.n)
 
     def M(self, q):
-        return self.side.M(np.asarray(q, float), self.p)
+        return self.side.M(np.asarray(q, float), self.p).reshape(self.n, self.n)
 
     def C(self, q, qd):
-        return self.side.C(np.asarray(q, float), np.asarray(qd, float), self.p)
+        return self.side.C(np.asarray(q, float), np.asarray(qd, float), self.p).reshape(self.n, self.n)
 
     def G(self, q):
-        return self.side.G(np.asarray(q, float), self.p)
+        return self.side.G(np.asarray(q, float), self.p).reshape(self.n)
 
     def Y_d(self, q, qd, qdr, qddr):
-        return self.side.Y_d(*(np.asarray(a, float) for a in (q, qd, qdr, qddr)))
+        return self.side.Y_d(*(np.asarray(a, float) for a in (q, qd, qdr, qddr))).reshape(self.n, self.side.p_d)
 
     def Y_k(self, q, qd):
-        return self.side.Y_k(np.asarray(q, float), np.asarray(qd, float))
+        return self.side.Y_k(np.asarray(q, float), np.asarray(qd, float)).reshape(self.m, self.side.w)
 
     def base_parameters(self) -> list[str]:
         """Which physical combination each entry of ``theta_d`` is."""
@@ -203,7 +206,12 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
         skew.append(S + S.T)
         Ms.append(Md)
     label = "M_dot - 2C skew-symmetric" if b == 0.0 else "M_dot - 2C + 2 b J^T J skew-symmetric (damping b)"
-    lines.append(_line(label, _rel(skew, Ms), DERIVATIVE_TOL, "M_dot by differences"))
+    sizes = [np.array([np.abs(model.M(q)).max() * np.abs(qd).max()]) for q, qd, *_ in states]  # ~ |M_dot|
+    if _rel(Ms, sizes) <= DERIVATIVE_TOL:  # M does not depend on q (one joint): M_dot is the differences'
+        # round-off, so the residual is measured against the size |M| |qd| an M_dot would have
+        lines.append(_line(label, _rel(skew, sizes), DERIVATIVE_TOL, "M constant: relative to |M| |qd|"))
+    else:
+        lines.append(_line(label, _rel(skew, Ms), DERIVATIVE_TOL, "M_dot by differences"))
     eig = min(float(np.linalg.eigvalsh(model.M(q)).min()) for q, *_ in states)
     asym = _rel([model.M(q) - model.M(q).T for q, *_ in states], [model.M(q) for q, *_ in states])
     lines.append(CheckLine("M symmetric positive definite", asym, EXACT_TOL,
@@ -230,12 +238,20 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
                  [CheckLine("Pinocchio agreement", None, EXACT_TOL, "skip", "not requested")])
     header = (f"{model.description.name}: n = {n} joints, m = {m} task axes, {model.side.p_d} dynamic and "
               f"{model.side.w} kinematic parameters, gravity {model.gravity:g} m/s^2",
+              *((model.description.summary,) if model.description.summary else ()),
               f"compiled in {model.side.build_seconds:.2f} s" + (" (kernel cache)" if model.side.from_cache else ""))
     return CheckReport(model.description.name, tuple(lines), header)
 
 
 def _rigid(link, values: dict) -> RigidLink:
-    return link.to_rigid(values) if isinstance(link, InertialLink) else link
+    if not isinstance(link, InertialLink):
+        return link
+    env = {sp.Symbol(k, real=True): v for k, v in values.items()}
+    if float(sp.sympify(link.mass).subs(env)) == 0.0:
+        # a massless link (e.g. a URDF link without <inertial>) has no centre of mass: its inertia about
+        # the frame origin is the one to write (Pinocchio drops the lever of a zero mass)
+        return RigidLink(0.0, (0.0, 0.0, 0.0), tuple(float(sp.sympify(v).subs(env)) for v in link.inertia))
+    return link.to_rigid(values)
 
 
 def _pinocchio_lines(model: RobotModel, states) -> list[CheckLine]:

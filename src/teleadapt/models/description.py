@@ -229,6 +229,30 @@ def _check_symbols(exprs: dict[str, object], known: set[str]) -> None:
                                           f"Parameter({missing[0]!r}, nominal=...)")
 
 
+#: Plausible range ``(kind, low, high)`` of a physical value by its SI unit: what a manipulator's datasheet
+#: can hold, with decades of margin (the heaviest industrial arms weigh about 1e4 kg, the longest reach
+#: about 1e2 m).  A value outside is a typo or a unit mistake that would otherwise surface only as an
+#: ill-conditioned loop (a 1e300 kg link makes the mass matrix's condition number 1e299).
+PLAUSIBLE_RANGES = {"m": ("length", 1e-6, 1e3), "kg": ("mass", 1e-9, 1e6),
+                    "kg m^2": ("moment of inertia", 1e-15, 1e6), "px/m": ("image scale", 1.0, 1e12)}
+
+
+def implausible(value: float, unit: str, *, lower: bool = True) -> str | None:
+    """Why ``value`` [``unit``] lies outside :data:`PLAUSIBLE_RANGES` (only above it with ``lower=False``),
+    or None (also for a unit without a range)."""
+    if unit not in PLAUSIBLE_RANGES:
+        return None
+    kind, low, high = PLAUSIBLE_RANGES[unit]
+    if value > high:
+        bound = f"must be <= {high:g} {unit}"
+    elif lower and value < low:
+        bound = f"must be >= {low:g} {unit}"
+    else:
+        return None
+    span = f"the plausible range of a {kind} being [{low:g}, {high:g}] {unit}" if lower else f"a plausible {kind}"
+    return f"{bound} ({span}), got {value:g} {unit}"
+
+
 def _check_links(links, values: dict[str, float]) -> None:
     env = {sp.Symbol(k, real=True): v for k, v in values.items()}
     for i, ln in enumerate(links):
@@ -239,6 +263,9 @@ def _check_links(links, values: dict[str, float]) -> None:
         if not mass > 0.0:
             raise DescriptionError(f"links[{i}].mass", f"must be > 0 at the nominal values (or the link entirely "
                                                        f"massless), got {mass:g} kg")
+        heavy = implausible(mass, "kg", lower=False)  # before the inertia: m c^2 would swamp it in round-off
+        if heavy:
+            raise DescriptionError(f"links[{i}].mass", f"{heavy} at the nominal values")
         I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
         if isinstance(ln, InertialLink):  # about the centre of mass, less the parallel-axis round-off
             ixx, ixy, ixz, iyy, iyz, izz = ln.to_rigid(values).inertia
@@ -354,27 +381,43 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
     ``uncertain`` names values as ``<link>.<field>`` with a field of :data:`URDF_FIELDS` — the standard
     inertial parameters of a moving link in its joint frame (mass, first moments ``m c``, inertia about the
     frame origin), in which the dynamics is linear — and ``<joint>.x`` (``.y``, ``.z``) or ``tool.x`` ... —
-    joint-origin translations and the tool offset, which become kinematic parameters.  ``None`` (the
-    default) makes every link's ten inertial parameters uncertain and every non-zero translation after
-    the first joint a kinematic parameter.  Values not named stay the URDF's numbers; the dynamics must
-    still be covered by uncertain values (a term no parameter multiplies is reported).  ``task_axes``
-    picks tool coordinates (0, 1, 2 for x, y, z); the default is all three, which needs ``n >= 3``.
+    joint-origin translations and the tool offset, which become kinematic parameters.  A moving link is
+    named by its URDF name (``forearm.mass``) or by its place in the chain, ``link1`` being the first
+    moving link (``link2.mass``); a joint by its URDF name (``elbow.x``).  Either way the parameter is
+    called ``link2_mass`` (``elbow_x``).  A name that could mean two values (a URDF link called
+    ``link2`` that is not the second moving link) is refused, with the names that are not ambiguous.
+    ``None`` (the default) makes every link's ten inertial parameters uncertain and every non-zero
+    translation after the first joint a kinematic parameter.  Values not named stay the URDF's numbers;
+    the dynamics must still be covered by uncertain values (a term no parameter multiplies is reported).
+    ``task_axes`` picks tool coordinates (0, 1, 2 for x, y, z); the default is all three, which needs
+    ``n >= 3``.
     """
     from .urdf import load_urdf
 
     ch = load_urdf(path)
     link_names = [f"link{i + 1}" for i in range(len(ch.joints))]  # the moving links, in chain order
+    own_names = list(ch.link_names) or link_names  # ... and as the URDF names them
     params: list[Parameter] = []
     kinematic: list[str] = []
-    requested = None if uncertain is None else list(uncertain)
-    taken: set[str] = set()
+    # every name --uncertain accepts -> the labels it may mean (the chain-order one names the parameter)
+    names: dict[str, set[str]] = {}
+    for i, (lname, own) in enumerate(zip(link_names, own_names)):
+        for f in URDF_FIELDS:
+            for alias in (f"{lname}.{f}", f"{own}.{f}"):
+                names.setdefault(alias, set()).add(f"{lname}.{f}")
+    for jname in ch.joint_names:
+        for c in "xyz":
+            names.setdefault(f"{jname}.{c}", set()).add(f"joint:{jname}.{c}")
+    for c in "xyz":
+        names.setdefault(f"tool.{c}", set()).add(f"tool:tool.{c}")
+    requested = None if uncertain is None else _uncertain_labels(uncertain, names, link_names, own_names,
+                                                                 ch.joint_names, Path(path).name)
 
     def maybe(label: str, value: float, unit: str, meaning: str, kin: bool, default: bool):
         want = default if requested is None else label in requested
         if not want:
             return sp.Float(value) if value != int(value) else sp.Integer(int(value))
-        taken.add(label)
-        sym = _identifier(label.replace(".", "_"))
+        sym = _identifier(label.split(":")[-1].replace(".", "_"))
         params.append(Parameter(sym, value, unit, meaning))
         if kin:
             kinematic.append(sym)
@@ -382,31 +425,71 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
 
     joints, links = [], []
     for i, (jt, ln, jname) in enumerate(zip(ch.joints, ch.links, ch.joint_names)):
-        xyz = tuple(maybe(f"{jname}.{c}", v, "m", f"origin of joint {jname} along {c}", True, i > 0 and v != 0.0)
+        xyz = tuple(maybe(f"joint:{jname}.{c}", v, "m", f"origin of joint {jname} along {c}", True,
+                          i > 0 and v != 0.0)
                     for c, v in zip("xyz", jt.xyz))
         joints.append(RevoluteJoint(xyz, jt.rpy, jt.axis))
-        lname = link_names[i]
+        lname, own = link_names[i], own_names[i]
+        which = lname if own == lname else f"{own} ({lname})"
         vals = link_values(InertialLink.from_rigid(ln))
         units = ("kg",) + ("kg m",) * 3 + ("kg m^2",) * 6
-        entries = [maybe(f"{lname}.{f}", float(v), u, f"{f} of link {lname}", False, True)
+        entries = [maybe(f"{lname}.{f}", float(v), u, f"{f} of link {which}", False, True)
                    for f, v, u in zip(URDF_FIELDS, vals, units)]
         links.append(InertialLink(entries[0], tuple(entries[1:4]), tuple(entries[4:])))
-    tool = tuple(maybe(f"tool.{c}", v, "m", f"tool offset along {c}", True, v != 0.0) for c, v in zip("xyz", ch.tool_xyz))
-    if requested is not None:
-        unknown = [u for u in requested if u not in taken]
-        if unknown:
-            fields = [f"{link_names[0]}.{URDF_FIELDS[0]}", f"{ch.joint_names[-1]}.x", "tool.x"]
-            raise DescriptionError(f"uncertain.{unknown[0]}", f"no such value in {Path(path).name}; names look like "
-                                                              f"{fields} (fields {list(URDF_FIELDS)} of a moving link, "
-                                                              "x/y/z of a joint origin or the tool)")
+    tool = tuple(maybe(f"tool:tool.{c}", v, "m", f"tool offset along {c}", True, v != 0.0)
+                 for c, v in zip("xyz", ch.tool_xyz))
     axes = (0, 1, 2) if task_axes is None else tuple(task_axes)
     if len(axes) > len(joints):
         raise DescriptionError("task_axes", f"{Path(path).name} has {len(joints)} joints, fewer than the "
                                             f"{len(axes)} task axes {axes}; choose at most {len(joints)} "
-                                            "(e.g. --task-axes xy)")
+                                            f"(e.g. --task-axes {'xyz'[:min(len(joints), 2)]})")
     return chain_description(_identifier(ch.name), joints, links, tool, params, kinematic,
                              gravity_direction=gravity_direction, task_axes=axes,
-                             summary=f"URDF {Path(path).name}: {len(joints)} revolute joints")
+                             summary=f"URDF {Path(path).name}: {len(joints)} revolute joints"
+                             + (f"; massless, with no <inertial> (as URDF and Pinocchio read them): "
+                                f"{', '.join(ch.without_inertial)}" if ch.without_inertial else ""))
+
+
+def _uncertain_labels(uncertain: Sequence[str], names: dict[str, set[str]], link_names, own_names, joint_names,
+                      file: str) -> set[str]:
+    """The labels of the ``uncertain`` names (see :func:`urdf_description`); a :class:`DescriptionError` for a
+    name that is unknown or means two values, listing the valid names."""
+    import difflib
+
+    out: set[str] = set()
+    for u in uncertain:
+        labels = names.get(u)
+        if labels is None:
+            close = difflib.get_close_matches(u, list(names), n=3, cutoff=0.6)
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
+            moving = ", ".join(own if own == ln else f"{own} or {ln}" for own, ln in zip(own_names, link_names))
+            raise DescriptionError(f"uncertain.{u}", f"no such value in {file}{hint}; valid names are LINK.FIELD "
+                                                     f"with LINK a moving link ({moving}) and FIELD one of "
+                                                     f"{', '.join(URDF_FIELDS)}; JOINT.x|y|z with JOINT one of "
+                                                     f"{', '.join(joint_names)}; tool.x|y|z; e.g. "
+                                                     f"{own_names[0]}.mass, {joint_names[-1]}.x, tool.x")
+        if len(labels) > 1:
+            what = []
+            for label in sorted(labels):
+                other = sorted(a for a, ls in names.items() if ls == {label})
+                what.append(_label_text(label, link_names, own_names)
+                            + (f" (named unambiguously {' or '.join(other)})" if other else ""))
+            raise DescriptionError(f"uncertain.{u}", f"means two values in {file}: {' and '.join(what)}: a name of "
+                                                     f"the URDF is also a chain-order name (link1..link"
+                                                     f"{len(link_names)}, tool)")
+        out |= labels
+    return out
+
+
+def _label_text(label: str, link_names, own_names) -> str:
+    kind, _, rest = label.rpartition(":")
+    name, value = rest.split(".")
+    if kind == "joint":
+        return f"the {value} origin of joint '{name}'"
+    if kind == "tool":
+        return f"the tool offset along {value}"
+    i = link_names.index(name)
+    return f"the {value} of moving link {i + 1} (the URDF's '{own_names[i]}')"
 
 
 def module_description(module, *, n: int, m: int, parameters: Sequence[Parameter], kinematic: Sequence[str],

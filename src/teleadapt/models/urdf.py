@@ -3,6 +3,10 @@
 Supported: ``revolute`` and ``continuous`` joints forming one chain from the root link, link
 ``<inertial>`` blocks (origin xyz/rpy, mass, inertia), and trailing ``fixed`` joints, whose origins
 define the tool point of the position task.  Anything else is reported with the offending element.
+
+A link without ``<inertial>`` (e.g. one with only a ``<visual>`` mesh) is massless, as in the URDF
+specification and in Pinocchio's parser; a joint that then moves nothing with mass or inertia would make
+the mass matrix singular, and is reported, naming the links.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import numpy as np
 import sympy as sp
 
 from .chain import RevoluteJoint, RigidLink, rotation_rpy
+from .description import implausible
 
 __all__ = ["UrdfChain", "URDFError", "load_urdf"]
 
@@ -30,6 +35,8 @@ class UrdfChain:
     links: tuple[RigidLink, ...]
     tool_xyz: tuple[float, float, float]  # tool point in the last moving link's frame [m]
     joint_names: tuple[str, ...]
+    link_names: tuple[str, ...] = ()  # the URDF names of the moving links, in chain order
+    without_inertial: tuple[str, ...] = ()  # moving links with no <inertial> element (massless)
 
 
 def _floats(text: str | None, count: int, where: str, default=None) -> tuple[float, ...]:
@@ -65,6 +72,9 @@ def _link(el, name: str) -> RigidLink:
     mass = _floats(m_el.get("value"), 1, f"link '{name}' mass")[0]
     if mass < 0.0:
         raise URDFError(f"link '{name}' mass: must be >= 0, got {mass}")
+    heavy = implausible(mass, "kg", lower=False)  # before the inertia, which m c^2 would swamp in round-off
+    if heavy:
+        raise URDFError(f"link '{name}' mass: {heavy}")
     keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     i = [_floats(i_el.get(k), 1, f"link '{name}' inertia {k}")[0] for k in keys]
     I = np.array([[i[0], i[1], i[2]], [i[1], i[3], i[4]], [i[2], i[4], i[5]]])
@@ -103,7 +113,7 @@ def load_urdf(path: str | Path) -> UrdfChain:
     by_parent: dict[str, list[ET.Element]] = {}
     for j in joints:
         by_parent.setdefault(j.find("parent").get("link"), []).append(j)
-    chain_j, chain_l, names = [], [], []
+    chain_j, chain_l, names, moving = [], [], [], []
     tool = sp.eye(4)
     link, seen = roots[0], set()
     while by_parent.get(link):
@@ -127,6 +137,7 @@ def load_urdf(path: str | Path) -> UrdfChain:
             chain_j.append(RevoluteJoint(xyz, rpy, tuple(a / norm for a in axis)))
             chain_l.append(_link(links[child], child))
             names.append(jname)
+            moving.append(child)
         elif jtype == "fixed":
             T = sp.eye(4)
             T[:3, :3] = rotation_rpy(rpy)
@@ -140,5 +151,19 @@ def load_urdf(path: str | Path) -> UrdfChain:
         raise URDFError(f"links {stray} are not reached from the root '{roots[0]}': the links do not form a tree")
     if not chain_j:
         raise URDFError(f"{path}: the chain has no moving joint")
+    _check_moves_mass(chain_l, names, moving, links)
     tool_xyz = tuple(float(v) for v in tool[:3, 3])
-    return UrdfChain(root.get("name", "robot"), tuple(chain_j), tuple(chain_l), tool_xyz, tuple(names))
+    return UrdfChain(root.get("name", "robot"), tuple(chain_j), tuple(chain_l), tool_xyz, tuple(names),
+                     tuple(moving), tuple(n for n in moving if links[n].find("inertial") is None))
+
+
+def _check_moves_mass(chain_l, joint_names, link_names, elements) -> None:
+    """A joint whose links (its own and all after it) have no mass and no inertia has a zero column in
+    the mass matrix: report it, naming the massless links and why they are."""
+    for i in range(len(chain_l)):
+        if all(ln.mass == 0.0 and not any(ln.inertia) for ln in chain_l[i:]):
+            why = [f"'{n}' ({'has no <inertial>' if elements[n].find('inertial') is None else 'mass 0'})"
+                   for n in link_names[i:]]
+            raise URDFError(f"joint '{joint_names[i]}' moves only massless links ({', '.join(why)}; a link "
+                            "without <inertial> is massless, as in URDF and Pinocchio), so the mass matrix is "
+                            f"singular: give link '{link_names[-1]}' an <inertial> with a mass > 0")

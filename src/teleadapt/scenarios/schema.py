@@ -23,7 +23,8 @@ from ..models.regressor import ParameterizationError
 from ..sim.closed_loop import PEER_ACCELERATION
 
 __all__ = ["ScenarioError", "Scenario", "SideSpec", "InteractionSpec", "SimulationSpec", "TimingSpec",
-           "SensorSpec", "ProtectionSpec", "load_scenario", "parse_scenario", "INTEGRATORS", "TIMING_POLICIES"]
+           "SensorSpec", "ProtectionSpec", "load_scenario", "parse_scenario", "INTEGRATORS", "TIMING_POLICIES",
+           "read_scenario_text", "whole_samples", "with_duration"]
 
 INTEGRATORS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
 _ELBOWS = ("positive", "negative")
@@ -85,6 +86,7 @@ class SimulationSpec:
     output_dt: float  # [s] spacing of recorded samples
     peer_acceleration: str
     filter_time_constant: float  # [s], used by peer_acceleration = "filtered"
+    max_steps: int = 1_000_000  # integrator steps a continuous run may take before it stops as failed
 
 
 @dataclass(frozen=True)
@@ -135,6 +137,7 @@ class Scenario:
     sensors: SensorSpec
     protection: ProtectionSpec
     claims: dict[str, str]  # what the paper says about this scenario, for the report
+    settling_threshold: float | None = None  # [task unit]; None: 1 mm, or 1 px in image space (analysis.metrics)
 
 
 # -- small typed readers ---------------------------------------------------------------------------
@@ -240,36 +243,84 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
     params = {}
     for p in desc.parameters:  # values not given are the datasheet's nominal ones
         field = f"{tag}.parameters.{p.name}"
-        v = params_t.get(p.name, p.nominal)
-        params[p.name] = _number(v, field) if p.unit == "rad" else _number(v, field, low=0.0, low_open=True)
+        params[p.name] = _parameter(p, params_t.get(p.name, p.nominal), field)
     for name, value in desc.values(params).items():
         if not math.isfinite(value):
             raise ScenarioError(f"{tag}.parameters", f"the derived quantity {name} is not finite with these values")
     x0 = _vector(_take(table, "x0", tag), f"{tag}.x0", desc.m)
     elbow = _choice(_take(table, "elbow", tag, "positive"), f"{tag}.elbow", _ELBOWS)
     try:
-        desc.initial_joints(x0, params, elbow)
+        q0 = desc.initial_joints(x0, params, elbow)
     except ValueError as exc:
         raise ScenarioError(f"{tag}.x0", str(exc)) from None
     th_d = _take(table, "theta_hat_d0", tag)
     if not isinstance(th_d, list) or not th_d:
         raise ScenarioError(f"{tag}.theta_hat_d0", f"must be a non-empty list of numbers, got {th_d!r}")
+    th_k = _vector(_take(table, "theta_hat_k0", tag), f"{tag}.theta_hat_k0", len(desc.kinematic))
+    _check_start_jacobians(desc, tag, x0, q0, params, th_k)
     return SideSpec(
         kind=contact,
         parameters=params,
         x0=x0,
         elbow=elbow,
         theta_hat_d0=_vector(th_d, f"{tag}.theta_hat_d0", len(th_d)),
-        theta_hat_k0=_vector(_take(table, "theta_hat_k0", tag), f"{tag}.theta_hat_k0", len(desc.kinematic)),
+        theta_hat_k0=th_k,
         interaction=_interaction(table.get(contact), f"{tag}.{contact}", desc.m),
         friction=_friction(table.get("friction"), f"{tag}.friction", desc.n),
     )
 
 
+#: Largest condition number of the Jacobian at the start pose, true ``J(q0)`` or estimated
+#: ``J(q0, theta_hat_k0)``: 1e8 ~ 1/sqrt(machine epsilon), beyond which the controller's ``J_hat^-1``
+#: loses more than half of the 16 significant digits, i.e. the pose is singular to working precision.
+#: Poses merely close to a singularity pass (the built-in ones have at most 2.8); if the loop then fails,
+#: the run-time diagnosis names the ill-conditioned Jacobian.
+START_JACOBIAN_CONDITION = 1e8
+
+
+def _parameter(p, value: Any, field: str) -> float:
+    """A robot parameter: a finite number; unless an angle, > 0 and inside the plausible range of its unit
+    (:data:`~teleadapt.models.description.PLAUSIBLE_RANGES`: lengths 1e-6..1e3 m, masses 1e-9..1e6 kg, ...)."""
+    from ..models.description import implausible
+
+    if p.unit == "rad":
+        return _number(value, field)
+    v = _number(value, field, low=0.0, low_open=True)
+    why = implausible(v, p.unit)
+    if why:
+        raise ScenarioError(field, why)
+    return v
+
+
+def _check_start_jacobians(desc, tag: str, x0, q0, params: dict, theta_hat_k0) -> None:
+    """The true Jacobian at the start pose ``q0`` and the initial estimate ``J(q0, theta_hat_k0)`` must not be
+    singular (condition number <= :data:`START_JACOBIAN_CONDITION`).  Uses the compiled model of the robot
+    alone, the one the numeric inverse kinematics uses (cached in-process and on disk)."""
+    from ..models.model import side_model
+    from ..sim.diagnosis import condition_number
+
+    mdl = side_model(desc, "environment", active=(False, False, False))
+    q = np.asarray(q0, dtype=float)
+    p = mdl.parameter_vector(desc.values(params))
+    bound = START_JACOBIAN_CONDITION
+    c_true = condition_number(mdl.J(q, p))
+    if not c_true <= bound:
+        raise ScenarioError(f"{tag}.x0", f"x0 = {list(x0)} is a singular pose of {desc.name} (q0 = "
+                                         f"{np.round(q, 4).tolist()} rad): the Jacobian there has condition number "
+                                         f"{c_true:.3g}, and a start pose needs <= {bound:g}; a stretched or folded "
+                                         "arm: move x0 inside the workspace, away from its boundary and from the base")
+    c_hat = condition_number(mdl.J_k(q, np.asarray(theta_hat_k0, dtype=float)))
+    if not c_hat <= bound:
+        raise ScenarioError(f"{tag}.theta_hat_k0", f"makes the estimated Jacobian J(q0, theta_hat_k0) singular at the "
+                                                   f"start pose (condition number {c_hat:.3g}, must be <= {bound:g}; "
+                                                   f"the true one's is {c_true:.3g}): the controller inverts it")
+
+
 def parse_scenario(data: dict) -> Scenario:
     """Validate a scenario given as a parsed TOML document."""
     top = {"name", "title", "duration", "controllers", "robot", "gravity", "parameterization",
-           "master", "slave", "gains", "simulation", "timing", "sensors", "protection", "claims"}
+           "master", "slave", "gains", "simulation", "timing", "sensors", "protection", "claims",
+           "settling_threshold"}
     _no_extra(data, top, "")
     name = _take(data, "name", "")
     if not isinstance(name, str) or not name.isidentifier():
@@ -279,6 +330,11 @@ def parse_scenario(data: dict) -> Scenario:
     if not isinstance(ctrls, list) or not ctrls:
         raise ScenarioError("controllers", f"must be a non-empty list of names from {sorted(CONTROLLERS)}")
     controllers = tuple(_choice(c, f"controllers[{i}]", sorted(CONTROLLERS)) for i, c in enumerate(ctrls))
+    for i, c in enumerate(controllers):
+        if c in controllers[:i]:
+            first = controllers.index(c)
+            raise ScenarioError(f"controllers[{i}]", f"{c!r} is listed twice (also controllers[{first}]); list each "
+                                                     "controller once")
     robot = _choice(_take(data, "robot", ""), "robot", sorted(ROBOTS))
     gravity = _number(_take(data, "gravity", "", 0.0), "gravity", low=0.0)
     parameterization = _choice(_take(data, "parameterization", "", default_parameterization(robot)),
@@ -292,8 +348,11 @@ def parse_scenario(data: dict) -> Scenario:
     s = data.get("simulation", {})
     if not isinstance(s, dict):
         raise ScenarioError("simulation", "must be a table")
-    _no_extra(s, {"method", "rtol", "atol", "output_dt", "peer_acceleration", "filter_time_constant"},
+    _no_extra(s, {"method", "rtol", "atol", "output_dt", "peer_acceleration", "filter_time_constant", "max_steps"},
               "simulation")
+    max_steps = s.get("max_steps", SimulationSpec.max_steps)
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise ScenarioError("simulation.max_steps", f"must be an integer >= 1 (integrator steps), got {max_steps!r}")
     sim = SimulationSpec(
         method=_choice(s.get("method", "DOP853"), "simulation.method", INTEGRATORS),
         rtol=_number(s.get("rtol", 1e-8), "simulation.rtol", low=0.0, low_open=True, high=0.1),
@@ -304,6 +363,7 @@ def parse_scenario(data: dict) -> Scenario:
                                   PEER_ACCELERATION),
         filter_time_constant=_number(s.get("filter_time_constant", 0.01), "simulation.filter_time_constant",
                                      low=0.0, low_open=True),
+        max_steps=max_steps,
     )
     timing = _timing(data.get("timing", {}), duration)
     if timing.policy == "sampled":
@@ -322,6 +382,8 @@ def parse_scenario(data: dict) -> Scenario:
         robot=robot, gravity=gravity, parameterization=parameterization, master=master, slave=slave,
         gains=gains, simulation=sim, timing=timing, sensors=_sensors(data.get("sensors", {})),
         protection=_protection(data.get("protection", {}), master, slave), claims=dict(claims),
+        settling_threshold=None if "settling_threshold" not in data else _number(
+            data["settling_threshold"], "settling_threshold", low=0.0, low_open=True),
     )
     for tag in ("m", "s"):
         if getattr(scenario.protection, f"tau_max_{tag}") is not None and timing.policy != "sampled":
@@ -380,8 +442,7 @@ def _timing(t: Any, duration: float) -> TimingSpec:
     _no_extra(t, {"policy", "dt", "substeps", "velocity_cutoff_hz", "acceleration_cutoff_hz"}, "timing")
     policy = _choice(t.get("policy", "continuous"), "timing.policy", TIMING_POLICIES)
     dt = _number(t.get("dt", 1e-3), "timing.dt", low=0.0, low_open=True, high=duration)
-    steps = round(duration / dt)
-    if abs(steps * dt - duration) > 1e-9 * duration:
+    if not whole_samples(duration, dt):
         raise ScenarioError("timing.dt", f"must divide the duration {duration:g} s into whole samples, got {dt:g} s")
     nyquist = 0.5 / dt
     cut = {}
@@ -491,13 +552,71 @@ def _check_parameter_counts(sc: Scenario) -> None:
                 f"got {len(side.theta_hat_d0)}")
 
 
+def whole_samples(duration: float, dt: float) -> bool:
+    """Whether ``duration`` [s] is a whole number (>= 1) of samples ``dt`` [s], to 1e-9 relative."""
+    ratio = duration / dt
+    if not math.isfinite(ratio):  # e.g. 1e308 s in 1 ms samples
+        return False
+    steps = round(ratio)
+    return steps >= 1 and abs(steps * dt - duration) <= 1e-9 * duration
+
+
+def with_duration(sc: Scenario, duration: Any, field: str = "duration") -> Scenario:
+    """``sc`` with its duration [s] replaced, checked as a scenario file's ``duration`` is (a finite number
+    > 0, a whole number of samples ``timing.dt``, at least ``simulation.output_dt``); a
+    :class:`ScenarioError` names ``field`` (e.g. ``"--duration"``) otherwise."""
+    import dataclasses
+
+    T = _number(duration, field, low=0.0, low_open=True)
+    dt = sc.timing.dt
+    if not whole_samples(T, dt):
+        ratio = T / dt
+        near = f"; e.g. {max(1, round(ratio)) * dt:g} s" if math.isfinite(ratio) else ""
+        raise ScenarioError(field, f"must be a whole number of samples timing.dt = {dt:g} s of {sc.name}, got "
+                                   f"{T:g} s ({ratio:.6g} samples{near})")
+    if sc.simulation.output_dt > T:
+        raise ScenarioError(field, f"must be at least the recording interval simulation.output_dt = "
+                                   f"{sc.simulation.output_dt:g} s of {sc.name}, got {T:g} s")
+    return dataclasses.replace(sc, duration=T)
+
+
+#: A scenario file larger than this is refused unread [B].
+MAX_SCENARIO_BYTES = 16 * 2**20
+
+
+def read_scenario_text(path: str | Path) -> str:
+    """The text of a scenario file; a :class:`ScenarioError` (field ``scenario``) with a one-line reason for a
+    file that is missing, a folder, unreadable, binary, not UTF-8 or too large to be a scenario."""
+    path = Path(path)
+    try:
+        if path.is_dir():
+            raise ScenarioError("scenario", f"{path} is a folder, not a scenario file")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SCENARIO_BYTES + 1)
+    except FileNotFoundError:
+        raise ScenarioError("scenario", f"file not found: {path}") from None
+    except PermissionError:
+        raise ScenarioError("scenario", f"cannot read {path}: permission denied") from None
+    except OSError as exc:
+        raise ScenarioError("scenario", f"cannot read {path}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_SCENARIO_BYTES:
+        raise ScenarioError("scenario", f"{path} is larger than {MAX_SCENARIO_BYTES // 2**20} MiB: not a scenario "
+                                        "file (a TOML text file)")
+    if b"\x00" in raw:
+        raise ScenarioError("scenario", f"{path} is a binary file, not a scenario (a TOML text file)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("scenario", f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                                        f"{exc.start}); a scenario is a TOML file in UTF-8") from None
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; a :class:`ScenarioError` names any bad field."""
     path = Path(path)
+    text = read_scenario_text(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError("scenario", f"file not found: {path}") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("scenario", f"{path} is not valid TOML: {exc}") from None
     return parse_scenario(data)

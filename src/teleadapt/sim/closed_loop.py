@@ -19,7 +19,8 @@ How each controller gets the peer's task acceleration ``xdd_peer`` (it enters ``
     Theorem is about.  The loop matrix becomes singular when ``M_hat = M`` and ``J_hat = J`` on both
     sides (``A_m J_s A_s J_m = M_m M_s``): with exact estimates only the *relative* acceleration is
     determined.  Its condition number is recorded as the signal ``loop_cond`` and the run stops with a
-    :class:`SimulationError` if it exceeds ``max_loop_condition``.
+    :class:`SimulationError` if it exceeds ``max_loop_condition``; the message names the cause found at
+    that instant (see :func:`diagnose_loop`).
 ``"filtered"``
     Each side differentiates the peer's task velocity with a first-order filter of time constant
     ``tau_f`` [s]: ``z_dot = (xd_peer - z)/tau_f``, ``xdd_peer ~ (xd_peer - z)/tau_f``, as a real
@@ -38,6 +39,7 @@ import numpy as np
 from ..control.peb import AdaptivePEB
 from ..interaction.forces import ForceProfile
 from ..models.model import SideModel
+from .diagnosis import condition_number, diagnose_jacobian, diagnose_loop
 from .friction import Friction
 
 __all__ = ["Side", "ClosedLoop", "SimulationError", "PEER_ACCELERATION"]
@@ -46,7 +48,16 @@ PEER_ACCELERATION = ("exact", "filtered", "zero")
 
 
 class SimulationError(RuntimeError):
-    """The closed loop cannot be continued (singular algebraic loop or Jacobian estimate)."""
+    """The closed loop cannot be continued (singular algebraic loop or Jacobian estimate).
+
+    ``time`` [s] is when it stopped (None if unknown); ``result`` the trajectory recorded up to then (a
+    :class:`~teleadapt.sim.result.Result` with ``meta["status"] == "failed"``), set by the engines.
+    """
+
+    def __init__(self, message: str, *, time: float | None = None, result=None):
+        super().__init__(message)
+        self.time = time
+        self.result = result
 
 
 @dataclass(frozen=True)
@@ -133,8 +144,7 @@ class ClosedLoop:
                 own["prep"] = own["side"].controller.prepare(
                     own["q"], own["qd"], own["x_c"], own["xd_c"], peer["x_c"], peer["xd_c"], th_d, th_k)
             except np.linalg.LinAlgError as exc:
-                raise SimulationError(f"t = {t:.6g} s: the estimated Jacobian of side "
-                                      f"'{own['tag']}' is singular") from exc
+                raise SimulationError(f"t = {t:.6g} s: {diagnose_jacobian(own, u)}") from exc
         for s_ in sides:  # Jacobian relating q_dot to the task velocity the controller communicates
             ctrl, mdl = s_["side"].controller, s_["side"].model
             if ctrl.task_position == "sensor":
@@ -153,13 +163,12 @@ class ClosedLoop:
                 mm["prep"].tau_0 + Am @ (ss["J_dot_c"] @ ss["qd"]) - mm["bias"],
                 ss["prep"].tau_0 + As @ (mm["J_dot_c"] @ mm["qd"]) - ss["bias"],
             ])
-            loop_cond = np.linalg.cond(L)
-            if not np.isfinite(loop_cond) or loop_cond > self.max_loop_condition:
+            loop_cond = condition_number(L)
+            if not loop_cond <= self.max_loop_condition:
                 raise SimulationError(
                     f"t = {t:.6g} s: the master-slave algebraic loop is singular (condition number "
-                    f"{loop_cond:.3g} > max_loop_condition = {self.max_loop_condition:.3g}); the estimates "
-                    "are close to exact on both sides, which leaves the common acceleration undetermined. "
-                    "Use peer_acceleration = 'filtered'.")
+                    f"{loop_cond:.3g} > max_loop_condition = {self.max_loop_condition:.3g}): "
+                    f"{diagnose_loop(mm, ss, u, self.max_loop_condition)}")
             qdd = np.linalg.solve(L, rhs)
             mm["qdd"], ss["qdd"] = qdd[:n], qdd[n:]
             for own, peer in ((mm, ss), (ss, mm)):

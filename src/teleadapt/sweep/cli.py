@@ -6,6 +6,9 @@ metrics land chunk by chunk in ``DIR/parts``; at the end they are combined into
 ``DIR/results.parquet`` and summarised in ``DIR/summary.md`` and ``DIR/summary.png``.  Rerunning an
 interrupted sweep with the same arguments computes only the runs that are missing.
 
+Before anything starts, every run's scenario, the scheduler address, the output folder and the cost
+(closed-loop steps, and the compute time they take, against ``--max-hours``) are checked.
+
 Exit status: 0 done, 1 a run or the cluster failed, 2 bad input, 130 interrupted.
 """
 
@@ -52,6 +55,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--chunk-size", type=int, default=None, metavar="K",
                    help=f"runs per task and per part file (default {DEFAULT_CHUNK_SIZE}; "
                         "a resumed sweep keeps its own)")
+    from ..sim.cost import DEFAULT_MAX_HOURS  # a small module: the CLI stays cheap to build
+
+    p.add_argument("--max-hours", type=float, default=None, metavar="H",
+                   help="refuse a sweep whose estimated compute time (all runs and controllers, summed over the "
+                        f"workers) exceeds H hours (default {DEFAULT_MAX_HOURS:g})")
     p.add_argument("--overwrite", action="store_true", help="discard a different sweep found in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=handle)
@@ -72,20 +80,30 @@ def handle(args) -> int:
 
 
 def _sweep(args) -> int:
+    import math
+
+    from .spec import SweepError, base_document, check_runs, check_scheduler_address, make_plan
+
+    if args.scheduler is not None:  # its form now; whether it answers once everything else is checked
+        check_scheduler_address(args.scheduler)
+    if args.max_hours is not None and not (math.isfinite(args.max_hours) and args.max_hours > 0.0):
+        raise SweepError(f"--max-hours must be a finite number > 0, got {args.max_hours!r}")
+
     from ..analysis.metrics import settling_threshold
     from ..models.model import ROBOTS
     from ..scenarios.catalog import BUILTIN_SCENARIOS, resolve
-    from ..scenarios.schema import parse_scenario
+    from ..scenarios.schema import ScenarioError, parse_scenario, read_scenario_text
+    from ..sim.cost import DEFAULT_MAX_HOURS
     from .evaluate import METRICS
-    from .spec import SweepError, base_document, check_runs, make_plan
-    from .store import Store, chunk_ranges, identity_of
+    from .store import PARTS, Store, chunk_ranges, identity_of
 
+    max_hours = DEFAULT_MAX_HOURS if args.max_hours is None else args.max_hours
     path = resolve(args.scenario)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SweepError(f"cannot read the scenario {args.scenario!r} ({exc.strerror}); give a scenario file or "
-                         f"one of {list(BUILTIN_SCENARIOS)}") from None
+        text = read_scenario_text(path)
+    except ScenarioError as exc:
+        hint = f"; give a scenario file or one of {list(BUILTIN_SCENARIOS)}" if not path.exists() else ""
+        raise SweepError(f"cannot read the scenario {args.scenario!r}: {str(exc).split(': ', 1)[-1]}{hint}") from None
     controllers = None if args.controllers is None else [c for a in args.controllers for c in a.split(",") if c]
     base = base_document(text, controllers=controllers, duration=args.duration)
     plan = make_plan(args.vary, base, runs=args.runs, seed=args.seed)
@@ -96,6 +114,9 @@ def _sweep(args) -> int:
     check_runs(plan, base)
     sc = parse_scenario(base)
     controllers = tuple(sc.controllers)
+    estimate = _check_cost(sc, plan, controllers, max_hours)
+    if not args.quiet:
+        print(f"teleadapt sweep: {estimate}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("sweeps") / sc.name
     identity = identity_of(text, [(v.name, v.spec) for v in plan.varies], plan.runs, plan.seed, list(controllers),
                            args.duration)
@@ -106,8 +127,19 @@ def _sweep(args) -> int:
             "seed": plan.seed, "vary": [[v.name, v.spec] for v in plan.varies], "controllers": list(controllers),
             "duration": args.duration, "task_unit": unit, "threshold": settling_threshold(unit),
             "columns": ["run_id", "controller", *plan.names, *METRICS]}
+    rebuild = False
     if state == "complete":
-        return _report(store, info, args, already=True)
+        problem = store.results_problem(plan.n_runs)
+        if problem is None:
+            return _report(store, info, args, already=True)
+        chunks = chunk_ranges(plan.n_runs, store.chunk_size(DEFAULT_CHUNK_SIZE))
+        if store.finished_chunks(chunks) != set(range(len(chunks))):
+            raise SweepError(f"{store.results_path} is corrupt ({problem}) and the parts in {out / PARTS} are "
+                             "incomplete; pass --overwrite to discard this sweep and compute it again")
+        print(f"teleadapt sweep: {store.results_path} is corrupt ({problem}); rebuilding it from {out / PARTS}",
+              file=sys.stderr)
+        state, rebuild = "resume", True
+    store.check_writable()  # before any run: an output folder that cannot be written is bad input
 
     chunk_size = args.chunk_size or DEFAULT_CHUNK_SIZE
     if state == "resume":
@@ -119,7 +151,7 @@ def _sweep(args) -> int:
     done = store.finished_chunks(chunks) if state == "resume" else set()
     remaining = {k: r for k, r in enumerate(chunks) if k not in done}
     done_runs = plan.n_runs - sum(len(r) for r in remaining.values())
-    if done_runs:
+    if done_runs and not rebuild:
         print(f"teleadapt sweep: resuming {out}: {done_runs} of {plan.n_runs} runs already done", file=sys.stderr)
 
     if remaining:
@@ -140,6 +172,47 @@ def _sweep(args) -> int:
         store.create(info)
     store.finish(len(chunks), info)
     return _report(store, info, args, already=False)
+
+
+def _check_cost(sc, plan, controllers, max_hours: float) -> str:
+    """The estimated work of the sweep, in words; a :class:`SweepError` before anything starts when its
+    compute time exceeds ``max_hours``.
+
+    The estimate is :func:`teleadapt.sim.cost.estimate_cost` of the compiled loop, a lower bound per
+    closed-loop step.  The batch engine keeps metrics only: its memory per run is two state buffers of a
+    few kB whatever the duration, so time, not memory, is what can run out.
+    """
+    from collections import Counter
+
+    from ..fast.engine import as_sampled
+    from ..sim.cost import estimate_cost
+    from .spec import SweepError
+
+    if "duration" in plan.names:
+        durations = Counter(float(v) for v in plan.values[:, plan.names.index("duration")])
+    else:
+        durations = Counter({float(sc.duration): plan.n_runs})
+    sampled = as_sampled(sc)
+    costs = [estimate_cost(sampled, T, engine="compiled", runs=count * len(controllers), record=False)
+             for T, count in durations.items()]
+    steps = sum(c.steps * c.runs for c in costs)
+    hours = sum(c.seconds for c in costs) / 3600.0
+    span = f"{min(durations):g} s" if len(durations) == 1 else f"{min(durations):g} to {max(durations):g} s"
+    count = f"{steps:,}" if steps < 10**15 else f"{float(steps):.3g}"
+    what = (f"{plan.n_runs:,} run(s) x {len(controllers)} controller(s) of {span} at {sampled.timing.dt:g} s "
+            f"samples: {count} closed-loop steps, at least {_hours(hours)} of compute")
+    if hours > max_hours:
+        raise SweepError(f"this sweep is {what}, over the limit of --max-hours {max_hours:g}; shorten the "
+                         "duration, make fewer runs, or raise --max-hours")
+    return what
+
+
+def _hours(h: float) -> str:
+    if h >= 1.0:
+        return f"{h:,.3g} h"
+    if h * 60.0 >= 1.0:
+        return f"{h * 60.0:.3g} min"
+    return f"{h * 3600.0:.3g} s"
 
 
 def _compute(store, info, args, base, plan, remaining, controllers, done_runs) -> None:
@@ -169,9 +242,13 @@ def _report(store, info, args, already: bool) -> int:
 
     table = store.read_results()
     summary_md = store.root / "summary.md"
+    text = None
     if already and summary_md.exists() and (store.root / "summary.png").exists():
-        text = summary_md.read_text(encoding="utf-8").rstrip("\n")
-    else:
+        try:
+            text = summary_md.read_text(encoding="utf-8").rstrip("\n")
+        except (OSError, UnicodeDecodeError):
+            text = None  # damaged: written again
+    if text is None:
         text = write_summary(store.root, table, info)
     print(text)
     print(f"\n{'already complete: ' if already else ''}{store.results_path} ({table.num_rows} rows), "

@@ -26,7 +26,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from .evaluate import METRICS, evaluate
-from .spec import SweepError, Vary, apply_values
+from .spec import SweepError, Vary, apply_values, check_scheduler_address
 
 __all__ = ["CONNECT_TIMEOUT_S", "TEST_DELAY_ENV", "dask_client", "evaluate_chunk", "run_chunks"]
 
@@ -43,18 +43,22 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None) -> I
     Raises
     ------
     SweepError
-        If ``scheduler`` cannot be reached within :data:`CONNECT_TIMEOUT_S` seconds.
+        If ``scheduler`` is not an address (:func:`~teleadapt.sweep.spec.check_scheduler_address`), cannot be
+        reached within :data:`CONNECT_TIMEOUT_S` seconds, or refuses the connection.
     """
     import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
+        check_scheduler_address(scheduler)
         try:
             with dask.config.set({"distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT_S}s"}):
-                client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-        except (OSError, ValueError, TypeError) as exc:  # timeouts are OSErrors; a bad scheme a ValueError
+                client = _connect(Client, scheduler)
+        except OSError as exc:  # a timeout
             raise SweepError(f"cannot reach the Dask scheduler at {scheduler} within {CONNECT_TIMEOUT_S} s: "
                              f"{exc}") from None
+        except (ValueError, TypeError) as exc:  # e.g. tls:// without a TLS configuration, ucx:// without UCX
+            raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
         try:
             if not client.scheduler_info().get("workers"):
                 print(f"teleadapt sweep: the scheduler at {scheduler} has no workers yet; the runs wait for some",
@@ -81,6 +85,26 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None) -> I
             client.close()
     finally:
         cluster.close()
+
+
+def _connect(Client, scheduler: str):
+    """``Client(scheduler)``; when that fails, its event loop is released here.  Otherwise the half-made
+    client is closed again by the garbage collector, which waits 2 x the timeout and prints a traceback
+    ("Exception ignored in Client.__del__") after the error has been reported."""
+
+    class _Client(Client):
+        def __init__(self, *args, **kwargs):
+            try:
+                super().__init__(*args, **kwargs)
+            except BaseException:
+                try:
+                    self.status = "closed"  # nothing to close: the connection was never made
+                    self._loop_runner.stop()
+                except Exception:  # noqa: S110 -- the original error is the one to report
+                    pass
+                raise
+
+    return _Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
 
 
 def evaluate_chunk(base: dict, varies: tuple[Vary, ...], run_ids: list[int], values: np.ndarray,

@@ -43,9 +43,11 @@ __all__ = [
     "Plan",
     "SweepError",
     "Vary",
+    "SCHEDULER_SCHEMES",
     "apply_values",
     "base_document",
     "check_runs",
+    "check_scheduler_address",
     "leaf_paths",
     "make_plan",
     "parse_vary",
@@ -315,24 +317,44 @@ def base_document(text: str, *, controllers: list[str] | None = None, duration: 
     ``--duration`` [s] overrides applied, validated as a whole (a :class:`SweepError` names the field)."""
     import tomllib
 
-    from ..scenarios.schema import ScenarioError, parse_scenario
+    from ..scenarios.schema import ScenarioError, parse_scenario, with_duration
 
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"the scenario is not valid TOML: {exc}") from None
     if controllers is not None:
+        seen = [c for i, c in enumerate(controllers) if c in controllers[:i]]
+        if seen:
+            raise SweepError(f"--controllers: {seen[0]!r} is given twice; list each controller once")
         doc["controllers"] = list(controllers)
-    if duration is not None:
-        if not (_is_number(duration) and math.isfinite(duration) and duration > 0.0):
-            raise SweepError(f"--duration must be a number > 0 s, got {duration!r}")
-        doc["duration"] = float(duration)
+    if duration is not None and not (_is_number(duration) and math.isfinite(duration) and duration > 0.0):
+        raise SweepError(f"--duration must be a finite number > 0 s, got {duration!r}")
     try:
-        parse_scenario(doc)
+        sc = parse_scenario(doc)
     except ScenarioError as exc:
-        where = {"controllers": "--controllers", "duration": "--duration"}.get(exc.field.split("[")[0])
-        raise SweepError(f"{where + ': ' if where else ''}the scenario is invalid: {exc}") from None
+        where = "--controllers: " if controllers is not None and exc.field.startswith("controllers") else ""
+        raise SweepError(f"{where}the scenario is invalid: {exc}") from None
+    try:
+        if duration is not None:  # checked as the scenario's own duration is, naming --duration
+            sc = with_duration(sc, float(duration), field="--duration")
+            doc["duration"] = float(duration)
+        _check_sweep_samples(sc, "--duration" if duration is not None else "duration")
+    except ScenarioError as exc:
+        raise SweepError(str(exc) if duration is not None else f"the scenario is invalid: {exc}") from None
     return doc
+
+
+def _check_sweep_samples(sc, field: str = "duration") -> None:
+    """A sweep runs a continuous-time scenario as its sampled-data counterpart
+    (:func:`teleadapt.fast.as_sampled`, 1 ms samples): its duration must be whole samples of that too."""
+    from ..fast.engine import as_sampled
+    from ..scenarios.schema import ScenarioError, whole_samples
+
+    dt = as_sampled(sc).timing.dt
+    if not whole_samples(sc.duration, dt):
+        raise ScenarioError(field, f"a sweep runs a continuous-time scenario with {dt:g} s samples, so the "
+                                   f"duration must be a whole number of them, got {sc.duration:g} s")
 
 
 def check_runs(plan: Plan, base: dict) -> None:
@@ -341,8 +363,43 @@ def check_runs(plan: Plan, base: dict) -> None:
 
     for run_id in range(plan.n_runs):
         try:
-            parse_scenario(plan.document(base, run_id))
+            _check_sweep_samples(parse_scenario(plan.document(base, run_id)))
         except ScenarioError as exc:
             values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(plan.names, plan.values[run_id]))
             raise SweepError(f"run {run_id} ({values}) is not a valid scenario: {exc.field}: "
                              f"{str(exc).split(': ', 1)[-1]}") from None
+
+
+# -- the scheduler address -----------------------------------------------------------------------
+#: Address schemes of ``distributed`` (``tcp`` when an address has none, as Dask assumes).
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx", "inproc")
+_HOST_RE = re.compile(r"^(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)$")
+
+
+def check_scheduler_address(address: str) -> str:
+    """``address`` if it has the form of a Dask scheduler address, ``SCHEME://HOST:PORT`` (SCHEME one of
+    :data:`SCHEDULER_SCHEMES`, default ``tcp``; an IPv6 HOST in brackets; PORT 1..65535) or
+    ``inproc://...``; a :class:`SweepError` saying what is wrong otherwise.  Nothing is contacted."""
+    form = "expected SCHEME://HOST:PORT such as tcp://10.0.0.5:8786, with SCHEME one of " + \
+           ", ".join(SCHEDULER_SCHEMES)
+    text = address.strip() if isinstance(address, str) else ""
+    if not text:
+        raise SweepError(f"--scheduler: empty address; {form}")
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme not in SCHEDULER_SCHEMES:
+        raise SweepError(f"--scheduler {address!r}: unknown scheme {scheme!r}; {form}")
+    if scheme == "inproc":
+        if not rest:
+            raise SweepError(f"--scheduler {address!r}: an inproc address needs a location after inproc://")
+        return text
+    host, colon, port = rest.rpartition(":")
+    if not colon or not port:
+        raise SweepError(f"--scheduler {address!r}: no port; {form}")
+    if not host or not _HOST_RE.match(host) or (":" in host and not host.startswith("[")):
+        raise SweepError(f"--scheduler {address!r}: {host!r} is not a host name or IP address "
+                         f"(an IPv6 address goes in brackets, [::1]); {form}")
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise SweepError(f"--scheduler {address!r}: the port must be an integer from 1 to 65535, got {port!r}")
+    return text

@@ -9,7 +9,9 @@ Layout of ``DIR``::
 
 Every file is written under a temporary name (``.NAME.partial``) and renamed into place with
 ``os.replace``, so a killed process leaves either a whole file or no file.  While a sweep is
-incomplete there is no ``results.parquet``, so nothing in an unfinished folder looks complete.
+incomplete there is no ``results.parquet``, so nothing in an unfinished folder looks complete.  A
+``results.parquet`` damaged later (unreadable, or not the sweep's rows) is rebuilt from intact parts on
+rerun; without them the rerun is refused (``--overwrite`` computes the sweep again).
 
 A row is one (run, controller): ``run_id`` (int64), ``controller`` (string), one float64 column per
 varied name (named as given to ``--vary``, in the document's units), then the float64 columns of
@@ -21,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections import Counter
 from pathlib import Path
 
 import pyarrow as pa
@@ -129,6 +132,39 @@ class Store:
             return "complete"
         return "resume"
 
+    def check_writable(self) -> None:
+        """A :class:`SweepError` unless ``root`` can be made and written (e.g. not under ``/proc``, a file or a
+        read-only file system); probes with a temporary folder, so that nothing is left behind."""
+        import tempfile
+
+        where = self.root
+        while not where.exists() and where.parent != where:  # the nearest folder that exists
+            where = where.parent
+        if not where.is_dir():
+            raise SweepError(f"--out {self.root}: {where} is not a folder; choose another --out")
+        try:
+            os.rmdir(tempfile.mkdtemp(prefix=".teleadapt-probe-", dir=where))
+        except OSError as exc:
+            raise SweepError(f"--out {self.root}: cannot write in {where} ({exc.strerror or exc}); choose another "
+                             "--out") from None
+
+    def results_problem(self, n_runs: int) -> str | None:
+        """What is wrong with ``results.parquet`` for a sweep of ``n_runs`` runs (unreadable, other columns,
+        other rows), or None when it holds exactly the expected rows."""
+        try:
+            table = pq.read_table(self.results_path)
+        except (OSError, pa.ArrowException) as exc:
+            text = (str(exc).splitlines() or [type(exc).__name__])[0]
+            return f"unreadable: {text.split(chr(39) + ': ', 1)[-1]}"  # without "Could not open ... '<path>': "
+        if table.schema.names != self.schema.names:
+            return f"its columns are {table.schema.names}, not {self.schema.names}"
+        have = Counter(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist()))
+        want = Counter((r, c) for r in range(n_runs) for c in self.controllers)
+        if have != want:
+            return f"its {table.num_rows} rows are not the {n_runs * len(self.controllers)} (run, controller) rows " \
+                   "of this sweep"
+        return None
+
     def chunk_size(self, requested: int) -> int:
         """The chunk size of the sweep in ``root`` if there is one (its parts are laid out by it)."""
         manifest = self.read_manifest()
@@ -165,11 +201,11 @@ class Store:
             if not path.exists():
                 continue
             try:
-                table = pq.read_table(path, columns=["run_id", "controller"])
+                table = pq.read_table(path, schema=self.schema)  # every column: finish() reads them all
             except (OSError, pa.ArrowException):
                 continue  # unreadable: computed again and replaced
-            want = sorted((r, c) for r in runs for c in self.controllers)
-            have = sorted(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist()))
+            want = Counter((r, c) for r in runs for c in self.controllers)
+            have = Counter(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist()))
             if have == want:
                 done.add(k)
         return done

@@ -1,0 +1,183 @@
+"""Ill-conditioned starts: what validation rejects, and what the run-time failure says the cause is.
+
+Rules under test
+----------------
+Validation (:mod:`teleadapt.scenarios.schema`) rejects
+
+* a start pose where the true Jacobian ``J(q0)`` or the initial estimate ``J(q0, theta_hat_k0)`` is singular
+  to working precision (condition number above ``START_JACOBIAN_CONDITION = 1e8``), naming ``master.x0`` /
+  ``master.theta_hat_k0``.  A pose merely *near* a singularity — the arm stretched to 0.9999 of its reach,
+  condition number 177 — is accepted: whether it can run depends on the gains, so it is left to run
+  time, where the failure names the ill-conditioned Jacobian and ``x0``;
+* a robot parameter outside the plausible range of its unit (``PLAUSIBLE_RANGES``: masses 1e-9..1e6 kg,
+  lengths 1e-6..1e3 m, ...), naming the field and the range.
+
+At run time (:func:`teleadapt.sim.diagnosis.diagnose_loop`) the singular master-slave loop is attributed
+to (c) estimates that reproduce both plants, (a) an ill-conditioned Jacobian, (b) an ill-conditioned or
+ill-scaled inertia, or (d) estimates driven fast by large gains; a diverged state is named as such.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from checks import expect_scenario_error, raw_scenario
+
+from teleadapt.models.chain import RevoluteJoint, RigidLink
+from teleadapt.models.description import DescriptionError, chain_description, urdf_description
+from teleadapt.models.urdf import URDFError, load_urdf
+from teleadapt.scenarios.schema import parse_scenario
+from teleadapt.sim.build import build_loop
+from teleadapt.sim.closed_loop import SimulationError
+from teleadapt.sim.run import simulate
+
+REACH = 1.0  # l1 + l2 of the two-link scenarios [m]
+EXACT = "close to exact"
+
+
+def _at_start(sc) -> str:
+    """The message of the SimulationError the loop raises at t = 0."""
+    loop, X0 = build_loop(sc, "proposed")
+    with pytest.raises(SimulationError) as info:
+        loop.rhs(0.0, X0)
+    return str(info.value)
+
+
+def _run_failure(sc, duration: float = 0.05) -> str:
+    """Why a short run stopped, whether ``simulate`` raises or returns the failed partial run."""
+    try:
+        result = simulate(sc, "proposed", duration=duration)
+    except SimulationError as exc:
+        return str(exc)
+    assert result.meta.get("status") == "failed", "the run was expected to fail"
+    return result.meta["failure"]["reason"]
+
+
+def _bypass(sc, tag: str, **fields):
+    """``sc`` with fields of one side replaced after validation (what a caller of ClosedLoop may build)."""
+    return dataclasses.replace(sc, **{tag: dataclasses.replace(getattr(sc, tag), **fields)})
+
+
+# -- validation ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("tag, x0", [("master", [0.0, 0.0]), ("slave", [REACH, 0.0])],
+                         ids=["folded onto the base", "fully stretched"])
+def test_a_singular_start_pose_is_rejected_naming_x0(tag, x0):
+    d = raw_scenario("free_motion")
+    d[tag]["x0"] = x0
+    expect_scenario_error(d, f"{tag}.x0", "is a singular pose of two_link_planar")
+    expect_scenario_error(d, f"{tag}.x0", "a start pose needs <= 1e+08")
+
+
+def test_a_singular_initial_kinematic_estimate_is_rejected():
+    d = raw_scenario("free_motion")
+    d["master"]["theta_hat_k0"] = [1.0, 0.0]  # l2 estimated 0: J_hat has a zero column
+    expect_scenario_error(d, "master.theta_hat_k0", "makes the estimated Jacobian J(q0, theta_hat_k0) singular")
+
+
+@pytest.mark.parametrize("name, value, fragment", [
+    ("m1", 1e300, "must be <= 1e+06 kg (the plausible range of a mass being [1e-09, 1e+06] kg), got 1e+300 kg"),
+    ("l1", 1e-9, "must be >= 1e-06 m (the plausible range of a length being [1e-06, 1000] m)"),
+])
+def test_an_implausible_parameter_is_rejected_with_its_range(name, value, fragment):
+    d = raw_scenario("free_motion")
+    d["master"]["parameters"][name] = value
+    expect_scenario_error(d, f"master.parameters.{name}", fragment)
+
+
+# -- run time --------------------------------------------------------------------------------------------
+def test_a_nearly_stretched_arm_is_accepted_and_fails_naming_the_jacobian():
+    d = raw_scenario("free_motion")
+    d["master"]["x0"] = list(0.9999 * REACH * np.array([0.6, 0.2]) / np.hypot(0.6, 0.2))
+    reason = _run_failure(parse_scenario(d))
+    assert "the true Jacobian J_m of the master is ill-conditioned at this pose (condition number 177" in reason
+    assert "move master.x0 away from the workspace boundary" in reason
+    assert EXACT not in reason
+
+
+@pytest.mark.parametrize("scenario, fragment", [
+    ("free_motion", "the loop gain P_m P_s has reached an eigenvalue 1"),  # estimates run away in 6e-13 s
+    ("contact_motion", "the state of the master is not finite"),  # overflows before the loop is singular
+])
+def test_huge_gains_are_named_not_exact_estimates(scenario, fragment):
+    d = raw_scenario(scenario)
+    d["gains"]["alpha"] = 0.25e6
+    reason = _run_failure(parse_scenario(d))
+    assert fragment in reason
+    assert "the gains are too large" in reason and "alpha_m = 2.5e+05 1/s" in reason
+    assert EXACT not in reason
+
+
+def test_exact_estimates_on_both_sides_keep_the_exact_diagnosis():
+    d = raw_scenario("free_motion")
+    for tag in ("master", "slave"):  # Table 1: theta_d = [l2^2 m2, l1 l2 m2, l1^2 (m1 + m2)], theta_k = [l1, l2]
+        d[tag]["theta_hat_d0"] = [0.575, 0.575, 1.725]
+        d[tag]["theta_hat_k0"] = [0.5, 0.5]
+    reason = _at_start(parse_scenario(d))
+    assert "each side's loop gain J M^-1 M_hat J_hat^-1 is the identity" in reason
+    assert EXACT in reason and "peer_acceleration = 'filtered'" in reason
+
+
+def test_a_huge_mass_past_validation_is_named_an_inertia_problem(free_motion):
+    sc = _bypass(free_motion, "master", parameters={**free_motion.master.parameters, "m1": 1e300})
+    reason = _at_start(sc)
+    assert "the true inertia is ill-conditioned or ill-scaled" in reason
+    assert "the largest parameter is master.parameters.m1 = 1e+300" in reason
+    assert EXACT not in reason
+
+
+def test_a_singular_pose_past_validation_is_named_at_run_time(free_motion):
+    reason = _at_start(_bypass(free_motion, "master", x0=(0.0, 0.0)))
+    assert "the true Jacobian J_m of the master is ill-conditioned at this pose" in reason
+    assert EXACT not in reason
+
+
+def test_a_singular_kinematic_estimate_past_validation_is_told_from_a_singular_pose(free_motion):
+    reason = _at_start(_bypass(free_motion, "master", theta_hat_k0=(1.0, 0.0)))
+    assert "the estimated Jacobian J_hat_m of the master cannot be inverted" in reason
+    assert "though the true one is not (2.2" in reason and "master.theta_hat_k0" in reason
+
+
+# -- robot descriptions ----------------------------------------------------------------------------------
+def _two_link_urdf(path, mass_b: str):
+    inertial = ('<inertial><origin xyz="0.1 0 0"/><mass value="{}"/>'
+                '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>')
+    path.write_text(f"""<?xml version="1.0"?>
+<robot name="r">
+  <link name="base"/>
+  <link name="a">{inertial.format("1")}</link>
+  <link name="b">{inertial.format(mass_b)}</link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/></joint>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/></joint>
+</robot>
+""")
+    return path
+
+
+@pytest.mark.parametrize("load", [load_urdf, lambda p: urdf_description(p, task_axes=(0, 1))],
+                         ids=["load_urdf", "urdf_description"])
+def test_a_urdf_link_mass_of_1e300_is_reported_as_the_mass(tmp_path, load):
+    path = _two_link_urdf(tmp_path / "heavy.urdf", "1e300")
+    with pytest.raises(URDFError, match=r"link 'b' mass: must be <= 1e\+06 kg \(a plausible mass\), got 1e\+300 kg"):
+        load(path)
+
+
+def test_a_chain_link_mass_of_1e300_is_reported_as_the_mass():
+    inertia = (0.01, 0.0, 0.0, 0.01, 0.0, 0.01)
+    with pytest.raises(DescriptionError, match=r"links\[1\]\.mass: must be <= 1e\+06 kg") as info:
+        chain_description("heavy", [RevoluteJoint((0, 0, 0)), RevoluteJoint((0.3, 0, 0))],
+                          [RigidLink(1.0, (0.1, 0, 0), inertia), RigidLink(1e300, (0.1, 0, 0), inertia)],
+                          (0.3, 0, 0), (), (), task_axes=(0, 1))
+    assert info.value.field == "links[1].mass"
+
+
+def test_estimates_that_drift_slowly_into_a_singular_loop_are_not_blamed_on_the_gains():
+    """planar3 without joint damping: the null-space drift keeps theta_hat_d moving (time scale 0.035 s)
+    until the loop gain reaches 1 at t = 0.117 s with the scenario's moderate gains."""
+    d = raw_scenario("planar3_free_motion")
+    d["gains"]["joint_damping"] = 0.0
+    reason = _run_failure(parse_scenario(d), duration=0.2)
+    assert "the loop gain P_m P_s has reached an eigenvalue 1" in reason
+    assert "adapt more slowly (smaller L)" in reason
+    assert "gains are too large" not in reason and EXACT not in reason
