@@ -208,7 +208,7 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None) -> 
     T, steps = _steps(sc, duration)
     loop, sm, ss, master, slave, bm, bs = _prepare(sc, controller)
     every = output_every(sc)
-    rows = steps // every + 1
+    rows = steps // every + 1 + int(steps % every != 0)
     rec = np.zeros((rows, sm.RECORD_WIDTH + ss.RECORD_WIDTH + 1))
     se = sc.sensors
     per = sum(int(std > 0.0) * size for std, size in ((se.joint_noise_std, sm.N), (se.task_noise_std, sm.MT)))
@@ -217,16 +217,23 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None) -> 
     wall = time.perf_counter()
     from ..models.model import ROBOTS
 
-    threshold = settling_threshold(ROBOTS[sc.robot].task_unit)
+    threshold = settling_threshold(ROBOTS[sc.robot].task_unit, sc.settling_threshold)
     status, k = loop.run(bm, bs, steps, sc.timing.dt, sc.timing.substeps, every, rec, noise, False, 0,
                          threshold, metrics)
     wall = time.perf_counter() - wall
-    if status != loop.OK:
-        why = "the estimated Jacobian became singular" if status == loop.SINGULAR else "the state became non-finite"
-        raise SimulationError(f"{sc.name}/{controller}: t = {k * sc.timing.dt:.6g} s: {why}")
     meta = sampled_meta(sc, controller, T, master, slave, engine="numba")
     meta["wall_s"] = wall
-    return Result(t=np.arange(rows) * every * sc.timing.dt, signals=_signals(rec, sm, ss), meta=meta)
+    t = np.arange(rows) * every * sc.timing.dt
+    t[-1] = steps * sc.timing.dt  # the last sample, as the NumPy loop times it (k dt)
+    if status != loop.OK:  # keep the samples recorded before the failure at sample k
+        why = "the estimated Jacobian became singular" if status == loop.SINGULAR else "the state became non-finite"
+        t_fail = (k + int(status != loop.SINGULAR)) * sc.timing.dt
+        done = -(-k // every) if status == loop.SINGULAR else k // every + 1
+        reason = f"t = {t_fail:.6g} s: {why}"
+        meta.update(status="failed", failure={"time_s": t_fail, "reason": reason})
+        partial = Result(t=t[:done], signals=_signals(rec[:done], sm, ss), meta=meta) if done else None
+        raise SimulationError(f"{sc.name}/{controller}: {reason}", time=t_fail, result=partial)
+    return Result(t=t, signals=_signals(rec, sm, ss), meta=meta)
 
 
 def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
@@ -303,7 +310,7 @@ def prepare_batch(scenarios, controller: str, *, duration: float | None = None) 
         rows_s.append(bs)
     seeds = np.array([sc.sensors.seed + i for i, sc in enumerate(scenarios)], dtype=np.int64)
     return BatchJob(loop, np.array(rows_m), np.array(rows_s), steps, first.timing.dt, first.timing.substeps, seeds,
-                    settling_threshold(ROBOTS[first.robot].task_unit))
+                    settling_threshold(ROBOTS[first.robot].task_unit, first.settling_threshold))
 
 
 def run_batch(scenarios, controller: str, *, duration: float | None = None, threads: int | None = None) -> np.ndarray:

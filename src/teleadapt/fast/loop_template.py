@@ -33,7 +33,8 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
     """Advance one master-slave run ``steps`` samples of ``dt`` [s]; returns ``(status, sample)``.
 
     ``bm``, ``bs``: the side buffers, with plant state ``Q, QD``, estimates ``TH_D, TH_K`` and every
-    configuration slot filled.  ``every > 0``: signals are recorded every ``every`` samples into ``rec``
+    configuration slot filled.  ``every > 0``: signals are recorded every ``every`` samples, and at the last
+    one, into ``rec``
     (:data:`SM.RECORD` of the master, then of the slave, then ``V``).  Sensor noise: ``draw = False`` reads
     standard normal draws from ``noise`` in order (NumPy's stream, for agreement with ``sim.sampled``);
     ``draw = True`` draws them here from Numba's generator seeded with ``seed`` (a batch).
@@ -86,7 +87,7 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
             peak = max(peak, abs(bm[SM.TAU + i]))
         for i in range(SS.N):
             peak = max(peak, abs(bs[SS.TAU + i]))
-        if every > 0 and k % every == 0:
+        if every > 0 and (k % every == 0 or k == steps):  # the end point is always recorded
             _copy(bs, SS.X_T, bm, SM.M_XP, SM.MT)  # the peer's true task signals, for V
             _copy(bs, SS.XD_T, bm, SM.M_XDP, SM.MT)
             _copy(bm, SM.X_T, bs, SS.M_XP, SS.MT)

@@ -6,41 +6,57 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
 from ..models.model import ROBOTS
 from .build import build_loop, build_sampled, initial_state
 from .closed_loop import SimulationError
+from .cost import record_times
 from .result import Result
 from .sampled import SensorModel, simulate_sampled
 
-__all__ = ["simulate"]
+__all__ = ["simulate", "output_times"]
+
+
+_SOLVERS = {"RK45": RK45, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+#: Integrator steps between two checks of the projected step count.
+_BUDGET_CHECK = 200
+
+
+def output_times(duration: float, every: float) -> np.ndarray:
+    """Recording times ``0, every, 2 every, ...`` [s] up to ``duration``, which is always the last one."""
+    t = np.arange(record_times(duration, every)) * every
+    t[-1] = duration
+    return t
 
 
 def simulate(sc, controller: str, *, duration: float | None = None,
              progress: Callable[[float], None] | None = None) -> Result:
     """Integrate the closed loop of scenario ``sc`` under ``controller``.
 
-    The integrator is ``scipy.integrate.solve_ivp`` with the scenario's ``simulation.method`` (default
-    DOP853, an explicit 8th-order Runge-Kutta method with error control), relative tolerance ``rtol`` and
-    absolute tolerance ``atol``; signals are recorded every ``output_dt`` seconds from the integrator's
-    dense output.  ``duration`` [s] overrides the scenario's (for short test runs); ``progress(t)`` is
-    called with the simulated time as the integrator advances.
+    The integrator is the ``scipy.integrate`` solver named by the scenario's ``simulation.method``
+    (default DOP853, an explicit 8th-order Runge-Kutta method with error control), stepped as
+    ``solve_ivp`` does, with relative tolerance ``rtol`` and absolute tolerance ``atol``; signals are
+    recorded every ``output_dt`` seconds from the dense output, and at the final time.  A continuous run
+    may take ``simulation.max_steps`` integrator steps: once the steps it has taken project to more than
+    that by the end, it stops as failed, naming the loop's stiffness.  ``duration`` [s] overrides the
+    scenario's (for short test runs); ``progress(t)`` is called with the simulated time as it advances.
 
     Raises
     ------
     SimulationError
-        If the loop becomes singular or the integrator fails; the message says when and why.
+        If the loop becomes singular or non-finite, or the integrator fails or runs out of steps; the
+        message says when and why, ``exc.time`` is that time [s] and ``exc.result`` the run recorded up to
+        it (``meta["status"] = "failed"``, ``meta["failure"]``), None if nothing could be recorded.
     """
     T = sc.duration if duration is None else float(duration)
-    if not T > 0.0:
-        raise ValueError(f"duration must be > 0 s, got {duration!r}")
+    if not (np.isfinite(T) and T > 0.0):
+        raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
     if sc.timing.policy == "sampled":
         return _simulate_sampled(sc, controller, T, progress)
     loop, X0 = build_loop(sc, controller)
     sim = sc.simulation
-    t_eval = np.arange(0.0, T + 0.5 * sim.output_dt, sim.output_dt)
-    t_eval = t_eval[t_eval <= T]
+    t_eval = output_times(T, sim.output_dt)
 
     def rhs(t, X):
         if progress is not None:
@@ -48,30 +64,103 @@ def simulate(sc, controller: str, *, duration: float | None = None,
         return loop.rhs(t, X)
 
     wall = time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, T), X0, method=sim.method, rtol=sim.rtol, atol=sim.atol, t_eval=t_eval)
+    Y, steps, nfev, failure = _integrate(rhs, loop, X0, T, sim, t_eval, sim.max_steps)
     wall = time.perf_counter() - wall
-    if sol.status != 0:
-        raise SimulationError(f"{sc.name}/{controller}: the integrator stopped at t = {sol.t[-1]:.6g} s: "
-                              f"{sol.message}")
-    if not np.all(np.isfinite(sol.y)):
-        raise SimulationError(f"{sc.name}/{controller}: the state became non-finite")
-    records = [loop.signals(t, X) for t, X in zip(sol.t, sol.y.T)]
-    signals = {k: np.array([r[k] for r in records]) for k in records[0]}
     m, s = loop.master.model, loop.slave.model
     meta = {
         "scenario": sc.name, "title": sc.title, "controller": controller, "duration": T,
         "method": sim.method, "rtol": sim.rtol, "atol": sim.atol, "output_dt": sim.output_dt,
-        "peer_acceleration": sim.peer_acceleration, "nfev": int(sol.nfev), "wall_s": wall,
+        "peer_acceleration": sim.peer_acceleration, "nfev": nfev, "steps": steps, "wall_s": wall,
         "theta_md_names": list(m.theta_d_names), "theta_sd_names": list(s.theta_d_names),
         "theta_k_names": list(m.theta_k_names), **_task_meta(sc),
         "adapt_kinematics": loop.master.controller.adapt_kinematics, "timing": "continuous",
     }
-    return Result(t=sol.t.copy(), signals=signals, meta=meta)
+    records = []
+    for t, X in zip(t_eval, Y):
+        try:
+            records.append(loop.signals(t, X))
+        except SimulationError as exc:  # a sample the integrator reached but the loop cannot evaluate
+            failure = failure or (float(t), str(exc))
+            break
+    result = Result(t=t_eval[:len(records)].copy(), signals=_stack(records, loop), meta=meta)
+    if failure is not None:
+        _fail(sc, controller, result, *failure)
+    return result
+
+
+def _stack(records: list[dict], loop) -> dict[str, np.ndarray]:
+    if records:
+        return {k: np.array([r[k] for r in records]) for k in records[0]}
+    return {}
+
+
+def _fail(sc, controller: str, result: Result, t: float, reason: str):
+    """Mark ``result`` failed at ``t`` [s] and raise the SimulationError that carries it."""
+    result.meta.update(status="failed", failure={"time_s": float(t), "reason": reason})
+    exc = SimulationError(f"{sc.name}/{controller}: {reason}", time=float(t), result=result if result.t.size else None)
+    raise exc
+
+
+def _integrate(rhs, loop, X0, T: float, sim, t_eval: np.ndarray, max_steps: int):
+    """Step the solver as ``solve_ivp`` does, keeping the samples reached when it fails.
+
+    Returns ``(Y, steps, nfev, failure)``: the states at the first ``len(Y)`` times of ``t_eval``, the
+    steps taken, the right-hand-side evaluations, and ``(t, reason)`` or None.
+    """
+    solver = _SOLVERS[sim.method](rhs, 0.0, X0, T, rtol=sim.rtol, atol=sim.atol)
+    Y = np.empty((t_eval.size, X0.size))
+    done, steps, failure = 0, 0, None
+    while solver.status == "running":
+        t_before = solver.t
+        try:
+            message = solver.step()
+        except SimulationError as exc:
+            failure = (float(t_before), str(exc))
+            break
+        steps += 1
+        if solver.status == "failed":
+            failure = (float(solver.t), f"the integrator stopped at t = {solver.t:.6g} s: {message}")
+            break
+        if not np.all(np.isfinite(solver.y)):
+            failure = (float(solver.t), f"t = {solver.t:.6g} s: the state became non-finite")
+            break
+        upto = int(np.searchsorted(t_eval, solver.t, side="right"))
+        if upto > done:
+            Y[done:upto] = solver.dense_output()(t_eval[done:upto]).T
+            done = upto
+        if steps % _BUDGET_CHECK == 0 and solver.status == "running":
+            projected = steps * T / max(solver.t, 1e-300)
+            if projected > max_steps:
+                failure = (float(solver.t), _stiffness_message(loop, solver, steps, projected, max_steps, T))
+                break
+    return Y[:done], steps, int(solver.nfev), failure
+
+
+def _stiffness_message(loop, solver, steps: int, projected: float, max_steps: int, T: float) -> str:
+    """Why a run would need too many steps: the fastest mode of the loop's Jacobian at the current state."""
+    t, X = solver.t, solver.y
+    try:
+        f0 = loop.rhs(t, X)
+        jac = np.empty((X.size, X.size))
+        for j in range(X.size):
+            h = 1e-7 * max(1.0, abs(X[j]))
+            Xh = X.copy()
+            Xh[j] += h
+            jac[:, j] = (loop.rhs(t, Xh) - f0) / h
+        fastest = float(np.max(np.abs(np.linalg.eigvals(jac))))
+        stiff = f"its fastest mode is {fastest:.3g} 1/s (largest |eigenvalue| of the closed loop's Jacobian here)"
+    except (SimulationError, np.linalg.LinAlgError, ValueError):
+        stiff = "its Jacobian could not be evaluated here"
+    return (f"t = {t:.6g} s: the integrator's steps average {t / steps:.3g} s, so reaching {T:g} s would take "
+            f"about {projected:.3g} steps, over simulation.max_steps = {max_steps}; the loop is stiff: {stiff}. "
+            "Lower the gains, use an implicit method (simulation.method = 'Radau' or 'BDF'), or run it sampled "
+            "(timing.policy = 'sampled')")
 
 
 def _task_meta(sc) -> dict:
     desc = ROBOTS[sc.robot]
     return {"robot": sc.robot, "task_labels": list(desc.task_labels), "task_unit": desc.task_unit,
+            "settling_threshold": sc.settling_threshold,
             "theta_k_true_m": [float(v) for v in desc.theta_k_values(sc.master.parameters)],
             "theta_k_true_s": [float(v) for v in desc.theta_k_values(sc.slave.parameters)]}
 
@@ -111,6 +200,10 @@ def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
         r = simulate_sampled(master, slave, ctrl_m, ctrl_s, x0["q_m"], x0["q_s"], x0, T, tm.dt,
                              substeps=tm.substeps, sensors=sensors, output_every=every, progress=progress,
                              meta=meta)
+    except SimulationError as exc:
+        if exc.result is not None:
+            exc.result.meta["wall_s"] = time.perf_counter() - wall
+        raise SimulationError(f"{sc.name}/{controller}: {exc}", time=exc.time, result=exc.result) from None
     except ValueError as exc:
         raise SimulationError(f"{sc.name}/{controller}: {exc}") from exc
     r.meta["wall_s"] = time.perf_counter() - wall

@@ -88,23 +88,20 @@ def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: Samp
     records: list[dict] = []
     times: list[float] = []
     h = dt / substeps
+    failure = None
     for k in range(steps + 1):
         t = k * dt
-        true = {}
-        for side, ctrl, fr, tag in sides:
-            p = side.p_at(t)
-            J = side.model.J(q[tag], p)
-            true[tag] = (p, side.model.h(q[tag], p), J @ qd[tag], J)
-        taus, new_msg = {}, {}
-        for side, ctrl, fr, tag in sides:
-            peer = "s" if tag == "m" else "m"
-            qm, xm, qdm, xdm = sensors.read(rng, q[tag], qd[tag], true[tag][1], true[tag][2])
-            meas = Measurement(q=qm, x=xm, x_peer=msg[peer][0], xd_peer=msg[peer][1], qd=qdm, xd=xdm)
-            taus[tag] = ctrl.step(t, dt, meas, state[tag]).copy()
-            new_msg[tag] = tuple(a.copy() for a in SampledPEB.message(state[tag]))
-        if k % output_every == 0:
-            times.append(t)
-            records.append(_record(sides, q, qd, true, taus, state, msg, t))
+        try:
+            with np.errstate(all="ignore"):  # finiteness is checked explicitly
+                taus, new_msg, true = _sample(sides, sensors, rng, q, qd, msg, state, t, dt)
+                if k % output_every == 0 or k == steps:
+                    record = _record(sides, q, qd, true, taus, state, msg, t)
+                    times.append(t)
+                    records.append(record)
+        except (SimulationError, np.linalg.LinAlgError) as exc:
+            failure = (t, f"t = {t:.6g} s: the estimated Jacobian is singular ({exc})"
+                       if isinstance(exc, np.linalg.LinAlgError) else str(exc))
+            break
         msg = new_msg
         if k == steps:
             break
@@ -116,11 +113,34 @@ def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: Samp
             except (ValueError, OverflowError):  # math.cos(inf) in a generated kernel
                 q[tag] = np.full_like(q[tag], np.nan)
             if not (np.all(np.isfinite(q[tag])) and np.all(np.isfinite(qd[tag]))):
-                raise SimulationError(f"t = {t:.6g} s: the state of side '{tag}' became non-finite")
+                failure = (t + dt, f"t = {t + dt:.6g} s: the state of side '{tag}' became non-finite")
+        if failure is not None:
+            break
         if progress is not None:
             progress(t + dt)
-    signals = {key: np.array([r[key] for r in records]) for key in records[0]}
-    return Result(t=np.array(times), signals=signals, meta=dict(meta or {}))
+    signals = {key: np.array([r[key] for r in records]) for key in records[0]} if records else {}
+    result = Result(t=np.array(times), signals=signals, meta=dict(meta or {}))
+    if failure is not None:
+        result.meta.update(status="failed", failure={"time_s": float(failure[0]), "reason": failure[1]})
+        raise SimulationError(failure[1], time=float(failure[0]), result=result if records else None)
+    return result
+
+
+def _sample(sides, sensors, rng, q, qd, msg, state, t, dt):
+    """Step 2 of the timing above: every controller reads its sensors and the peer's last message."""
+    true = {}
+    for side, ctrl, fr, tag in sides:
+        p = side.p_at(t)
+        J = side.model.J(q[tag], p)
+        true[tag] = (p, side.model.h(q[tag], p), J @ qd[tag], J)
+    taus, new_msg = {}, {}
+    for side, ctrl, fr, tag in sides:
+        peer = "s" if tag == "m" else "m"
+        qm, xm, qdm, xdm = sensors.read(rng, q[tag], qd[tag], true[tag][1], true[tag][2])
+        meas = Measurement(q=qm, x=xm, x_peer=msg[peer][0], xd_peer=msg[peer][1], qd=qdm, xd=xdm)
+        taus[tag] = ctrl.step(t, dt, meas, state[tag]).copy()
+        new_msg[tag] = tuple(a.copy() for a in SampledPEB.message(state[tag]))
+    return taus, new_msg, true
 
 
 def _record(sides, q, qd, true, taus, state, msg, t) -> dict:

@@ -1,0 +1,348 @@
+"""``teleadapt reproduce``: run scenarios under their controllers and write one coherent results folder.
+
+The folder
+    ``--out DIR`` holds the results of exactly one invocation.  A new or empty folder is used as it is;
+    a folder that an earlier ``reproduce`` wrote (it carries :data:`MANIFEST`) has the files listed there
+    removed first, and the command says so; any other non-empty folder is refused.  While a run goes on,
+    ``DIR`` is locked (``fcntl.flock`` on :data:`LOCK`): a second ``reproduce`` into it stops at once with
+    a message naming the first one's process.
+What is kept
+    After every run, its CSV and figures, ``metrics.json`` and ``report.md`` are rewritten together, so
+    the folder is always one coherent state of the invocation, however it ends.  A run that fails (the
+    loop diverges, the integrator gives up) is a result: its trajectory up to the failure is written,
+    ``metrics.json`` and the report mark it failed with when and why, and the other runs go on.
+Exit status
+    0 every run finished; 1 a run failed (every other run still ran); 2 bad input or an unusable folder,
+    before anything is written; 130 interrupted (Ctrl-C), with the finished runs kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import re
+import signal
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["MANIFEST", "LOCK", "add_parser", "handle", "ResultsFolder", "FolderError"]
+
+#: Marks a folder as written by ``teleadapt reproduce`` and lists what it wrote.
+MANIFEST = "teleadapt-results.json"
+#: Held (flock) by the ``reproduce`` writing the folder.
+LOCK = ".teleadapt.lock"
+
+
+class FolderError(RuntimeError):
+    """The output folder cannot be used (not a results folder, not writable, in use)."""
+
+
+def add_parser(subparsers) -> None:
+    """Register the ``reproduce`` sub-command on an ``argparse`` subparsers object."""
+    from .scenarios.catalog import BUILTIN_SCENARIOS, PAPER_SCENARIOS
+    from .sim.cost import DEFAULT_MAX_HOURS
+
+    rep = subparsers.add_parser(
+        "reproduce", help="run the paper's studies (or your scenarios) and write a results folder",
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="built-in scenarios: " + ", ".join(BUILTIN_SCENARIOS)
+               + "\ndefault: " + ", ".join(PAPER_SCENARIOS)
+               + "\n\nexit status: 0 done, 1 a run failed (the others still ran), 2 bad input, 130 interrupted")
+    rep.add_argument("--out", default="results",
+                     help="output folder (default: ./results); an earlier reproduce's folder is replaced, any other "
+                          "non-empty folder is refused")
+    rep.add_argument("--scenario", action="append", default=[], metavar="NAME_OR_FILE",
+                     help="a built-in scenario (see below) or a scenario TOML file; repeatable; default: the "
+                          "paper's studies")
+    rep.add_argument("--duration", type=float, default=None, metavar="S",
+                     help="override every scenario's duration [s] (for quick looks)")
+    rep.add_argument("--max-hours", type=float, default=DEFAULT_MAX_HOURS, metavar="H",
+                     help=f"refuse work estimated to need more than H hours of compute (default {DEFAULT_MAX_HOURS:g})")
+    rep.add_argument("--quiet", action="store_true", help="no progress bar")
+    rep.set_defaults(func=handle)
+
+
+def _error(message: str) -> int:
+    print(f"teleadapt reproduce: {message}", file=sys.stderr)
+    return 2
+
+
+def handle(args) -> int:
+    """Run ``teleadapt reproduce``: validate everything, then run, keeping every finished run."""
+    from .scenarios.catalog import resolve
+    from .scenarios.schema import ScenarioError, load_scenario, with_duration
+    from .sim.cost import CostError, check_cost, estimate_cost
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
+        return _error(f"--duration must be a finite number > 0 s, got {args.duration!r}")
+    if not (math.isfinite(args.max_hours) and args.max_hours > 0.0):
+        return _error(f"--max-hours must be a finite number > 0, got {args.max_hours!r}")
+    from .scenarios.catalog import builtin_scenarios
+
+    paths = [resolve(p) for p in args.scenario] if args.scenario else builtin_scenarios()
+    scenarios = {}
+    for path in paths:  # validate everything before anything is written
+        try:
+            sc = load_scenario(path)
+            if args.duration is not None:
+                sc = with_duration(sc, args.duration, field="--duration")
+        except ScenarioError as exc:
+            if exc.field == "scenario":  # the file itself: its message names it
+                return _error(str(exc).removeprefix("scenario: "))
+            return _error(f"error in scenario {path}: {exc}")
+        if sc.name in scenarios:
+            return _error(f"two scenarios are named {sc.name!r}")
+        scenarios[sc.name] = sc
+    runs = [(sc, c) for sc in scenarios.values() for c in sc.controllers]
+    try:
+        check_cost([(f"{sc.name}/{c}", estimate_cost(sc)) for sc, c in runs], max_hours=args.max_hours)
+    except CostError as exc:
+        return _error(str(exc))
+    try:
+        folder = ResultsFolder.open(Path(args.out))
+    except FolderError as exc:
+        return _error(str(exc))
+    with folder:
+        if folder.replaced and not args.quiet:
+            print(f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)",
+                  file=sys.stderr)
+        return _run_all(runs, scenarios, folder, args.quiet)
+
+
+def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool) -> int:
+    from tqdm import tqdm
+
+    from .analysis import plots
+    from .analysis.metrics import summary
+    from .analysis.report import render_report
+    from .sim.closed_loop import SimulationError
+    from .sim.run import simulate
+
+    total = sum(sc.duration for sc, _ in runs)
+    metrics: dict[str, dict] = {}
+    figures: dict[str, list[str]] = {}
+    finished: dict[str, list] = {}  # results of a scenario until its comparison figure is drawn
+    failed: list[str] = []
+    done = 0.0
+
+    def publish(status: str) -> None:
+        folder.write_text("metrics.json", json.dumps(metrics, indent=2))
+        folder.write_text("report.md", render_report(metrics, scenarios, figures))
+        folder.set_status(status)
+
+    bar = tqdm(total=total, unit="sim-s", desc="reproduce", disable=quiet,
+               mininterval=0.5 if sys.stderr.isatty() else 5.0,
+               bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sim-s [{elapsed}<{remaining}]")
+    try:
+        with bar, _sigterm_as_interrupt():
+            for sc, ctrl in runs:
+                key = f"{sc.name}/{ctrl}"
+                bar.set_postfix_str(key)
+
+                def progress(t, base=done):
+                    ahead = min(base + t, total) - bar.n
+                    if ahead > 0:  # solver stages step back and forth; the bar only moves forward
+                        bar.update(ahead)
+
+                failure = None
+                try:
+                    r = simulate(sc, ctrl, progress=progress)
+                except SimulationError as exc:
+                    reason = re.sub(r"^t = [^:]* s: ", "", str(exc).removeprefix(f"{key}: "))
+                    r, failure = exc.result, {"time_s": exc.time, "reason": reason}
+                    failed.append(key)
+                    bar.write(f"teleadapt: run {key} failed: {exc}", file=sys.stderr)
+                done += sc.duration
+                bar.update(max(done - bar.n, 0.0))
+                metrics[key], figures[key] = _write_run(folder, sc, ctrl, r, failure, plots, summary)
+                if r is not None and r.t.size > 1:
+                    finished.setdefault(sc.name, []).append(r)
+                if sum(k.startswith(f"{sc.name}/") for k in metrics) == len(sc.controllers) and finished.get(sc.name):
+                    name = f"{sc.name}_comparison.png"
+                    folder.save_figure(name, plots.comparison_figure(finished.pop(sc.name)))
+                    figures[f"{sc.name} (comparison)"] = [name]
+                publish("running")
+    except KeyboardInterrupt:
+        publish("interrupted")
+        folder.remove_partials()
+        print(f"\nteleadapt: interrupted; {len(metrics)} of {len(runs)} runs are kept in {folder.path}",
+              file=sys.stderr)
+        return 130
+    publish("failed" if failed else "complete")
+    if failed:
+        print(f"teleadapt: {len(failed)} of {len(runs)} runs failed ({', '.join(failed)}); every run is in "
+              f"{folder.path}, the failed ones marked in metrics.json and report.md", file=sys.stderr)
+        return 1
+    if not quiet:
+        print(f"teleadapt: wrote {len(runs)} runs, metrics.json and report.md to {folder.path}")
+    return 0
+
+
+def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list[str]]:
+    """One run's CSV, figures and metrics entry (``r`` may be partial, or None if nothing was recorded)."""
+    stem = f"{sc.name}_{ctrl}"
+    files: list[str] = []
+    entry: dict = {"status": "ok" if failure is None else "failed"}
+    if failure is not None:
+        entry["failure"] = failure
+    if r is None or r.t.size == 0:
+        return entry, files
+    folder.write_csv(f"{stem}.csv", r)
+    files.append(f"{stem}.csv")
+    figs = [("position", plots.position_figure), ("estimates", plots.estimates_figure)]
+    if any(sc.master.interaction.active) or any(sc.slave.interaction.active):
+        figs.append(("force", plots.force_figure))
+    for tag, make in figs:
+        folder.save_figure(f"{stem}_{tag}.png", make(r))
+        files.append(f"{stem}_{tag}.png")
+    entry.update(summary(r))
+    entry["samples"] = int(r.t.size)
+    entry["end_time_s"] = float(r.t[-1])
+    return entry, files
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM stops a run as Ctrl-C does (finished runs kept, exit 130)."""
+    def raise_interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, raise_interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+class ResultsFolder:
+    """The ``--out`` folder of one invocation: locked, emptied of an earlier run, written atomically.
+
+    Every file goes through a temporary named with this process's id and is renamed into place, and is
+    listed in :data:`MANIFEST` (with the invocation's status: running, complete, failed, interrupted).
+    """
+
+    def __init__(self, path: Path, lock_fd: int, replaced: int):
+        self.path = path
+        self._lock_fd = lock_fd
+        self.replaced = replaced
+        self.files: list[str] = []
+        self._started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        self.set_status("running")
+
+    @classmethod
+    def open(cls, path: Path) -> ResultsFolder:
+        """Lock ``path`` (created if missing) and clear an earlier reproduce's files; raises FolderError."""
+        import fcntl
+
+        if path.exists() and not path.is_dir():
+            raise FolderError(f"--out {path} is a file, not a folder")
+        if path.is_dir():
+            cls._manifest_or_empty(path)  # refuse a foreign folder before writing anything into it
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            fd = os.open(path / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise FolderError(f"--out {path}: cannot write there ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "?"
+            os.close(fd)
+            raise FolderError(f"--out {path} is being written by another teleadapt reproduce (pid {holder}); "
+                              "wait for it or choose another folder") from None
+        except OSError as exc:
+            os.close(fd)
+            raise FolderError(f"--out {path}: cannot lock it ({exc.strerror or exc})") from None
+        try:
+            replaced = cls._clear(path)
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, str(os.getpid()).encode("ascii"), 0)
+            return cls(path, fd, replaced)
+        except BaseException:
+            os.close(fd)
+            raise
+
+    @staticmethod
+    def _manifest_or_empty(path: Path) -> dict | None:
+        """The manifest of an earlier reproduce in ``path``, None if it is empty; FolderError otherwise."""
+        try:
+            if not any(p.name != LOCK for p in path.iterdir()):
+                return None
+            listed = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
+            if listed.get("tool") == "teleadapt reproduce" and isinstance(listed.get("files"), list):
+                return listed
+        except PermissionError as exc:
+            raise FolderError(f"--out {path}: cannot read it ({exc.strerror})") from None
+        except (OSError, ValueError, AttributeError):
+            pass
+        raise FolderError(f"--out {path} is not empty and is not a teleadapt results folder (it has no "
+                          f"{MANIFEST}); give a new or empty folder")
+
+    @classmethod
+    def _clear(cls, path: Path) -> int:
+        """Remove what an earlier reproduce wrote here (checked again under the lock)."""
+        listed = cls._manifest_or_empty(path)
+        if listed is None:
+            return 0
+        entries = [p for p in path.iterdir() if p.name != LOCK]
+        own = {str(f) for f in listed["files"]} | {MANIFEST, "metrics.json", "report.md"}
+        removed = 0
+        for p in entries:
+            if (p.name in own or ".partial" in p.name) and p.is_file():
+                p.unlink()
+                removed += 1
+        return removed
+
+    def __enter__(self) -> ResultsFolder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        os.close(self._lock_fd)  # releases the lock
+
+    # -- writing ------------------------------------------------------------------------------
+    def _tmp(self, name: str) -> Path:
+        stem, dot, ext = name.rpartition(".")
+        return self.path / f".{stem}.{os.getpid()}.partial{dot}{ext}"
+
+    def _commit(self, tmp: Path, name: str) -> None:
+        os.replace(tmp, self.path / name)
+        if name not in self.files and name != MANIFEST:
+            self.files.append(name)
+
+    def write_text(self, name: str, text: str) -> None:
+        tmp = self._tmp(name)
+        tmp.write_text(text, encoding="utf-8")
+        self._commit(tmp, name)
+
+    def write_csv(self, name: str, result) -> None:
+        tmp = self._tmp(name)
+        result.to_csv(tmp)
+        self._commit(tmp, name)
+
+    def save_figure(self, name: str, fig) -> None:
+        import matplotlib.pyplot as plt
+
+        tmp = self._tmp(name)
+        try:
+            fig.savefig(tmp, dpi=120)
+        finally:
+            plt.close(fig)
+        self._commit(tmp, name)
+
+    def set_status(self, status: str) -> None:
+        doc = {"tool": "teleadapt reproduce", "status": status, "pid": os.getpid(), "started": self._started,
+               "files": list(self.files)}
+        self.write_text(MANIFEST, json.dumps(doc, indent=2))
+
+    def remove_partials(self) -> None:
+        for p in self.path.glob(f".*.{os.getpid()}.partial*"):
+            with contextlib.suppress(OSError):
+                p.unlink()
