@@ -62,8 +62,28 @@ def add_parser(subparsers) -> None:
                      help="override every scenario's duration [s] (for quick looks)")
     rep.add_argument("--max-hours", type=float, default=DEFAULT_MAX_HOURS, metavar="H",
                      help=f"refuse work estimated to need more than H hours of compute (default {DEFAULT_MAX_HOURS:g})")
+    rep.add_argument("--format", default=("csv",), action=_FormatsAction, metavar="FMT[,FMT...]",
+                     help="the files of every run's signals, comma-separated from csv, parquet, mat (default: csv)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=handle)
+
+
+class _FormatsAction(argparse.Action):
+    """``--format csv,parquet,mat``: a tuple of known formats, none twice; a one-line error (exit 2) otherwise."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .sim.result import FORMATS
+
+        formats: list[str] = []
+        for item in values.split(","):
+            fmt = item.strip().lower()
+            if fmt not in FORMATS:
+                shown = f"unknown format {item.strip()!r}" if item.strip() else f"an empty format in {values!r}"
+                sys.exit(_error(f"--format: {shown}; choose from {', '.join(FORMATS)}"))
+            if fmt in formats:
+                sys.exit(_error(f"--format: {fmt} given twice in {values!r}"))
+            formats.append(fmt)
+        setattr(namespace, self.dest, tuple(formats))
 
 
 def _error(message: str) -> int:
@@ -103,7 +123,7 @@ def handle(args) -> int:
     except CostError as exc:
         return _error(str(exc))
     try:
-        folder = ResultsFolder.open(Path(args.out))
+        folder = ResultsFolder.open(Path(args.out), args.format, tuple(f"{sc.name}_{c}" for sc, c in runs))
     except FolderError as exc:
         return _error(str(exc))
     with folder:
@@ -191,8 +211,9 @@ def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list
         entry["failure"] = failure
     if r is None or r.t.size == 0:
         return entry, files
-    folder.write_csv(f"{stem}.csv", r)
-    files.append(f"{stem}.csv")
+    for fmt in folder.formats:
+        folder.write_result(f"{stem}.{fmt}", r, fmt)
+        files.append(f"{stem}.{fmt}")
     figs = [("position", plots.position_figure), ("estimates", plots.estimates_figure)]
     if any(sc.master.interaction.active) or any(sc.slave.interaction.active):
         figs.append(("force", plots.force_figure))
@@ -229,8 +250,9 @@ class ResultsFolder:
     listed in :data:`MANIFEST` (with the invocation's status: running, complete, failed, interrupted).
     """
 
-    def __init__(self, path: Path, lock_fd: int, replaced: int):
+    def __init__(self, path: Path, lock_fd: int, replaced: int, formats: tuple[str, ...] = ("csv",)):
         self.path = path
+        self.formats = tuple(formats)
         self._lock_fd = lock_fd
         self.replaced = replaced
         self.files: list[str] = []
@@ -238,9 +260,21 @@ class ResultsFolder:
         self.set_status("running")
 
     @classmethod
-    def open(cls, path: Path) -> ResultsFolder:
-        """Lock ``path`` (created if missing) and clear an earlier reproduce's files; raises FolderError."""
+    def open(cls, path: Path, formats: tuple[str, ...] = ("csv",), runs: tuple[str, ...] = ()) -> ResultsFolder:
+        """Lock ``path`` (created if missing) and clear an earlier reproduce's files; raises FolderError.
+
+        ``formats``: the files of each run's signals (:meth:`write_result`); with ``mat``, every run
+        ``<scenario>_<controller>`` of ``runs`` must be a MATLAB name, checked before anything is written."""
         import fcntl
+
+        if "mat" in formats:
+            from .sim.result import check_mat_name
+
+            for run in runs:
+                try:
+                    check_mat_name(run, "struct name")
+                except ValueError as exc:
+                    raise FolderError(f"--format mat: {exc}") from None
 
         if path.exists() and not path.is_dir():
             raise FolderError(f"--out {path} is a file, not a folder")
@@ -265,7 +299,7 @@ class ResultsFolder:
             replaced = cls._clear(path)
             os.ftruncate(fd, 0)
             os.pwrite(fd, str(os.getpid()).encode("ascii"), 0)
-            return cls(path, fd, replaced)
+            return cls(path, fd, replaced, formats)
         except BaseException:
             os.close(fd)
             raise
@@ -323,8 +357,17 @@ class ResultsFolder:
         self._commit(tmp, name)
 
     def write_csv(self, name: str, result) -> None:
+        self.write_result(name, result, "csv")
+
+    def write_result(self, name: str, result, fmt: str) -> None:
+        """Write ``result`` as ``fmt`` (csv, parquet, mat: :meth:`Result.save`) through a temporary."""
+        if not name.endswith(f".{fmt}"):
+            raise ValueError(f"{name}: a {fmt} file must end in .{fmt}")
         tmp = self._tmp(name)
-        result.to_csv(tmp)
+        if fmt == "mat":
+            result.save(tmp, name=name.removesuffix(".mat"))
+        else:
+            result.save(tmp)
         self._commit(tmp, name)
 
     def save_figure(self, name: str, fig) -> None:
