@@ -14,7 +14,7 @@ import sympy as sp
 import teleadapt.check as check_mod
 import teleadapt.models.model as model_mod
 from teleadapt.cli import main
-from teleadapt.models import two_link
+from teleadapt.models.catalog import two_link
 from teleadapt.models.chain import InertialLink, RevoluteJoint, RigidLink
 from teleadapt.models.description import (
     URDF_FIELDS,
@@ -22,10 +22,9 @@ from teleadapt.models.description import (
     Parameter,
     RobotDescription,
     chain_description,
-    numeric_inverse_kinematics,
     urdf_description,
 )
-from teleadapt.models.model import ROBOTS, _side_model, side_model
+from teleadapt.models.model import ROBOTS, _side_model, initial_joints, numeric_inverse_kinematics, side_model
 from teleadapt.models.urdf import URDFError, load_urdf
 from teleadapt.models.urdf_writer import chain_to_urdf
 
@@ -451,7 +450,7 @@ def test_numeric_inverse_kinematics_reaches_the_target(name, x0, branch):
     side = side_model(desc, "environment", active=(False, False, False))
     x = side.h(np.array(q), side.parameter_vector(desc.values()))
     assert np.max(np.abs(x - np.array(x0))) <= 1e-10
-    assert desc.initial_joints(x0, desc.values(), branch) == q  # the registry's entry point
+    assert initial_joints(desc, x0, desc.values(), branch) == q  # the registry's entry point
 
 
 @pytest.mark.parametrize("name, x0", [("planar_three_link", [2.0, 0.0]),  # reach l1 + l2 + l3 = 1.0 m

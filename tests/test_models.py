@@ -29,7 +29,7 @@ from checks import assert_close as _assert_close
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from teleadapt.models import two_link
+from teleadapt.models.catalog import two_link
 from teleadapt.models.model import side_model
 from teleadapt.models.regressor import ParameterizationError, dynamic_parameterization
 from teleadapt.models.symbolic import Interaction, christoffel_coriolis, combine

@@ -1,7 +1,7 @@
 """The Quanser rehabilitation robot of Section 5.2 against independent numeric references.
 
 Every reference here is written out numerically in this file, not taken from
-:mod:`teleadapt.models.rehab` or :mod:`teleadapt.models.symbolic`:
+:mod:`teleadapt.models.catalog.rehab` or :mod:`teleadapt.models.symbolic`:
 
 * the inertia matrix ``M_q = [[a1, -a2/2 sin(q1 - q2)], [-a2/2 sin(q1 - q2), a3]]`` and the task map
   ``x = l1 cos q1 + l2 sin q2``, ``y = l1 sin q1 - l2 cos q2`` are typed in from the paper
@@ -29,7 +29,7 @@ import pytest
 from checks import along
 from checks import assert_close as _assert_close
 
-from teleadapt.models import rehab
+from teleadapt.models.catalog import rehab
 from teleadapt.models.model import side_model
 
 ROBOT = "rehab_quanser"

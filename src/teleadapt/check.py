@@ -2,11 +2,11 @@
 
 Python API::
 
-    from teleadapt.check import load_model, check_model
-    model = load_model("planar_three_link")            # a built-in name, or a URDF path
+    import teleadapt as ta
+    model = ta.load_robot("planar_three_link")           # a built-in name, or a URDF path (teleadapt.robot)
     model.M(q), model.C(q, qd), model.G(q), model.fk(q), model.jacobian(q)
     model.Y_d(q, qd, qdr, qddr) @ model.theta_d        # == M qddr + C qdr + G
-    report = check_model(model)                          # what ``teleadapt check-model`` prints
+    report = ta.check_model(model)                       # what ``teleadapt check-model`` prints
     assert report.ok
 
 Every identity is evaluated on seeded random states (``q`` uniform in [-pi, pi], velocities and
@@ -19,123 +19,20 @@ whose truncation and round-off error sets their tolerance (1e-7); the exact iden
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
 
 from .models.chain import InertialLink, RigidLink
-from .models.description import DescriptionError, RobotDescription, urdf_description
-from .models.model import ROBOTS, SideModel, side_model
+from .models.model import ROBOTS  # noqa: F401  (one registry: the models' own)
+from .robot import RobotModel, load_description, load_model  # re-exported: the numeric API lives in robot.py
 
 __all__ = ["RobotModel", "CheckLine", "CheckReport", "load_description", "load_model", "check_model",
            "EXACT_TOL", "DERIVATIVE_TOL"]
 
 EXACT_TOL = 1e-9
 DERIVATIVE_TOL = 1e-7
-
-
-def load_description(spec: str | Path | RobotDescription, uncertain=None, task_axes=None) -> RobotDescription:
-    """A built-in robot name, a URDF path (with ``uncertain`` value names and ``task_axes``), or a
-    description."""
-    if isinstance(spec, RobotDescription):
-        return spec
-    spec = str(spec)
-    if spec in ROBOTS:
-        if uncertain:
-            raise DescriptionError("uncertain", f"{spec} is a built-in robot whose datasheet declares its uncertain "
-                                                f"values {list(ROBOTS[spec].parameter_names)}; --uncertain is for URDFs")
-        return ROBOTS[spec]
-    path = Path(spec)
-    if path.suffix.lower() == ".urdf" or path.exists():
-        if not path.exists():
-            raise DescriptionError("description", f"file not found: {path}")
-        return urdf_description(path, uncertain, task_axes=task_axes)
-    raise DescriptionError("description", f"{spec!r} is neither a built-in robot ({sorted(ROBOTS)}) nor a URDF file")
-
-
-@dataclass
-class RobotModel:
-    """A compiled robot with its parameter values: NumPy arrays in, NumPy arrays out.
-
-    ``fk(q)`` (m,) task position, ``jacobian(q)`` (m, n), ``jacobian_dot(q, qd)``, ``M(q)``, ``C(q, qd)``,
-    ``G(q)``, ``Y_d(q, qd, qdr, qddr)`` (n, p_d), ``Y_k(q, qd)`` (m, w); ``theta_d`` and ``theta_k`` at
-    ``values`` (the nominal ones unless given).
-    """
-
-    description: RobotDescription
-    side: SideModel
-    values: dict[str, float]
-    gravity: float
-    parameterization: str = "base"
-    p: np.ndarray = field(init=False)
-
-    def __post_init__(self):
-        self.p = self.side.parameter_vector(self.values)
-
-    @property
-    def n(self) -> int:
-        return self.side.n
-
-    @property
-    def m(self) -> int:
-        return self.side.m
-
-    @property
-    def theta_d(self) -> np.ndarray:
-        return self.side.theta_d(self.p)
-
-    @property
-    def theta_k(self) -> np.ndarray:
-        return self.side.theta_k(self.p)
-
-    # The compiled kernels return a one-column matrix as a vector (a 1-DOF arm's M is (1,)); these
-    # methods always give the shapes documented above.
-    def fk(self, q):
-        return self.side.h(np.asarray(q, float), self.p).reshape(self.m)
-
-    def jacobian(self, q):
-        return self.side.J(np.asarray(q, float), self.p).reshape(self.m, self.n)
-
-    def jacobian_dot(self, q, qd):
-        return self.side.J_dot(np.asarray(q, float), np.asarray(qd, float), self.p).reshape(self.m, self.n)
-
-    def M(self, q):
-        return self.side.M(np.asarray(q, float), self.p).reshape(self.n, self.n)
-
-    def C(self, q, qd):
-        return self.side.C(np.asarray(q, float), np.asarray(qd, float), self.p).reshape(self.n, self.n)
-
-    def G(self, q):
-        return self.side.G(np.asarray(q, float), self.p).reshape(self.n)
-
-    def Y_d(self, q, qd, qdr, qddr):
-        return self.side.Y_d(*(np.asarray(a, float) for a in (q, qd, qdr, qddr))).reshape(self.n, self.side.p_d)
-
-    def Y_k(self, q, qd):
-        return self.side.Y_k(np.asarray(q, float), np.asarray(qd, float)).reshape(self.m, self.side.w)
-
-    def base_parameters(self) -> list[str]:
-        """Which physical combination each entry of ``theta_d`` is."""
-        dyn = self.side.dynamic
-        if hasattr(dyn, "describe"):
-            return dyn.describe()
-        return [f"theta_{i + 1} = {t}" for i, t in enumerate(dyn.theta)]
-
-
-def load_model(spec, uncertain=None, *, gravity: float = 9.81, kind: str = "environment",
-               active=(False, False, False), parameterization: str = "base",
-               values: dict[str, float] | None = None, task_axes=None) -> RobotModel:
-    """Compile a description (``kind``/``active``: the robot alone by default) with its values."""
-    desc = load_description(spec, uncertain, task_axes)
-    if not desc.gravity_direction:
-        gravity = 0.0  # a horizontal robot
-    side = side_model(desc, kind, gravity=gravity, active=active, parameterization=parameterization)
-    vals = desc.values(values)
-    for name, v in zip(("m_e", "b_e", "k_e") if kind == "environment" else ("m_h", "b_h", "k_h"), (2.0, 5.0, 50.0)):
-        vals.setdefault(name, v)  # a representative operator/environment when its terms are active
-    return RobotModel(desc, side, vals, gravity, parameterization or "base")
 
 
 @dataclass(frozen=True)
@@ -182,7 +79,29 @@ def _d(f, x, v, eps=1e-4):
 
 
 def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchio: bool = True) -> CheckReport:
-    """Worst residual of every identity, and agreement with Pinocchio where the robot is a rigid chain."""
+    """Worst residual of every identity, and agreement with Pinocchio where the robot is a rigid chain.
+
+    Parameters
+    ----------
+    model : RobotModel
+        From ``teleadapt.load_robot``.
+    samples : int, default 20
+        Random states: ``q`` [rad] uniform in [-pi, pi], ``qd`` [rad/s], ``qdr`` [rad/s] and ``qddr``
+        [rad/s^2] uniform in [-1, 1].
+    seed : int, default 0
+        Seed of those states.
+    pinocchio : bool, default True
+        Also compare ``M``, ``C qd + G``, ``G`` and ``J`` with Pinocchio (skipped when Pinocchio is absent
+        or the robot is not a rigid chain).
+
+    Returns
+    -------
+    CheckReport
+        One line per identity with its worst relative residual (dimensionless; tolerance
+        :data:`EXACT_TOL` for exact identities, :data:`DERIVATIVE_TOL` for finite differences);
+        ``report.ok`` is False when one fails, ``report.format()`` is what ``teleadapt check-model``
+        prints.
+    """
     rng = np.random.default_rng(seed)
     n, m = model.n, model.m
     states = [(rng.uniform(-np.pi, np.pi, n), *(rng.uniform(-1, 1, n) for _ in range(3))) for _ in range(samples)]

@@ -140,11 +140,23 @@ def display_unit(task_unit: str) -> tuple[float, str]:
 
 
 def summary(r) -> dict:
-    """All metrics of one run, JSON-ready (keys are unit-neutral; ``task_unit`` and ``force_unit`` say
-    which units the values are in).
+    """All metrics of one run, JSON-ready (``teleadapt.summary``).
 
-    ``settling_threshold`` comes from ``r.meta["settling_threshold"]`` (the scenario's), else from the
-    unit (:func:`settling_threshold`).
+    Parameters
+    ----------
+    r : teleadapt.Result
+        A run from ``teleadapt.simulate``.
+
+    Returns
+    -------
+    dict
+        Keys are unit-neutral; ``task_unit`` ([m], or [px] in image space) and ``force_unit`` ([N]) say
+        which units the values are in.  Among them: ``rms_position_error`` and ``final_position_error``
+        ``||x_m - x_s||`` [task unit], ``settling_time_s`` [s] (None if the error never settles),
+        ``settling_time_axes_s`` [s] per task axis, ``final_error_axes`` [task unit],
+        ``decay_rate_1_per_s`` [1/s], and ``settling_threshold`` [task unit] — from
+        ``r.meta["settling_threshold"]`` (the scenario's), else from the unit
+        (:func:`settling_threshold`: 1 mm, or 1 px).
     """
     unit = r.meta.get("task_unit", "m")
     threshold = settling_threshold(unit, r.meta.get("settling_threshold"))

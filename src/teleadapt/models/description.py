@@ -34,10 +34,11 @@ import numpy as np
 import sympy as sp
 
 from .chain import InertialLink, RevoluteJoint, RigidLink, chain_arm, link_values
+from .plausibility import PLAUSIBLE_RANGES, implausible  # noqa: F401  (re-exported: part of this API)
 from .symbolic import SymbolicArm
 
 __all__ = ["Parameter", "RobotDescription", "ChainData", "DescriptionError", "chain_description",
-           "urdf_description", "module_description", "numeric_inverse_kinematics"]
+           "urdf_description", "module_description"]
 
 
 class DescriptionError(ValueError):
@@ -98,7 +99,8 @@ class RobotDescription:
     ``derived`` maps the names of derived quantities to SymPy expressions in the parameters;
     ``build(gravity)`` derives the :class:`~teleadapt.models.symbolic.SymbolicArm` for a gravitational
     acceleration [m/s^2] along ``gravity_direction``; ``ik(x0, values, branch)`` is an optional analytic
-    inverse kinematics (otherwise damped Newton iterations start from ``home``).
+    inverse kinematics (otherwise damped Newton iterations start from ``home``: see
+    :func:`teleadapt.models.model.initial_joints`).
     """
 
     name: str
@@ -183,41 +185,6 @@ class RobotDescription:
         v = self.values(given)
         return np.array([v[k] for k in self.kinematic])
 
-    def initial_joints(self, x0, values: dict, branch: str = "positive") -> tuple[float, ...]:
-        """Joint angles [rad] that put the task point at ``x0`` with the true parameter ``values``."""
-        if self.ik is not None:
-            return tuple(self.ik(x0, values, branch))
-        return numeric_inverse_kinematics(self, x0, values, branch)
-
-
-def numeric_inverse_kinematics(desc: RobotDescription, x0, values: dict, branch: str = "positive",
-                               *, tol: float = 1e-12, iterations: int = 200) -> tuple[float, ...]:
-    """Damped Newton iterations on ``h(q) = x0`` from ``desc.home`` (``branch="negative"`` negates it).
-
-    For a redundant robot the answer is the solution nearest the start in the least-squares sense of
-    the steps.  Raises ``ValueError`` (naming ``x0``) when no solution is found: out of reach, or too far
-    from ``home`` for the iteration to converge.
-    """
-    from .model import side_model  # the compiled task map of the robot alone
-
-    if branch not in ("positive", "negative"):
-        raise ValueError(f"branch must be 'positive' or 'negative', got {branch!r}")
-    x0 = np.asarray(x0, float)
-    if x0.shape != (desc.m,) or not np.all(np.isfinite(x0)):
-        raise ValueError(f"x0 must be {desc.m} finite numbers, got {x0.tolist()}")
-    mdl = side_model(desc, "environment", active=(False, False, False))
-    p = mdl.parameter_vector(desc.values({k: v for k, v in values.items() if k in desc.parameter_names}))
-    q = np.array(desc.home, float) * (1.0 if branch == "positive" else -1.0)
-    for _ in range(iterations):
-        e = x0 - mdl.h(q, p)
-        if np.linalg.norm(e) <= tol * max(1.0, np.linalg.norm(x0)):
-            return tuple(float(v) for v in q)
-        J = mdl.J(q, p)
-        lam2 = 1e-6 * max(1.0, float(np.trace(J @ J.T)))
-        q = q + J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(desc.m), e)
-    raise ValueError(f"x0 = {x0.tolist()} is not reachable from the home posture {list(desc.home)} of {desc.name} "
-                     f"(inverse kinematics did not converge; residual {np.linalg.norm(e):.3g})")
-
 
 # -- constructors -------------------------------------------------------------------------------------
 def _check_symbols(exprs: dict[str, object], known: set[str]) -> None:
@@ -227,30 +194,6 @@ def _check_symbols(exprs: dict[str, object], known: set[str]) -> None:
         if missing:
             raise DescriptionError(where, f"uncertain symbol {missing[0]!r} has no nominal value: declare "
                                           f"Parameter({missing[0]!r}, nominal=...)")
-
-
-#: Plausible range ``(kind, low, high)`` of a physical value by its SI unit: what a manipulator's datasheet
-#: can hold, with decades of margin (the heaviest industrial arms weigh about 1e4 kg, the longest reach
-#: about 1e2 m).  A value outside is a typo or a unit mistake that would otherwise surface only as an
-#: ill-conditioned loop (a 1e300 kg link makes the mass matrix's condition number 1e299).
-PLAUSIBLE_RANGES = {"m": ("length", 1e-6, 1e3), "kg": ("mass", 1e-9, 1e6),
-                    "kg m^2": ("moment of inertia", 1e-15, 1e6), "px/m": ("image scale", 1.0, 1e12)}
-
-
-def implausible(value: float, unit: str, *, lower: bool = True) -> str | None:
-    """Why ``value`` [``unit``] lies outside :data:`PLAUSIBLE_RANGES` (only above it with ``lower=False``),
-    or None (also for a unit without a range)."""
-    if unit not in PLAUSIBLE_RANGES:
-        return None
-    kind, low, high = PLAUSIBLE_RANGES[unit]
-    if value > high:
-        bound = f"must be <= {high:g} {unit}"
-    elif lower and value < low:
-        bound = f"must be >= {low:g} {unit}"
-    else:
-        return None
-    span = f"the plausible range of a {kind} being [{low:g}, {high:g}] {unit}" if lower else f"a plausible {kind}"
-    return f"{bound} ({span}), got {value:g} {unit}"
 
 
 def _check_links(links, values: dict[str, float]) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 import sympy as sp
 
 from . import cache as kernel_cache
-from . import planar_three_link, rehab, spatial_three_dof, two_link, two_link_camera, two_link_tool
+from .catalog import ROBOTS  # the built-in robots (lazy): name -> RobotDescription
 from .codegen import compile_function, load_function
 from .description import RobotDescription
 from .regressor import (
@@ -30,13 +30,8 @@ from .regressor import (
 )
 from .symbolic import CombinedModel, Interaction, SymbolicArm, combine, time_derivative
 
-__all__ = ["SideModel", "side_model", "ROBOTS", "PARAMETERIZATIONS", "resolve_robot", "default_parameterization"]
-
-#: Built-in robots: name -> :class:`~teleadapt.models.description.RobotDescription`.
-ROBOTS: dict[str, RobotDescription] = {
-    mod.DESCRIPTION.name: mod.DESCRIPTION
-    for mod in (two_link, two_link_tool, two_link_camera, rehab, planar_three_link, spatial_three_dof)
-}
+__all__ = ["SideModel", "side_model", "ROBOTS", "PARAMETERIZATIONS", "resolve_robot", "default_parameterization",
+           "initial_joints", "numeric_inverse_kinematics"]
 
 #: ``paper``: the vectors printed in the paper (Section 5; Example 1 and the rehabilitation robot only);
 #: ``grouped``: monomials whose regressor columns are proportional merged; ``base``: a base
@@ -287,6 +282,47 @@ def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin, *, d
         derivation=derivation or (lambda: (model, dyn, kin)),
         build_seconds=(seconds or 0.0) + time.perf_counter() - t0,
     )
+
+
+# -- inverse kinematics (needs the compiled task map, so it lives here, not in description.py) ---------
+def initial_joints(robot: str | RobotDescription, x0, values: dict, branch: str = "positive") -> tuple[float, ...]:
+    """Joint angles [rad] that put the task point at ``x0`` with the true parameter ``values``.
+
+    The robot's own closed-form inverse kinematics (``RobotDescription.ik``) where it has one, else
+    :func:`numeric_inverse_kinematics`.  ``x0`` is in task coordinates (m, or px for an image space);
+    ``branch`` picks the elbow (``"positive"`` or ``"negative"``).
+    """
+    desc = resolve_robot(robot)
+    if desc.ik is not None:
+        return tuple(desc.ik(x0, values, branch))
+    return numeric_inverse_kinematics(desc, x0, values, branch)
+
+
+def numeric_inverse_kinematics(desc: RobotDescription, x0, values: dict, branch: str = "positive",
+                               *, tol: float = 1e-12, iterations: int = 200) -> tuple[float, ...]:
+    """Damped Newton iterations on ``h(q) = x0`` from ``desc.home`` (``branch="negative"`` negates it).
+
+    For a redundant robot the answer is the solution nearest the start in the least-squares sense of
+    the steps.  Raises ``ValueError`` (naming ``x0``) when no solution is found: out of reach, or too far
+    from ``home`` for the iteration to converge.
+    """
+    if branch not in ("positive", "negative"):
+        raise ValueError(f"branch must be 'positive' or 'negative', got {branch!r}")
+    x0 = np.asarray(x0, float)
+    if x0.shape != (desc.m,) or not np.all(np.isfinite(x0)):
+        raise ValueError(f"x0 must be {desc.m} finite numbers, got {x0.tolist()}")
+    mdl = side_model(desc, "environment", active=(False, False, False))
+    p = mdl.parameter_vector(desc.values({k: v for k, v in values.items() if k in desc.parameter_names}))
+    q = np.array(desc.home, float) * (1.0 if branch == "positive" else -1.0)
+    for _ in range(iterations):
+        e = x0 - mdl.h(q, p)
+        if np.linalg.norm(e) <= tol * max(1.0, np.linalg.norm(x0)):
+            return tuple(float(v) for v in q)
+        J = mdl.J(q, p)
+        lam2 = 1e-6 * max(1.0, float(np.trace(J @ J.T)))
+        q = q + J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(desc.m), e)
+    raise ValueError(f"x0 = {x0.tolist()} is not reachable from the home posture {list(desc.home)} of {desc.name} "
+                     f"(inverse kinematics did not converge; residual {np.linalg.norm(e):.3g})")
 
 
 def symbolic_time_derivative(expr: sp.Matrix, side: SideModel) -> sp.Matrix:

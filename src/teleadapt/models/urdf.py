@@ -19,7 +19,7 @@ import numpy as np
 import sympy as sp
 
 from .chain import RevoluteJoint, RigidLink, rotation_rpy
-from .description import implausible
+from .plausibility import implausible
 
 __all__ = ["UrdfChain", "URDFError", "load_urdf"]
 

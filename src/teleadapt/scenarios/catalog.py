@@ -17,7 +17,25 @@ BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENA
 
 
 def builtin_path(name: str) -> Path:
-    """Path of a built-in scenario file by name."""
+    """Path of a built-in scenario file by name (``teleadapt.builtin_scenario``).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`BUILTIN_SCENARIOS`: the paper's studies (``"contact_motion"``, ``"free_motion"``,
+        ``"rehab_experiment"``, ``"rehab_experiment_frictionless"``), ``"contact_motion_anchored"`` and
+        the robot studies in :data:`ROBOT_SCENARIOS`.
+
+    Returns
+    -------
+    pathlib.Path
+        The TOML file shipped with teleadapt; pass it to ``teleadapt.load_scenario``.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a built-in scenario (the message lists them).
+    """
     if name not in BUILTIN_SCENARIOS:
         raise ValueError(f"built-in scenario must be one of {list(BUILTIN_SCENARIOS)}, got {name!r}")
     return Path(str(resources.files("teleadapt.scenarios") / "data" / f"{name}.toml"))

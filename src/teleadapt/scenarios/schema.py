@@ -18,7 +18,7 @@ import numpy as np
 from ..control.peb import CONTROLLERS
 from ..interaction.forces import (FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce,
                                   ZeroForce)
-from ..models.model import PARAMETERIZATIONS, ROBOTS, default_parameterization
+from ..models.model import PARAMETERIZATIONS, ROBOTS, default_parameterization, initial_joints
 from ..models.regressor import ParameterizationError
 from ..sim.closed_loop import PEER_ACCELERATION
 
@@ -122,6 +122,40 @@ class ProtectionSpec:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A validated scenario: one robot pair, its operator and environment, gains and solver settings.
+
+    Made by :func:`load_scenario` (a TOML file) or :func:`parse_scenario` (a parsed document); every field
+    has been checked, so a ``Scenario`` can be simulated as is (``teleadapt.simulate``).
+
+    Attributes
+    ----------
+    name, title : str
+        Identifier (used in file names) and human-readable title.
+    duration : float
+        Simulated time [s].
+    controllers : tuple of str
+        The controllers to run (``"proposed"``, ``"baseline"``, ...).
+    robot : str
+        A built-in robot name (``teleadapt.models.model.ROBOTS``), the same for master and slave.
+    gravity : float
+        Gravitational acceleration [m/s^2] along the robot's gravity direction.
+    parameterization : str
+        ``"paper"``, ``"grouped"`` or ``"base"``: which ``theta_d`` the controllers estimate.
+    master, slave : SideSpec
+        Per side: true parameter values (SI units), start point ``x0`` [task unit: m, or px], elbow
+        branch, initial estimates, and the operator (master) or environment (slave) impedance
+        ``m`` [kg], ``b`` [N s/m], ``k`` [N/m] with its force ``f*(t)`` [N].
+    gains : dict
+        ``alpha_m``, ``alpha_s`` [1/s] and the gain matrices ``K_m``, ``K_s``, ``L_*`` of (17)-(29).
+    simulation, timing, sensors, protection
+        Solver settings (``output_dt`` [s], tolerances), continuous or sampled operation (``dt`` [s]),
+        sensor models and Remark 1's protections.
+    claims : dict of str to str
+        What the paper says about this scenario, for the report.
+    settling_threshold : float or None
+        Error below which a run counts as settled [task unit]; None: 1 mm, or 1 px in image space.
+    """
+
     name: str
     title: str
     duration: float  # [s]
@@ -250,7 +284,7 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
     x0 = _vector(_take(table, "x0", tag), f"{tag}.x0", desc.m)
     elbow = _choice(_take(table, "elbow", tag, "positive"), f"{tag}.elbow", _ELBOWS)
     try:
-        q0 = desc.initial_joints(x0, params, elbow)
+        q0 = initial_joints(desc, x0, params, elbow)
     except ValueError as exc:
         raise ScenarioError(f"{tag}.x0", str(exc)) from None
     th_d = _take(table, "theta_hat_d0", tag)
@@ -280,8 +314,8 @@ START_JACOBIAN_CONDITION = 1e8
 
 def _parameter(p, value: Any, field: str) -> float:
     """A robot parameter: a finite number; unless an angle, > 0 and inside the plausible range of its unit
-    (:data:`~teleadapt.models.description.PLAUSIBLE_RANGES`: lengths 1e-6..1e3 m, masses 1e-9..1e6 kg, ...)."""
-    from ..models.description import implausible
+    (:data:`~teleadapt.models.plausibility.PLAUSIBLE_RANGES`: lengths 1e-6..1e3 m, masses 1e-9..1e6 kg, ...)."""
+    from ..models.plausibility import implausible
 
     if p.unit == "rad":
         return _number(value, field)
@@ -317,7 +351,25 @@ def _check_start_jacobians(desc, tag: str, x0, q0, params: dict, theta_hat_k0) -
 
 
 def parse_scenario(data: dict) -> Scenario:
-    """Validate a scenario given as a parsed TOML document."""
+    """Validate a scenario given as a parsed TOML document (a ``dict``, e.g. from ``tomllib.loads``).
+
+    Parameters
+    ----------
+    data : dict
+        The document: ``name``, ``duration`` [s], ``robot``, ``master``, ``slave``, ``gains``, ... in SI
+        units (lengths [m], masses [kg], stiffness [N/m], damping [N s/m], times [s]), as in the files
+        under ``teleadapt/scenarios/data/``.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        A field is missing, unknown, of the wrong type or out of range; ``exc.field`` is its dotted path
+        (``master.parameters.m1``).
+    """
     top = {"name", "title", "duration", "controllers", "robot", "gravity", "parameterization",
            "master", "slave", "gains", "simulation", "timing", "sensors", "protection", "claims",
            "settling_threshold"}
@@ -612,7 +664,24 @@ def read_scenario_text(path: str | Path) -> str:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; a :class:`ScenarioError` names any bad field."""
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A TOML scenario file (UTF-8), e.g. ``teleadapt.builtin_scenario("free_motion")``.  Its quantities
+        are in SI units: times [s], lengths [m], masses [kg], stiffness [N/m], damping [N s/m], forces [N].
+
+    Returns
+    -------
+    Scenario
+        The validated scenario, ready for ``teleadapt.simulate``.
+
+    Raises
+    ------
+    ScenarioError
+        The file is unreadable, not TOML, or a field is bad; ``exc.field`` names it.
+    """
     path = Path(path)
     text = read_scenario_text(path)
     try:

@@ -7,7 +7,7 @@ import numpy as np
 from ..control.peb import PEBGains, make_controller
 from ..control.robust import BoxProjection, DampedInverse
 from ..control.sampled import SampledPEB
-from ..models.model import ROBOTS, SideModel, side_model
+from ..models.model import ROBOTS, SideModel, initial_joints, side_model
 from .closed_loop import ClosedLoop, Side
 from .friction import Friction
 
@@ -57,7 +57,7 @@ def initial_state(sc) -> dict[str, np.ndarray]:
     robot = ROBOTS[sc.robot]
     out = {}
     for spec, tag in ((sc.master, "m"), (sc.slave, "s")):
-        out[f"q_{tag}"] = np.array(robot.initial_joints(spec.x0, spec.parameters, spec.elbow))
+        out[f"q_{tag}"] = np.array(initial_joints(robot, spec.x0, spec.parameters, spec.elbow))
         out[f"theta_hat_{tag}d"] = np.array(spec.theta_hat_d0, float)
         out[f"theta_hat_{tag}k"] = np.array(spec.theta_hat_k0, float)
     return out

@@ -42,6 +42,24 @@ def simulate(sc, controller: str, *, duration: float | None = None,
     that by the end, it stops as failed, naming the loop's stiffness.  ``duration`` [s] overrides the
     scenario's (for short test runs); ``progress(t)`` is called with the simulated time as it advances.
 
+    Parameters
+    ----------
+    sc : teleadapt.Scenario
+        From ``teleadapt.load_scenario`` or ``teleadapt.parse_scenario``.
+    controller : str
+        ``"proposed"`` (adapts kinematics), ``"baseline"`` (keeps its kinematic estimates) or
+        ``"baseline_nominal"`` (also computes ``x`` from its nominal kinematics).
+    duration : float, optional
+        Simulated time [s]; default the scenario's ``duration``.
+    progress : callable, optional
+        ``progress(t)`` with the simulated time ``t`` [s].
+
+    Returns
+    -------
+    teleadapt.Result
+        ``t`` [s] and named signals (positions ``x_m``, ``x_s`` [task unit: m or px], joint angles [rad],
+        forces [N], estimates); ``meta`` holds the settings and solver statistics (``wall_s`` [s]).
+
     Raises
     ------
     SimulationError

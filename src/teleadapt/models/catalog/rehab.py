@@ -26,8 +26,8 @@ import sys
 
 import sympy as sp
 
-from .description import Parameter, module_description
-from .symbolic import ArmSymbols, Interaction, SymbolicArm, inertia_arm
+from ..description import Parameter, module_description
+from ..symbolic import ArmSymbols, Interaction, SymbolicArm, inertia_arm
 
 __all__ = ["NAME", "DESCRIPTION", "TABLE_3", "PARAMETER_NAMES", "PRINTED_THETA_D", "symbolic_arm", "paper_theta_d", "inverse_kinematics",
            "initial_joints"]

@@ -29,8 +29,8 @@ import sys
 import numpy as np
 import sympy as sp
 
-from .description import Parameter, module_description
-from .symbolic import ArmSymbols, SymbolicArm, point_mass_arm
+from ..description import Parameter, module_description
+from ..symbolic import ArmSymbols, SymbolicArm, point_mass_arm
 from .two_link import _point_mass_chain, link_ends
 
 __all__ = ["NAME", "DESCRIPTION", "symbolic_arm"]

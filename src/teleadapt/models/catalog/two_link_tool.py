@@ -28,9 +28,9 @@ import sys
 import numpy as np
 import sympy as sp
 
-from .chain import RevoluteJoint, RigidLink
-from .description import ChainData, Parameter, module_description
-from .symbolic import ArmSymbols, SymbolicArm, point_mass_arm
+from ..chain import RevoluteJoint, RigidLink
+from ..description import ChainData, Parameter, module_description
+from ..symbolic import ArmSymbols, SymbolicArm, point_mass_arm
 from .two_link import link_ends
 
 __all__ = ["NAME", "DESCRIPTION", "symbolic_arm"]

@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .chain import RevoluteJoint, RigidLink
-from .description import Parameter, chain_description
+from ..chain import RevoluteJoint, RigidLink
+from ..description import Parameter, chain_description
 
 __all__ = ["NAME", "DESCRIPTION"]
 

@@ -26,9 +26,9 @@ import sys
 import numpy as np
 import sympy as sp
 
-from .chain import RevoluteJoint, RigidLink
-from .description import ChainData, Parameter, module_description
-from .symbolic import ArmSymbols, Interaction, SymbolicArm, point_mass_arm
+from ..chain import RevoluteJoint, RigidLink
+from ..description import ChainData, Parameter, module_description
+from ..symbolic import ArmSymbols, Interaction, SymbolicArm, point_mass_arm
 
 __all__ = ["NAME", "DESCRIPTION", "TABLE_1", "PARAMETER_NAMES", "PRINTED_THETA_D", "initial_joints", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
 
