@@ -53,12 +53,31 @@ def synthetic_result(t, x_m, x_s, f_h=None, f_e=None, **meta):
     t = np.asarray(t, dtype=float)
     x_m, x_s = np.asarray(x_m, dtype=float), np.asarray(x_s, dtype=float)
     zeros = np.zeros_like(x_m)
-    sig = {"x_m": x_m, "x_s": x_s, "f_h": zeros if f_h is None else np.asarray(f_h, dtype=float),
-           "f_e": zeros if f_e is None else np.asarray(f_e, dtype=float),
-           "tau_m": np.ones((t.size, 2)), "tau_s": -np.ones((t.size, 2)), "V": np.exp(-t)[:, None],
-           "theta_hat_mk": np.ones((t.size, 2)), "theta_hat_sk": np.ones((t.size, 2)),
-           "loop_cond": np.full((t.size, 1), np.nan)}
-    info = {"title": "synthetic", "controller": "proposed", "task_unit": "m", "task_labels": ["x", "y"],
-            "theta_k_names": ["l1", "l2"], "timing": "continuous", "method": "DOP853", "rtol": 1e-8, "atol": 1e-10,
-            "nfev": 100, "wall_s": 0.1, "peer_acceleration": "exact", **meta}
+    sig = {
+        "x_m": x_m,
+        "x_s": x_s,
+        "f_h": zeros if f_h is None else np.asarray(f_h, dtype=float),
+        "f_e": zeros if f_e is None else np.asarray(f_e, dtype=float),
+        "tau_m": np.ones((t.size, 2)),
+        "tau_s": -np.ones((t.size, 2)),
+        "V": np.exp(-t)[:, None],
+        "theta_hat_mk": np.ones((t.size, 2)),
+        "theta_hat_sk": np.ones((t.size, 2)),
+        "loop_cond": np.full((t.size, 1), np.nan),
+    }
+    info = {
+        "title": "synthetic",
+        "controller": "proposed",
+        "task_unit": "m",
+        "task_labels": ["x", "y"],
+        "theta_k_names": ["l1", "l2"],
+        "timing": "continuous",
+        "method": "DOP853",
+        "rtol": 1e-8,
+        "atol": 1e-10,
+        "nfev": 100,
+        "wall_s": 0.1,
+        "peer_acceleration": "exact",
+        **meta,
+    }
     return Result(t=t, signals=sig, meta=info)

@@ -26,8 +26,9 @@ TOL = 1e-10
 
 
 def _free(arm):
-    return symbolic.combine(arm, symbolic.Interaction.make("environment", arm.m, mass=False, damping=False,
-                                                           stiffness=False))
+    return symbolic.combine(
+        arm, symbolic.Interaction.make("environment", arm.m, mass=False, damping=False, stiffness=False)
+    )
 
 
 def _rod(m, length):
@@ -47,8 +48,9 @@ def three_link():
     joints = [RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0)), RevoluteJoint((l2, 0, 0))]
     links = [_rod(m1, l1), _rod(m2, l2), _rod(m3, l3)]
     gravity = (0, -sp.Rational(981, 100), 0)  # rational, so that the symbolic check runs too
-    arm = chain_arm("planar3", joints, links, (l3, 0, 0), (l1, l2, l3, m1, m2, m3), (l1, l2, l3),
-                    gravity=gravity, task_axes=(0, 1))
+    arm = chain_arm(
+        "planar3", joints, links, (l3, 0, 0), (l1, l2, l3, m1, m2, m3), (l1, l2, l3), gravity=gravity, task_axes=(0, 1)
+    )
     return _free(arm)
 
 
@@ -72,7 +74,10 @@ def _float_chain():
     masses = sp.symbols("m1 m2 m3", positive=True)
     inertias = sp.symbols("I1 I2 I3", positive=True)
     joints = [RevoluteJoint((0, 0, 0)), RevoluteJoint((lengths[0], 0, 0)), RevoluteJoint((lengths[1], 0, 0))]
-    links = [RigidLink(m, (length / 2, 0, 0), (0, 0, 0, 0, 0, i)) for m, length, i in zip(masses, lengths, inertias)]
+    links = [
+        RigidLink(m, (length / 2, 0, 0), (0, 0, 0, 0, 0, i))
+        for m, length, i in zip(masses, lengths, inertias, strict=True)
+    ]
     arm = chain_arm("float3", joints, links, (lengths[2], 0, 0), masses + inertias, (), task_axes=(0, 1))
     return _free(arm)
 
@@ -80,8 +85,7 @@ def _float_chain():
 def _samples(n, count, seed):
     rng = np.random.default_rng(seed)
     for _ in range(count):
-        yield (rng.uniform(-np.pi, np.pi, n), rng.uniform(-2, 2, n), rng.uniform(-2, 2, n),
-               rng.uniform(-2, 2, n))
+        yield (rng.uniform(-np.pi, np.pi, n), rng.uniform(-2, 2, n), rng.uniform(-2, 2, n), rng.uniform(-2, 2, n))
 
 
 def _regressor_args(model):
@@ -139,7 +143,7 @@ def test_contact_master_base_set(contact_master):
     assert _contains(base, l1 * l2 * m2 + l1 * l2 * m_h)
     assert _contains(base, l1**2 * (m1 + m2 + m_h))
     # groups agree with theta, the result does not depend on the seed, and it is a valid parameterization
-    for t, g in zip(base.theta, base.groups):
+    for t, g in zip(base.theta, base.groups, strict=True):
         assert sp.expand(t - sum(c * m for m, c in g)) == 0
     assert base_parameters(model, seed=5).theta == base.theta
     assert dynamic_parameterization(model, "check", base.theta).Y == base.Y
@@ -197,7 +201,7 @@ def test_describe_names_merged_monomials(contact_master):
     lines = base.describe()
     assert len(lines) == base.rank
     merged = 0
-    for line, group in zip(lines, base.groups):
+    for line, group in zip(lines, base.groups, strict=True):
         if len(group) > 1:
             merged += 1
             assert f"(merges {len(group)} monomials)" in line
@@ -217,8 +221,10 @@ def test_parameter_free_term_raises():
         base_parameters(_free(arm))
 
 
-@pytest.mark.parametrize("error, fragment", [(sp.Rational(1, 10**12), "not exactly the combination"),
-                                             (sp.Rational(1, 10**6), "differs from")])
+@pytest.mark.parametrize(
+    "error, fragment",
+    [(sp.Rational(1, 10**12), "not exactly the combination"), (sp.Rational(1, 10**6), "differs from")],
+)
 def test_wrong_coefficient_is_caught(contact_master, monkeypatch, error, fragment):
     """A coefficient that is off is caught: symbolically when tiny, numerically when visible."""
     import teleadapt.models.base as base_module

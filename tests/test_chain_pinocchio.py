@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-pin = pytest.importorskip("pinocchio")
+from teleadapt.models.chain import RevoluteJoint, RigidLink, chain_arm, rotation_rpy
+from teleadapt.models.codegen import compile_function
 
-from teleadapt.models.chain import RevoluteJoint, RigidLink, chain_arm, rotation_rpy  # noqa: E402
-from teleadapt.models.codegen import compile_function  # noqa: E402
+pin = pytest.importorskip("pinocchio")
 
 TOL = 1e-9
 
@@ -32,18 +32,21 @@ def _planar_three_link():
     joints = [RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0)), RevoluteJoint((l2, 0, 0))]
     links = [_rod(m1, l1, 0), _rod(m2, l2, 0), _rod(m3, l3, 0)]
     params = (l1, l2, l3, m1, m2, m3)
-    values = dict(zip(params, (0.4, 0.35, 0.25, 3.0, 2.0, 1.0)))
+    values = dict(zip(params, (0.4, 0.35, 0.25, 3.0, 2.0, 1.0), strict=True))
     return joints, links, (l3, 0, 0), params, (0, -9.81, 0), (0, 1), values
 
 
 def _spatial_three_dof():
     """The geometry of a common 3-DOF haptic master: base yaw, then two pitch joints; 3-D position task."""
     d0, a1, a2, m1, m2, m3 = sp.symbols("d0 a1 a2 m1 m2 m3", positive=True)
-    joints = [RevoluteJoint((0, 0, 0), axis=(0, 0, 1)), RevoluteJoint((0, 0, d0), rpy=(0.1, 0, 0), axis=(0, 1, 0)),
-              RevoluteJoint((a1, 0, 0), axis=(0, 1, 0))]
+    joints = [
+        RevoluteJoint((0, 0, 0), axis=(0, 0, 1)),
+        RevoluteJoint((0, 0, d0), rpy=(0.1, 0, 0), axis=(0, 1, 0)),
+        RevoluteJoint((a1, 0, 0), axis=(0, 1, 0)),
+    ]
     links = [_rod(m1, d0, 2), _rod(m2, a1, 0), _rod(m3, a2, 0)]
     params = (d0, a1, a2, m1, m2, m3)
-    values = dict(zip(params, (0.15, 0.3, 0.25, 0.8, 0.5, 0.3)))
+    values = dict(zip(params, (0.15, 0.3, 0.25, 0.8, 0.5, 0.3), strict=True))
     return joints, links, (a2, 0, 0), params, (0, 0, -9.81), (0, 1, 2), values
 
 
@@ -54,14 +57,23 @@ def _numeric(expr, values):
 def _pin_model(joints, links, tool, gravity, values):
     model = pin.Model()
     parent = 0
-    for jt, ln in zip(joints, links):
+    for jt, ln in zip(joints, links, strict=True):
         R = _numeric(rotation_rpy(jt.rpy), values)
         placement = pin.SE3(R, _numeric(sp.Matrix(jt.xyz), values).ravel())
         parent = model.addJoint(parent, pin.JointModelRevoluteUnaligned(np.array(jt.axis, float)), placement, "j")
-        I = _numeric(sp.Matrix([[ln.inertia[0], ln.inertia[1], ln.inertia[2]],
-                                [ln.inertia[1], ln.inertia[3], ln.inertia[4]],
-                                [ln.inertia[2], ln.inertia[4], ln.inertia[5]]]), values)
-        inertia = pin.Inertia(float(sp.sympify(ln.mass).subs(values)), _numeric(sp.Matrix(ln.com), values).ravel(), I)
+        I_com = _numeric(
+            sp.Matrix(
+                [
+                    [ln.inertia[0], ln.inertia[1], ln.inertia[2]],
+                    [ln.inertia[1], ln.inertia[3], ln.inertia[4]],
+                    [ln.inertia[2], ln.inertia[4], ln.inertia[5]],
+                ]
+            ),
+            values,
+        )
+        inertia = pin.Inertia(
+            float(sp.sympify(ln.mass).subs(values)), _numeric(sp.Matrix(ln.com), values).ravel(), I_com
+        )
         model.appendBodyToJoint(parent, inertia, pin.SE3.Identity())
     model.gravity.linear = np.array(gravity, float)
     return model, parent, _numeric(sp.Matrix(tool), values).ravel()
@@ -169,13 +181,16 @@ def test_urdf_continuous_joint_reads_as_revolute(tmp_path):
     assert load_urdf(a) == load_urdf(b)
 
 
-@pytest.mark.parametrize("text, fragment", [
-    (URDF.replace('<child link="l3"/>', '<child link="l2"/>', 1), "two parent joints"),
-    (URDF.replace('ixx="0.01" ixy="0.001"', 'ixx="-0.5" ixy="0.001"'), "positive semi-definite"),
-    (URDF.replace('name="j3" type="revolute"', 'name="j3" type="prismatic"'), "not supported"),
-    ("<robot name='x'><link name='a'/></robot>", "no moving joint"),
-    ("<robot", "cannot read as XML"),
-])
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        (URDF.replace('<child link="l3"/>', '<child link="l2"/>', 1), "two parent joints"),
+        (URDF.replace('ixx="0.01" ixy="0.001"', 'ixx="-0.5" ixy="0.001"'), "positive semi-definite"),
+        (URDF.replace('name="j3" type="revolute"', 'name="j3" type="prismatic"'), "not supported"),
+        ("<robot name='x'><link name='a'/></robot>", "no moving joint"),
+        ("<robot", "cannot read as XML"),
+    ],
+)
 def test_urdf_errors_name_the_problem(tmp_path, text, fragment):
     from teleadapt.models.urdf import URDFError, load_urdf
 
@@ -190,11 +205,15 @@ def test_dh_rows_give_the_same_chain_as_their_transforms():
     from teleadapt.models.chain import DHRow, from_dh
 
     rows_num = [(0.3, 0.05, np.pi / 2), (0.0, 0.4, 0.0), (0.1, 0.35, -np.pi / 3)]
-    links = [RigidLink(2.0, (0.0, -0.1, 0.0), (0.02, 0.0, 0.0, 0.01, 0.0, 0.02)),
-             RigidLink(1.5, (-0.2, 0.0, 0.0), (0.004, 0.0, 0.0, 0.02, 0.0, 0.02)),
-             RigidLink(1.0, (-0.15, 0.0, 0.02), (0.003, 0.0, 0.0, 0.01, 0.001, 0.012))]
-    rows = [DHRow(sp.nsimplify(d), sp.nsimplify(a), sp.nsimplify(al, [sp.pi]), ln)
-            for (d, a, al), ln in zip(rows_num, links)]
+    links = [
+        RigidLink(2.0, (0.0, -0.1, 0.0), (0.02, 0.0, 0.0, 0.01, 0.0, 0.02)),
+        RigidLink(1.5, (-0.2, 0.0, 0.0), (0.004, 0.0, 0.0, 0.02, 0.0, 0.02)),
+        RigidLink(1.0, (-0.15, 0.0, 0.02), (0.003, 0.0, 0.0, 0.01, 0.001, 0.012)),
+    ]
+    rows = [
+        DHRow(sp.nsimplify(d), sp.nsimplify(a), sp.nsimplify(al, [sp.pi]), ln)
+        for (d, a, al), ln in zip(rows_num, links, strict=True)
+    ]
     joints, clinks, tool = from_dh(rows)
     arm = chain_arm("dh3", joints, clinks, tool, (), (), gravity=(0, 0, -9.81))
     s = arm.symbols
@@ -204,20 +223,23 @@ def test_dh_rows_give_the_same_chain_as_their_transforms():
 
     def dh(theta, d, a, al):
         ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(al), np.sin(al)
-        return np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
-                         [0, sa, ca, d], [0, 0, 0, 1.0]])
+        return np.array(
+            [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1.0]]
+        )
 
     def frames(q):
         T, out = np.eye(4), []
-        for qi, row in zip(q, rows_num):
+        for qi, row in zip(q, rows_num, strict=True):
             T = T @ dh(qi, *row)
             out.append(T)
         return out
 
     def energy_terms(q, qd, eps=1e-6):
         """Kinetic-energy inertia and potential of the DH model by numeric differentiation."""
+
         def coms(qq):
-            return [F[:3, :3] @ np.array(ln.com) + F[:3, 3] for F, ln in zip(frames(qq), links)]
+            return [F[:3, :3] @ np.array(ln.com) + F[:3, 3] for F, ln in zip(frames(qq), links, strict=True)]
+
         M = np.zeros((3, 3))
         Fq = frames(q)
         for i, ln in enumerate(links):
@@ -227,10 +249,13 @@ def test_dh_rows_give_the_same_chain_as_their_transforms():
             for j in range(i + 1):
                 Jw[:, j] = (np.eye(3) if j == 0 else Fq[j - 1][:3, :3]) @ z
             ixx, ixy, ixz, iyy, iyz, izz = ln.inertia
-            I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            I_com = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
             R = Fq[i][:3, :3]
-            M += ln.mass * Jv.T @ Jv + Jw.T @ R @ I @ R.T @ Jw
-        U = lambda qq: sum(ln.mass * 9.81 * c[2] for c, ln in zip(coms(qq), links))  # noqa: E731
+            M += ln.mass * Jv.T @ Jv + Jw.T @ R @ I_com @ R.T @ Jw
+
+        def U(qq):
+            return sum(ln.mass * 9.81 * c[2] for c, ln in zip(coms(qq), links, strict=True))
+
         G = np.array([(U(q + eps * e) - U(q - eps * e)) / (2 * eps) for e in np.eye(3)])
         return M, G
 

@@ -10,13 +10,28 @@ import pytest
 
 from teleadapt.scenarios.catalog import builtin_path
 
-REQUIRED = ["t", "x_m_1", "x_m_2", "x_s_1", "x_s_2", "f_h_1", "f_h_2", "f_e_1", "f_e_2",
-            "theta_hat_md_1", "theta_hat_mk_1", "theta_hat_sd_1", "theta_hat_sk_2", "V"]
+REQUIRED = [
+    "t",
+    "x_m_1",
+    "x_m_2",
+    "x_s_1",
+    "x_s_2",
+    "f_h_1",
+    "f_h_2",
+    "f_e_1",
+    "f_e_2",
+    "theta_hat_md_1",
+    "theta_hat_mk_1",
+    "theta_hat_sd_1",
+    "theta_hat_sk_2",
+    "V",
+]
 
 
 def _run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
 
 
 def test_console_script_is_declared():
@@ -32,9 +47,12 @@ def reproduced(tmp_path_factory):
     return out
 
 
-RUNS = {"contact_motion": ("proposed", "baseline"), "free_motion": ("proposed", "baseline"),
-        "rehab_experiment": ("proposed", "baseline", "baseline_nominal"),
-        "rehab_experiment_frictionless": ("proposed", "baseline", "baseline_nominal")}
+RUNS = {
+    "contact_motion": ("proposed", "baseline"),
+    "free_motion": ("proposed", "baseline"),
+    "rehab_experiment": ("proposed", "baseline", "baseline_nominal"),
+    "rehab_experiment_frictionless": ("proposed", "baseline", "baseline_nominal"),
+}
 
 
 def test_reproduce_writes_every_run(reproduced):
@@ -57,8 +75,17 @@ def test_reproduce_metrics_and_report(reproduced):
     metrics = json.loads((reproduced / "metrics.json").read_text())
     assert set(metrics) == {f"{s}/{c}" for s, cs in RUNS.items() for c in cs}
     m = metrics["free_motion/proposed"]
-    for key in ("rms_position_error", "final_position_error", "settling_time_s", "settling_threshold", "task_unit",
-                "peak_torque_Nm", "rms_transparency_error", "transparency_error_sign", "lyapunov"):
+    for key in (
+        "rms_position_error",
+        "final_position_error",
+        "settling_time_s",
+        "settling_threshold",
+        "task_unit",
+        "peak_torque_Nm",
+        "rms_transparency_error",
+        "transparency_error_sign",
+        "lyapunov",
+    ):
         assert key in m
     assert m["lyapunov"]["non_increasing"] is True
     assert m["rms_transparency_error"] == [0.0, 0.0]
@@ -74,8 +101,16 @@ def test_bad_scenario_fails_before_writing_anything(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
     out = tmp_path / "out"
-    proc = _run("reproduce", "--out", str(out), "--scenario", str(builtin_path("contact_motion")),
-                "--scenario", str(bad), "--quiet")
+    proc = _run(
+        "reproduce",
+        "--out",
+        str(out),
+        "--scenario",
+        str(builtin_path("contact_motion")),
+        "--scenario",
+        str(bad),
+        "--quiet",
+    )
     assert proc.returncode == 2
     assert "master.parameters.m1" in proc.stderr and "must be > 0" in proc.stderr
     assert "Traceback" not in proc.stderr
@@ -98,12 +133,21 @@ def test_bench_rejects_a_json_path_in_a_missing_folder(tmp_path, capsys):
 def test_bench_targets_are_judged_against_the_issue_limits():
     from teleadapt.bench.suite import _targets
 
-    res = {"controller_step": [{"model": "2-DOF", "compiled_packed_us": 0.9},
-                               {"model": "6-DOF", "compiled_packed_us": 6.0}],
-           "contact_motion_1khz": {"compiled_metrics_only_s": 0.009, "ratio_metrics_only": 99.0},
-           "batch": [{"steps_per_s": 1e6}, {"steps_per_s": 3e7}]}
+    res = {
+        "controller_step": [
+            {"model": "2-DOF", "compiled_packed_us": 0.9},
+            {"model": "6-DOF", "compiled_packed_us": 6.0},
+        ],
+        "contact_motion_1khz": {"compiled_metrics_only_s": 0.009, "ratio_metrics_only": 99.0},
+        "batch": [{"steps_per_s": 1e6}, {"steps_per_s": 3e7}],
+    }
     met = {t["target"]: t["met"] for t in _targets(res)}
-    assert met == {"step_2dof_us": True, "step_6dof_us": False, "contact_40s_ms": True, "contact_40s_ratio": False,
-                   "batch_steps_per_s": True}
+    assert met == {
+        "step_2dof_us": True,
+        "step_6dof_us": False,
+        "contact_40s_ms": True,
+        "contact_40s_ratio": False,
+        "batch_steps_per_s": True,
+    }
     res["controller_step"].pop()
     assert {t["target"]: t["met"] for t in _targets(res)}["step_6dof_us"] is None  # --quick: not measured

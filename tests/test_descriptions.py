@@ -33,16 +33,20 @@ L1, L2, M1, M2 = sp.symbols("l1 l2 m1 m2", real=True)
 
 def rod(m, length):
     """A uniform rod along x (radius 0.01 m): COM at length/2, inertia about it."""
-    return RigidLink(m, (length / 2, 0, 0), (m * sp.Rational(1, 20000), 0, 0, m * length**2 / 12, 0, m * length**2 / 12))
+    return RigidLink(
+        m, (length / 2, 0, 0), (m * sp.Rational(1, 20000), 0, 0, m * length**2 / 12, 0, m * length**2 / 12)
+    )
 
 
-def planar_two_link(name="probe_two_link", *, m2=1.0, links=None, joints=None, tool=(L2, 0, 0), parameters=None,
-                    **kw):
+def planar_two_link(name="probe_two_link", *, m2=1.0, links=None, joints=None, tool=(L2, 0, 0), parameters=None, **kw):
     """A small vertical-plane two-link chain (cheap to derive: about 0.3 s)."""
     joints = [RevoluteJoint((0, 0, 0)), RevoluteJoint((L1, 0, 0))] if joints is None else joints
     links = [rod(M1, L1), rod(M2, L2)] if links is None else links
-    parameters = (Parameter("l1", 0.4, "m"), Parameter("l2", 0.3, "m"), Parameter("m1", 2.0, "kg"),
-                  Parameter("m2", m2, "kg")) if parameters is None else parameters
+    parameters = (
+        (Parameter("l1", 0.4, "m"), Parameter("l2", 0.3, "m"), Parameter("m1", 2.0, "kg"), Parameter("m2", m2, "kg"))
+        if parameters is None
+        else parameters
+    )
     kw.setdefault("task_axes", (0, 1))
     kw.setdefault("gravity_direction", (0.0, -1.0, 0.0))
     return chain_description(name, joints, links, tool, parameters, ["l1", "l2"], **kw)
@@ -67,20 +71,25 @@ def test_good_chain_is_accepted():
 
 
 def test_zero_length_chain():
-    expect_description_error("joints", chain_description, "empty", [], [], (0, 0, 0), [], [],
-                             fragments=("zero-length",))
+    expect_description_error(
+        "joints", chain_description, "empty", [], [], (0, 0, 0), [], [], fragments=("zero-length",)
+    )
 
 
-@pytest.mark.parametrize("inertia, index", [
-    ((-0.01, 0, 0, 0.01, 0, 0.01), 0),  # a negative eigenvalue on the diagonal
-    ((0.01, 0.02, 0, 0.01, 0, 0.01), 1),  # positive diagonal, eigenvalues -0.01, 0.01, 0.03
-    ((0.01, 0, 0, 0.01, 0, 0.0), 1),  # singular: a zero eigenvalue (a rod with no radius is not a point mass)
-])
+@pytest.mark.parametrize(
+    "inertia, index",
+    [
+        ((-0.01, 0, 0, 0.01, 0, 0.01), 0),  # a negative eigenvalue on the diagonal
+        ((0.01, 0.02, 0, 0.01, 0, 0.01), 1),  # positive diagonal, eigenvalues -0.01, 0.01, 0.03
+        ((0.01, 0, 0, 0.01, 0, 0.0), 1),  # singular: a zero eigenvalue (a rod with no radius is not a point mass)
+    ],
+)
 def test_inertia_not_positive_definite(inertia, index):
     links = [rod(M1, L1), rod(M2, L2)]
     links[index] = RigidLink(links[index].mass, links[index].com, inertia)
-    err = expect_description_error(f"links[{index}].inertia", planar_two_link, links=links,
-                                   fragments=("positive definite",))
+    err = expect_description_error(
+        f"links[{index}].inertia", planar_two_link, links=links, fragments=("positive definite",)
+    )
     assert "eigenvalues" in str(err)
 
 
@@ -89,8 +98,10 @@ def test_point_mass_is_not_an_inertia_error():
     assert planar_two_link(links=links).n == 2
 
 
-@pytest.mark.parametrize("where, field", [("joint", "joints[1].xyz[0]"), ("mass", "links[1].mass"),
-                                          ("com", "links[0].com[0]"), ("tool", "tool_xyz[1]")])
+@pytest.mark.parametrize(
+    "where, field",
+    [("joint", "joints[1].xyz[0]"), ("mass", "links[1].mass"), ("com", "links[0].com[0]"), ("tool", "tool_xyz[1]")],
+)
 def test_uncertain_symbol_without_nominal_value(where, field):
     ghost = sp.Symbol("l_ghost", real=True)
     kw = {}
@@ -108,8 +119,13 @@ def test_uncertain_symbol_without_nominal_value(where, field):
 def test_declared_symbol_is_accepted():
     """The same symbol declared as a Parameter is accepted (the control of the case above)."""
     ghost = sp.Symbol("l_ghost", real=True)
-    params = (Parameter("l1", 0.4), Parameter("l2", 0.3), Parameter("m1", 2.0), Parameter("m2", 1.0),
-              Parameter("l_ghost", 0.05))
+    params = (
+        Parameter("l1", 0.4),
+        Parameter("l2", 0.3),
+        Parameter("m1", 2.0),
+        Parameter("m2", 1.0),
+        Parameter("l_ghost", 0.05),
+    )
     d = planar_two_link(tool=(L2, ghost, 0), parameters=params)
     assert "l_ghost" in d.parameter_names
 
@@ -125,11 +141,16 @@ def test_parameter_name_must_be_an_identifier():
 
 def _urdf(path, joints, links=("base", "a", "b", "c")):
     """A URDF with the named links (each with a small inertial) and ``(name, parent, child)`` revolute joints."""
-    inertial = ('<inertial><origin xyz="0.1 0 0"/><mass value="1"/>'
-                '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>')
+    inertial = (
+        '<inertial><origin xyz="0.1 0 0"/><mass value="1"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>'
+    )
     body = [f'<link name="{ln}">{inertial if i else ""}</link>' for i, ln in enumerate(links)]
-    body += [f'<joint name="{j}" type="revolute"><parent link="{p}"/><child link="{c}"/>'
-             f'<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/></joint>' for j, p, c in joints]
+    body += [
+        f'<joint name="{j}" type="revolute"><parent link="{p}"/><child link="{c}"/>'
+        f'<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/></joint>'
+        for j, p, c in joints
+    ]
     path.write_text('<?xml version="1.0"?>\n<robot name="r">\n' + "\n".join(body) + "\n</robot>\n")
     return path
 
@@ -181,8 +202,13 @@ def planar_urdf(tmp_path_factory):
 
 
 def test_urdf_unknown_uncertain_name(spatial_urdf):
-    err = expect_description_error("uncertain.nosuch.mass", urdf_description, spatial_urdf,
-                                   uncertain=["link1.mass", "nosuch.mass"], fragments=("spatial3.urdf",))
+    err = expect_description_error(
+        "uncertain.nosuch.mass",
+        urdf_description,
+        spatial_urdf,
+        uncertain=["link1.mass", "nosuch.mass"],
+        fragments=("spatial3.urdf",),
+    )
     assert "link1.mass" in str(err)  # the message shows what names look like
 
 
@@ -194,8 +220,9 @@ def test_urdf_two_joints_with_default_3d_task(planar_urdf):
 
 def test_bad_task_axes_and_task_dimension():
     expect_description_error("task_axes", planar_two_link, task_axes=(0, 3))
-    expect_description_error("task", RobotDescription, name="r", n=2, m=3, parameters=(), kinematic=(),
-                             build=lambda g: None, key="r")
+    expect_description_error(
+        "task", RobotDescription, name="r", n=2, m=3, parameters=(), kinematic=(), build=lambda g: None, key="r"
+    )
 
 
 # -- 2. the on-disk kernel cache -----------------------------------------------------------------------
@@ -222,10 +249,25 @@ def kernel_inputs(side, rng):
     q, qd, qdr, qddr = (rng.uniform(-np.pi, np.pi, n), *(rng.uniform(-1, 1, n) for _ in range(3)))
     p = rng.uniform(0.2, 2.0, len(side.parameter_names))
     tk = rng.uniform(0.2, 1.0, side.w)
-    return {"h": (q, p), "J": (q, p), "J_dot": (q, qd, p), "M": (q, p), "C": (q, qd, p), "G": (q, p),
-            "M_q": (q, p), "C_q": (q, qd, p), "G_q": (q, p), "Y_d": (q, qd, qdr, qddr), "Y_M": (q,),
-            "Y_k": (q, qd), "J_k": (q, tk), "J_dot_k": (q, qd, tk), "h_k": (q, tk), "theta_d": (p,),
-            "theta_k": (p,)}
+    return {
+        "h": (q, p),
+        "J": (q, p),
+        "J_dot": (q, qd, p),
+        "M": (q, p),
+        "C": (q, qd, p),
+        "G": (q, p),
+        "M_q": (q, p),
+        "C_q": (q, qd, p),
+        "G_q": (q, p),
+        "Y_d": (q, qd, qdr, qddr),
+        "Y_M": (q,),
+        "Y_k": (q, qd),
+        "J_k": (q, tk),
+        "J_dot_k": (q, qd, tk),
+        "h_k": (q, tk),
+        "theta_d": (p,),
+        "theta_k": (p,),
+    }
 
 
 def test_cache_hit_is_fast_and_bitwise_identical(cache_dir):
@@ -243,8 +285,11 @@ def test_cache_hit_is_fast_and_bitwise_identical(cache_dir):
     # ratio measured is 50-100x).  10x leaves room for a busy machine and still fails if a "hit"
     # re-derives anything.
     assert second.build_seconds * 10 < first.build_seconds, (first.build_seconds, second.build_seconds)
-    assert (second.parameter_names, second.theta_d_names, second.theta_k_names) == \
-        (first.parameter_names, first.theta_d_names, first.theta_k_names)
+    assert (second.parameter_names, second.theta_d_names, second.theta_k_names) == (
+        first.parameter_names,
+        first.theta_d_names,
+        first.theta_k_names,
+    )
     rng = np.random.default_rng(1)
     for _ in range(5):
         for name, args in kernel_inputs(first, rng).items():
@@ -323,8 +368,18 @@ def test_urdf_default_uncertain_set(spatial_urdf):
         c = np.array([float(sp.sympify(v).xreplace(env)) for v in ln.com])
         ixx, ixy, ixz, iyy, iyz, izz = (float(sp.sympify(v).xreplace(env)) for v in ln.inertia)
         I_o = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) + m * (c @ c * np.eye(3) - np.outer(c, c))
-        expected = {"mass": m, "mx": m * c[0], "my": m * c[1], "mz": m * c[2], "ixx": I_o[0, 0], "ixy": I_o[0, 1],
-                    "ixz": I_o[0, 2], "iyy": I_o[1, 1], "iyz": I_o[1, 2], "izz": I_o[2, 2]}
+        expected = {
+            "mass": m,
+            "mx": m * c[0],
+            "my": m * c[1],
+            "mz": m * c[2],
+            "ixx": I_o[0, 0],
+            "ixy": I_o[0, 1],
+            "ixz": I_o[0, 2],
+            "iyy": I_o[1, 1],
+            "iyz": I_o[1, 2],
+            "izz": I_o[2, 2],
+        }
         assert nom[f"link{i}_mass"] == m  # written with repr, read back bit for bit
         for f, v in expected.items():
             assert nom[f"link{i}_{f}"] == pytest.approx(v, rel=1e-12, abs=1e-18), f"link{i}.{f}"
@@ -342,8 +397,9 @@ def test_urdf_chosen_uncertain_values(spatial_urdf):
     assert set(d.parameter_names) == {"link2_mass", "link3_mx", "joint3_x"}
     assert d.kinematic == ("joint3_x",)
     v = ROBOTS["spatial_three_dof"].values()
-    assert d.nominal() == pytest.approx({"link2_mass": v["m2"], "link3_mx": v["m3"] * v["a2"] / 2, "joint3_x": v["a1"]},
-                                        rel=1e-14)
+    assert d.nominal() == pytest.approx(
+        {"link2_mass": v["m2"], "link3_mx": v["m3"] * v["a2"] / 2, "joint3_x": v["a1"]}, rel=1e-14
+    )
     # values not named stay numbers: the shoulder height and the tool offset
     assert not sp.sympify(d.chain.joints[1].xyz[2]).free_symbols and float(d.chain.joints[1].xyz[2]) == v["d0"]
     assert not sp.sympify(d.chain.tool_xyz[0]).free_symbols and float(d.chain.tool_xyz[0]) == v["a2"]
@@ -359,8 +415,12 @@ def test_urdf_model_is_the_built_in_robot(spatial_urdf):
     rng = np.random.default_rng(4)
     for _ in range(5):
         q, qd = rng.uniform(-np.pi, np.pi, 3), rng.uniform(-1, 1, 3)
-        for name, args_u, args_r in (("M", (q, pu), (q, pr)), ("G", (q, pu), (q, pr)), ("h", (q, pu), (q, pr)),
-                                     ("C", (q, qd, pu), (q, qd, pr))):
+        for name, args_u, args_r in (
+            ("M", (q, pu), (q, pr)),
+            ("G", (q, pu), (q, pr)),
+            ("h", (q, pu), (q, pr)),
+            ("C", (q, qd, pu), (q, qd, pr)),
+        ):
             a, b = getattr(ours, name)(*args_u), getattr(ref, name)(*args_r)
             assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), name
     assert np.allclose(ours.theta_k(pu), ref.theta_k(pr), rtol=1e-14)
@@ -370,10 +430,11 @@ def test_urdf_combined_model_has_no_vanishing_regressor_column(spatial_urdf):
     u = urdf_description(spatial_urdf)
     side = side_model(u, "environment", gravity=0.0, active=(False, False, True), parameterization="base")
     rng = np.random.default_rng(8)
-    Y = np.vstack([side.Y_d(rng.uniform(-np.pi, np.pi, 3), *(rng.uniform(-1, 1, 3) for _ in range(3)))
-                   for _ in range(30)])
+    Y = np.vstack(
+        [side.Y_d(rng.uniform(-np.pi, np.pi, 3), *(rng.uniform(-1, 1, 3) for _ in range(3))) for _ in range(30)]
+    )
     norms = np.linalg.norm(Y, axis=0)
-    vanishing = [name for name, v in zip(side.theta_d_names, norms) if v <= 1e-12 * norms.max()]
+    vanishing = [name for name, v in zip(side.theta_d_names, norms, strict=True) if v <= 1e-12 * norms.max()]
     assert vanishing == []
 
 
@@ -417,15 +478,27 @@ def _wrong_coriolis_arm(gravity: float = 0.0):
 
 def test_cli_failing_model_exits_1(capsys, cache_dir, monkeypatch):
     good = ROBOTS["two_link_planar"]
-    bad = RobotDescription(name="two_link_wrong_C", n=2, m=2, parameters=good.parameters, kinematic=good.kinematic,
-                           build=_wrong_coriolis_arm, key="test|two_link_wrong_C|C + l1 l2 m2 qd1 e1 e1^T",
-                           task_labels=("x", "y"), home=(0.3, 1.2), gravity_direction=(0.0, -1.0))
+    bad = RobotDescription(
+        name="two_link_wrong_C",
+        n=2,
+        m=2,
+        parameters=good.parameters,
+        kinematic=good.kinematic,
+        build=_wrong_coriolis_arm,
+        key="test|two_link_wrong_C|C + l1 l2 m2 qd1 e1 e1^T",
+        task_labels=("x", "y"),
+        home=(0.3, 1.2),
+        gravity_direction=(0.0, -1.0),
+    )
     assert check_mod.ROBOTS is model_mod.ROBOTS  # one registry: check.py imports the model's dict
     monkeypatch.setitem(model_mod.ROBOTS, bad.name, bad)
     assert main(["check-model", "two_link_wrong_C"]) == 1
     out = capsys.readouterr().out
-    lines = {line.split("(tol")[1].split(")", 1)[1].strip().split("  [")[0]: line.split()[0]
-             for line in out.splitlines() if "(tol" in line}
+    lines = {
+        line.split("(tol")[1].split(")", 1)[1].strip().split("  [")[0]: line.split()[0]
+        for line in out.splitlines()
+        if "(tol" in line
+    }
     assert lines["M_dot - 2C skew-symmetric"] == "FAIL", out
     assert lines["Y_d theta_d = M qddr + C qdr + G"] == "pass", out  # the regressor follows the (wrong) C
     assert lines["J = dh/dq"] == "pass" and lines["Y_k theta_k = J qd"] == "pass", out
@@ -438,9 +511,15 @@ def test_cli_failing_model_exits_1(capsys, cache_dir, monkeypatch):
 
 
 # -- 5. numeric inverse kinematics --------------------------------------------------------------------
-@pytest.mark.parametrize("name, x0", [("planar_three_link", [0.6, 0.3]), ("planar_three_link", [-0.2, 0.7]),
-                                      ("spatial_three_dof", [0.30, 0.05, 0.10]),
-                                      ("spatial_three_dof", [0.15, -0.2, 0.25])])
+@pytest.mark.parametrize(
+    "name, x0",
+    [
+        ("planar_three_link", [0.6, 0.3]),
+        ("planar_three_link", [-0.2, 0.7]),
+        ("spatial_three_dof", [0.30, 0.05, 0.10]),
+        ("spatial_three_dof", [0.15, -0.2, 0.25]),
+    ],
+)
 @pytest.mark.parametrize("branch", ["positive", "negative"])
 def test_numeric_inverse_kinematics_reaches_the_target(name, x0, branch):
     desc = ROBOTS[name]
@@ -453,9 +532,14 @@ def test_numeric_inverse_kinematics_reaches_the_target(name, x0, branch):
     assert initial_joints(desc, x0, desc.values(), branch) == q  # the registry's entry point
 
 
-@pytest.mark.parametrize("name, x0", [("planar_three_link", [2.0, 0.0]),  # reach l1 + l2 + l3 = 1.0 m
-                                      ("spatial_three_dof", [0.0, 0.0, 0.6]),  # reach d0 + a1 + a2 = 0.52 m
-                                      ("spatial_three_dof", [1.0, 0.0, 0.0])])
+@pytest.mark.parametrize(
+    "name, x0",
+    [
+        ("planar_three_link", [2.0, 0.0]),  # reach l1 + l2 + l3 = 1.0 m
+        ("spatial_three_dof", [0.0, 0.0, 0.6]),  # reach d0 + a1 + a2 = 0.52 m
+        ("spatial_three_dof", [1.0, 0.0, 0.0]),
+    ],
+)
 def test_numeric_inverse_kinematics_unreachable(name, x0):
     desc = ROBOTS[name]
     with pytest.raises(ValueError, match=r"x0 = \[.*\] is not reachable"):

@@ -23,8 +23,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-from checks import expect_scenario_error, raw_scenario
 
+from checks import expect_scenario_error, raw_scenario
 from teleadapt.models.chain import RevoluteJoint, RigidLink
 from teleadapt.models.description import DescriptionError, chain_description, urdf_description
 from teleadapt.models.urdf import URDFError, load_urdf
@@ -61,8 +61,9 @@ def _bypass(sc, tag: str, **fields):
 
 
 # -- validation ------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("tag, x0", [("master", [0.0, 0.0]), ("slave", [REACH, 0.0])],
-                         ids=["folded onto the base", "fully stretched"])
+@pytest.mark.parametrize(
+    "tag, x0", [("master", [0.0, 0.0]), ("slave", [REACH, 0.0])], ids=["folded onto the base", "fully stretched"]
+)
 def test_a_singular_start_pose_is_rejected_naming_x0(tag, x0):
     d = raw_scenario("free_motion")
     d[tag]["x0"] = x0
@@ -76,10 +77,13 @@ def test_a_singular_initial_kinematic_estimate_is_rejected():
     expect_scenario_error(d, "master.theta_hat_k0", "makes the estimated Jacobian J(q0, theta_hat_k0) singular")
 
 
-@pytest.mark.parametrize("name, value, fragment", [
-    ("m1", 1e300, "must be <= 1e+06 kg (the plausible range of a mass being [1e-09, 1e+06] kg), got 1e+300 kg"),
-    ("l1", 1e-9, "must be >= 1e-06 m (the plausible range of a length being [1e-06, 1000] m)"),
-])
+@pytest.mark.parametrize(
+    "name, value, fragment",
+    [
+        ("m1", 1e300, "must be <= 1e+06 kg (the plausible range of a mass being [1e-09, 1e+06] kg), got 1e+300 kg"),
+        ("l1", 1e-9, "must be >= 1e-06 m (the plausible range of a length being [1e-06, 1000] m)"),
+    ],
+)
 def test_an_implausible_parameter_is_rejected_with_its_range(name, value, fragment):
     d = raw_scenario("free_motion")
     d["master"]["parameters"][name] = value
@@ -96,10 +100,13 @@ def test_a_nearly_stretched_arm_is_accepted_and_fails_naming_the_jacobian():
     assert EXACT not in reason
 
 
-@pytest.mark.parametrize("scenario, fragment", [
-    ("free_motion", "the loop gain P_m P_s has reached an eigenvalue 1"),  # estimates run away in 6e-13 s
-    ("contact_motion", "the state of the master is not finite"),  # overflows before the loop is singular
-])
+@pytest.mark.parametrize(
+    "scenario, fragment",
+    [
+        ("free_motion", "the loop gain P_m P_s has reached an eigenvalue 1"),  # estimates run away in 6e-13 s
+        ("contact_motion", "the state of the master is not finite"),  # overflows before the loop is singular
+    ],
+)
 def test_huge_gains_are_named_not_exact_estimates(scenario, fragment):
     d = raw_scenario(scenario)
     d["gains"]["alpha"] = 0.25e6
@@ -141,8 +148,10 @@ def test_a_singular_kinematic_estimate_past_validation_is_told_from_a_singular_p
 
 # -- robot descriptions ----------------------------------------------------------------------------------
 def _two_link_urdf(path, mass_b: str):
-    inertial = ('<inertial><origin xyz="0.1 0 0"/><mass value="{}"/>'
-                '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>')
+    inertial = (
+        '<inertial><origin xyz="0.1 0 0"/><mass value="{}"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>'
+    )
     path.write_text(f"""<?xml version="1.0"?>
 <robot name="r">
   <link name="base"/>
@@ -155,8 +164,9 @@ def _two_link_urdf(path, mass_b: str):
     return path
 
 
-@pytest.mark.parametrize("load", [load_urdf, lambda p: urdf_description(p, task_axes=(0, 1))],
-                         ids=["load_urdf", "urdf_description"])
+@pytest.mark.parametrize(
+    "load", [load_urdf, lambda p: urdf_description(p, task_axes=(0, 1))], ids=["load_urdf", "urdf_description"]
+)
 def test_a_urdf_link_mass_of_1e300_is_reported_as_the_mass(tmp_path, load):
     path = _two_link_urdf(tmp_path / "heavy.urdf", "1e300")
     with pytest.raises(URDFError, match=r"link 'b' mass: must be <= 1e\+06 kg \(a plausible mass\), got 1e\+300 kg"):
@@ -166,9 +176,15 @@ def test_a_urdf_link_mass_of_1e300_is_reported_as_the_mass(tmp_path, load):
 def test_a_chain_link_mass_of_1e300_is_reported_as_the_mass():
     inertia = (0.01, 0.0, 0.0, 0.01, 0.0, 0.01)
     with pytest.raises(DescriptionError, match=r"links\[1\]\.mass: must be <= 1e\+06 kg") as info:
-        chain_description("heavy", [RevoluteJoint((0, 0, 0)), RevoluteJoint((0.3, 0, 0))],
-                          [RigidLink(1.0, (0.1, 0, 0), inertia), RigidLink(1e300, (0.1, 0, 0), inertia)],
-                          (0.3, 0, 0), (), (), task_axes=(0, 1))
+        chain_description(
+            "heavy",
+            [RevoluteJoint((0, 0, 0)), RevoluteJoint((0.3, 0, 0))],
+            [RigidLink(1.0, (0.1, 0, 0), inertia), RigidLink(1e300, (0.1, 0, 0), inertia)],
+            (0.3, 0, 0),
+            (),
+            (),
+            task_axes=(0, 1),
+        )
     assert info.value.field == "links[1].mass"
 
 

@@ -15,8 +15,9 @@ from teleadapt.scenarios.schema import ScenarioError, load_scenario, parse_scena
 
 
 def _run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
 
 
 def one_line_error(proc, command: str) -> str:
@@ -37,14 +38,20 @@ def bad_files(tmp_path):
     binary = tmp_path / "binary.toml"
     binary.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe")
     latin1 = tmp_path / "latin1.toml"
-    latin1.write_bytes(builtin_path("free_motion").read_text(encoding="utf-8").replace(
-        'title = "', 'title = "caf\xe9 ', 1).encode("latin-1"))
+    latin1.write_bytes(
+        builtin_path("free_motion")
+        .read_text(encoding="utf-8")
+        .replace('title = "', 'title = "caf\xe9 ', 1)
+        .encode("latin-1")
+    )
     nul = tmp_path / "nul.toml"
     nul.write_bytes(b'name = "x"\x00\n')
-    return {"folder": (folder, "is a folder, not a scenario file"),
-            "binary": (binary, "is a binary file, not a scenario"),
-            "latin1": (latin1, "is not UTF-8 text (byte 0xe9 at offset"),
-            "nul": (nul, "is a binary file, not a scenario")}
+    return {
+        "folder": (folder, "is a folder, not a scenario file"),
+        "binary": (binary, "is a binary file, not a scenario"),
+        "latin1": (latin1, "is not UTF-8 text (byte 0xe9 at offset"),
+        "nul": (nul, "is a binary file, not a scenario"),
+    }
 
 
 @pytest.mark.parametrize("kind", ["folder", "binary", "latin1", "nul"])
@@ -80,16 +87,18 @@ def test_load_scenario_refuses_an_endless_file():
 @pytest.mark.parametrize("kind", ["folder", "binary", "latin1"])
 def test_reproduce_rejects_a_scenario_that_is_not_text(bad_files, tmp_path, kind):
     path, reason = bad_files[kind]
-    line = one_line_error(_run("reproduce", "--scenario", str(path), "--out", str(tmp_path / "out"), "--quiet"),
-                          "reproduce")
+    line = one_line_error(
+        _run("reproduce", "--scenario", str(path), "--out", str(tmp_path / "out"), "--quiet"), "reproduce"
+    )
     assert reason in line
 
 
 @pytest.mark.parametrize("kind", ["folder", "binary", "latin1"])
 def test_sweep_rejects_a_scenario_that_is_not_text(bad_files, tmp_path, kind):
     path, reason = bad_files[kind]
-    line = one_line_error(_run("sweep", str(path), "--vary", "gains.alpha=list(0.2)", "--out", str(tmp_path / "o"),
-                               "--quiet"), "sweep")
+    line = one_line_error(
+        _run("sweep", str(path), "--vary", "gains.alpha=list(0.2)", "--out", str(tmp_path / "o"), "--quiet"), "sweep"
+    )
     assert f"cannot read the scenario {str(path)!r}: " in line and reason in line
     assert not (tmp_path / "o").exists()
 
@@ -111,37 +120,57 @@ def test_with_duration_checks_whole_samples(free_motion):
     rehab = load_scenario(builtin_path("rehab_experiment"))  # sampled at 1 kHz
     assert with_duration(rehab, 0.25).duration == 0.25
     assert with_duration(rehab, 0.25) == dataclasses.replace(rehab, duration=0.25)
-    with pytest.raises(ScenarioError, match=r"^--duration: must be a whole number of samples timing\.dt = 0\.001 s "
-                                            r"of rehab_experiment, got 0\.0105 s \(10\.5 samples; e\.g\. 0\.01 s\)"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"^--duration: must be a whole number of samples timing\.dt = 0\.001 s "
+        r"of rehab_experiment, got 0\.0105 s \(10\.5 samples; e\.g\. 0\.01 s\)",
+    ):
         with_duration(rehab, 0.0105, field="--duration")
-    with pytest.raises(ScenarioError, match=r"^duration: must be at least the recording interval "
-                                            r"simulation\.output_dt = 0\.01 s of free_motion, got 0\.005 s"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"^duration: must be at least the recording interval "
+        r"simulation\.output_dt = 0\.01 s of free_motion, got 0\.005 s",
+    ):
         with_duration(free_motion, 0.005)
-    for bad, why in ((float("inf"), "must be finite"), (float("nan"), "must be finite"), (0.0, "must be > 0"),
-                     (-1.0, "must be > 0"), (True, "must be a number")):
+    for bad, why in (
+        (float("inf"), "must be finite"),
+        (float("nan"), "must be finite"),
+        (0.0, "must be > 0"),
+        (-1.0, "must be > 0"),
+        (True, "must be a number"),
+    ):
         with pytest.raises(ScenarioError, match=f"^--duration: {why}"):
             with_duration(rehab, bad, field="--duration")
 
 
 # -- check-model -------------------------------------------------------------------------------------
-_INERTIAL = ('<inertial><origin xyz="{c} 0 0"/><mass value="{m}"/>'
-             '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>')
+_INERTIAL = (
+    '<inertial><origin xyz="{c} 0 0"/><mass value="{m}"/>'
+    '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>'
+)
 
 
 def _urdf(path, links, joints, tool=0.3):
     """``links``: (name, mass or None for a mesh-only link); ``joints``: (name, parent, child, x offset)."""
     body = ['<link name="base"/>']
     for name, mass in links:
-        inner = (_INERTIAL.format(c=0.2, m=mass) if mass is not None else
-                 f'<visual><geometry><mesh filename="{name}.stl"/></geometry></visual>')
+        inner = (
+            _INERTIAL.format(c=0.2, m=mass)
+            if mass is not None
+            else f'<visual><geometry><mesh filename="{name}.stl"/></geometry></visual>'
+        )
         body.append(f'<link name="{name}">{inner}</link>')
     body.append('<link name="tip"/>')
     for name, parent, child, x in joints:
-        body.append(f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
-                    f'<origin xyz="{x} 0 0"/><axis xyz="0 0 1"/>'
-                    '<limit lower="-3" upper="3" effort="10" velocity="10"/></joint>')
-    body.append(f'<joint name="tip_joint" type="fixed"><parent link="{joints[-1][2]}"/><child link="tip"/>'
-                f'<origin xyz="{tool} 0 0"/></joint>')
+        body.append(
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{x} 0 0"/><axis xyz="0 0 1"/>'
+            '<limit lower="-3" upper="3" effort="10" velocity="10"/></joint>'
+        )
+    body.append(
+        f'<joint name="tip_joint" type="fixed"><parent link="{joints[-1][2]}"/><child link="tip"/>'
+        f'<origin xyz="{tool} 0 0"/></joint>'
+    )
     path.write_text('<?xml version="1.0"?>\n<robot name="probe">\n' + "\n".join(body) + "\n</robot>\n")
     return path
 
@@ -159,19 +188,30 @@ def test_check_model_of_a_one_joint_urdf(tmp_path):
 def test_check_model_of_a_link_without_inertial(tmp_path):
     """A link with only a mesh is massless (as URDF and Pinocchio read it); at the end of the chain it leaves
     the last joint moving nothing, which is said in one line."""
-    path = _urdf(tmp_path / "mesh.urdf", [("upper_arm", 1.0), ("forearm", None)],
-                 [("shoulder", "base", "upper_arm", 0.0), ("elbow", "upper_arm", "forearm", 1.0)])
+    path = _urdf(
+        tmp_path / "mesh.urdf",
+        [("upper_arm", 1.0), ("forearm", None)],
+        [("shoulder", "base", "upper_arm", 0.0), ("elbow", "upper_arm", "forearm", 1.0)],
+    )
     line = one_line_error(_run("check-model", str(path), "--task-axes", "xy"), "check-model")
-    assert line == ("teleadapt check-model: joint 'elbow' moves only massless links ('forearm' (has no <inertial>); "
-                    "a link without <inertial> is massless, as in URDF and Pinocchio), so the mass matrix is "
-                    "singular: give link 'forearm' an <inertial> with a mass > 0")
+    assert line == (
+        "teleadapt check-model: joint 'elbow' moves only massless links ('forearm' (has no <inertial>); "
+        "a link without <inertial> is massless, as in URDF and Pinocchio), so the mass matrix is "
+        "singular: give link 'forearm' an <inertial> with a mass > 0"
+    )
 
 
 def test_check_model_of_a_massless_link_between_two_joints(tmp_path):
     """A mesh-only wrist between massive links: massless, and the model agrees with Pinocchio's reading."""
-    path = _urdf(tmp_path / "wrist.urdf", [("upper_arm", 1.0), ("wrist", None), ("hand", 0.5)],
-                 [("shoulder", "base", "upper_arm", 0.0), ("elbow", "upper_arm", "wrist", 1.0),
-                  ("wrist_joint", "wrist", "hand", 0.6)])
+    path = _urdf(
+        tmp_path / "wrist.urdf",
+        [("upper_arm", 1.0), ("wrist", None), ("hand", 0.5)],
+        [
+            ("shoulder", "base", "upper_arm", 0.0),
+            ("elbow", "upper_arm", "wrist", 1.0),
+            ("wrist_joint", "wrist", "hand", 0.6),
+        ],
+    )
     proc = _run("check-model", str(path), "--task-axes", "xy")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "massless, with no <inertial> (as URDF and Pinocchio read them): wrist" in proc.stdout
@@ -182,8 +222,12 @@ def test_check_model_of_a_massless_link_between_two_joints(tmp_path):
 @pytest.fixture(scope="module")
 def named_urdf(tmp_path_factory):
     path = tmp_path_factory.mktemp("urdf") / "arm2.urdf"
-    return _urdf(path, [("upper_arm", 1.0), ("forearm", 0.8)],
-                 [("shoulder", "base", "upper_arm", 0.0), ("elbow_joint", "upper_arm", "forearm", 1.0)], tool=0.8)
+    return _urdf(
+        path,
+        [("upper_arm", 1.0), ("forearm", 0.8)],
+        [("shoulder", "base", "upper_arm", 0.0), ("elbow_joint", "upper_arm", "forearm", 1.0)],
+        tool=0.8,
+    )
 
 
 CHAIN_NAMES = ["link1.izz", "link2.mass", "link2.mx", "link2.my", "link2.izz", "elbow_joint.x", "tool.x"]
@@ -196,8 +240,15 @@ def test_uncertain_accepts_the_urdfs_own_link_names(named_urdf):
     by_chain = urdf_description(named_urdf, CHAIN_NAMES, task_axes=(0, 1))
     by_urdf = urdf_description(named_urdf, URDF_NAMES, task_axes=(0, 1))
     assert by_urdf.key == by_chain.key  # the same model, whichever names are used
-    assert by_urdf.parameter_names == ("link1_izz", "elbow_joint_x", "link2_mass", "link2_mx", "link2_my",
-                                       "link2_izz", "tool_x")
+    assert by_urdf.parameter_names == (
+        "link1_izz",
+        "elbow_joint_x",
+        "link2_mass",
+        "link2_mx",
+        "link2_my",
+        "link2_izz",
+        "tool_x",
+    )
     meaning = {p.name: p.meaning for p in by_urdf.parameters}
     assert meaning["link2_mass"] == "mass of link forearm (link2)"
     proc = _run("check-model", str(named_urdf), "--task-axes", "xy", "--uncertain", *URDF_NAMES, "--show-parameters")
@@ -206,35 +257,48 @@ def test_uncertain_accepts_the_urdfs_own_link_names(named_urdf):
 
 
 def test_unknown_uncertain_name_lists_the_valid_names(named_urdf):
-    line = one_line_error(_run("check-model", str(named_urdf), "--task-axes", "xy", "--uncertain", "forarm.mass"),
-                          "check-model")
-    assert line.startswith("teleadapt check-model: uncertain.forarm.mass: no such value in arm2.urdf (did you mean "
-                           "forearm.mass")
-    assert ("valid names are LINK.FIELD with LINK a moving link (upper_arm or link1, forearm or link2) and FIELD one "
-            "of mass, mx, my, mz, ixx, ixy, ixz, iyy, iyz, izz; JOINT.x|y|z with JOINT one of shoulder, "
-            "elbow_joint; tool.x|y|z; e.g. upper_arm.mass, elbow_joint.x, tool.x") in line
+    line = one_line_error(
+        _run("check-model", str(named_urdf), "--task-axes", "xy", "--uncertain", "forarm.mass"), "check-model"
+    )
+    assert line.startswith(
+        "teleadapt check-model: uncertain.forarm.mass: no such value in arm2.urdf (did you mean forearm.mass"
+    )
+    assert (
+        "valid names are LINK.FIELD with LINK a moving link (upper_arm or link1, forearm or link2) and FIELD one "
+        "of mass, mx, my, mz, ixx, ixy, ixz, iyy, iyz, izz; JOINT.x|y|z with JOINT one of shoulder, "
+        "elbow_joint; tool.x|y|z; e.g. upper_arm.mass, elbow_joint.x, tool.x"
+    ) in line
 
 
 def test_uncertain_name_that_means_two_links_is_refused(tmp_path):
     """The URDF calls its moving links link2 and link3: ``link2.mass`` could be either."""
     from teleadapt.models.description import DescriptionError, urdf_description
 
-    path = _urdf(tmp_path / "shifted.urdf", [("link2", 1.0), ("link3", 0.8)],
-                 [("j1", "base", "link2", 0.0), ("j2", "link2", "link3", 1.0)])
-    with pytest.raises(DescriptionError, match=r"^uncertain\.link2\.mass: means two values in shifted\.urdf: the mass "
-                                               r"of moving link 1 \(the URDF's 'link2'\) \(named unambiguously "
-                                               r"link1\.mass\) and the mass of moving link 2 \(the URDF's 'link3'\) "
-                                               r"\(named unambiguously link3\.mass\)"):
+    path = _urdf(
+        tmp_path / "shifted.urdf",
+        [("link2", 1.0), ("link3", 0.8)],
+        [("j1", "base", "link2", 0.0), ("j2", "link2", "link3", 1.0)],
+    )
+    with pytest.raises(
+        DescriptionError,
+        match=r"^uncertain\.link2\.mass: means two values in shifted\.urdf: the mass "
+        r"of moving link 1 \(the URDF's 'link2'\) \(named unambiguously "
+        r"link1\.mass\) and the mass of moving link 2 \(the URDF's 'link3'\) "
+        r"\(named unambiguously link3\.mass\)",
+    ):
         urdf_description(path, ["link2.mass"], task_axes=(0, 1))
     d = urdf_description(path, ["link1.mass", "link3.mass"], task_axes=(0, 1))
     assert d.parameter_names == ("link1_mass", "link2_mass")
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--samples", "0"], "--samples must be an integer >= 1, got 0"),
-    (["--seed", "-1"], "--seed must be an integer >= 0, got -1"),
-    (["--gravity", "nan"], "--gravity must be a finite number [m/s^2], got nan"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--samples", "0"], "--samples must be an integer >= 1, got 0"),
+        (["--seed", "-1"], "--seed must be an integer >= 0, got -1"),
+        (["--gravity", "nan"], "--gravity must be a finite number [m/s^2], got nan"),
+    ],
+)
 def test_check_model_bad_numbers(args, message):
     line = one_line_error(_run("check-model", "two_link_planar", "--no-pinocchio", *args), "check-model")
     assert line == f"teleadapt check-model: {message}"
@@ -250,6 +314,9 @@ def test_a_duration_too_long_to_count_samples_is_refused(free_motion):
     doc["duration"] = 1e308
     with pytest.raises(ScenarioError, match=r"^timing\.dt: must divide the duration 1e\+308 s into whole samples"):
         parse_scenario(doc)
-    with pytest.raises(ScenarioError, match=r"^--duration: must be a whole number of samples timing\.dt = 0\.001 s "
-                                            r"of free_motion, got 1e\+308 s \(inf samples\)$"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"^--duration: must be a whole number of samples timing\.dt = 0\.001 s "
+        r"of free_motion, got 1e\+308 s \(inf samples\)$",
+    ):
         with_duration(free_motion, 1e308, field="--duration")

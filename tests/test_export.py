@@ -81,7 +81,7 @@ def test_pandas_layout_and_attrs(run):
     assert list(df.columns[1:5]) == ["x_m_1", "x_m_2", "x_s_1", "x_s_2"]
     assert "V" in df.columns and "V_1" not in df.columns  # scalars unsuffixed
     csv_names, _ = run.columns()
-    assert list(df.columns[:len(csv_names)]) == ["time", *csv_names[1:]]  # the CSV's columns first
+    assert list(df.columns[: len(csv_names)]) == ["time", *csv_names[1:]]  # the CSV's columns first
     assert len(df.columns) == 1 + sum(v.shape[1] for v in run.signals.values())
     assert np.array_equal(df["time"].to_numpy(), run.t)
     assert np.array_equal(df["theta_hat_md_3"].to_numpy(), run.signals["theta_hat_md"][:, 2])
@@ -105,12 +105,15 @@ def test_meta_that_json_cannot_hold_is_converted(run, tmp_path):
         assert back.meta["vec"] == [0.0, 1.0, 2.0] and back.meta["pair"] == [1, 2]
 
 
-@pytest.mark.parametrize("name, rule", [
-    ("a" * 32, "at most 31"),
-    ("1run", "must start with a letter"),
-    ("_run", "must start with a letter"),
-    ("free-motion", "only letters, digits and _"),
-])
+@pytest.mark.parametrize(
+    "name, rule",
+    [
+        ("a" * 32, "at most 31"),
+        ("1run", "must start with a letter"),
+        ("_run", "must start with a letter"),
+        ("free-motion", "only letters, digits and _"),
+    ],
+)
 def test_matlab_names_are_checked(run, tmp_path, name, rule):
     check_mat_name("a" * 31)
     with pytest.raises(ValueError, match=rule) as info:
@@ -133,15 +136,21 @@ def test_unknown_extension(run, tmp_path):
 
 
 def _reproduce(*args):
-    return subprocess.run([sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", *args],
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def _scenario(tmp_path, name="tiny"):
     text = builtin_path("free_motion").read_text()
     assert 'name = "free_motion"' in text and "duration = 60.0" in text
     path = tmp_path / f"{name}.toml"
-    path.write_text(text.replace('name = "free_motion"', f'name = "{name}"').replace("duration = 60.0", "duration = 0.2"))
+    path.write_text(
+        text.replace('name = "free_motion"', f'name = "{name}"').replace("duration = 60.0", "duration = 0.2")
+    )
     return path
 
 
@@ -170,12 +179,15 @@ def test_reproduce_default_is_csv_only(tmp_path):
     assert list(out.glob("*.csv")) and not list(out.glob("*.parquet")) and not list(out.glob("*.mat"))
 
 
-@pytest.mark.parametrize("value, message", [
-    ("xls", "teleadapt reproduce: --format: unknown format 'xls'; choose from csv, parquet, mat"),
-    ("csv,xls", "teleadapt reproduce: --format: unknown format 'xls'; choose from csv, parquet, mat"),
-    ("csv,", "teleadapt reproduce: --format: an empty format in 'csv,'; choose from csv, parquet, mat"),
-    ("mat,csv,mat", "teleadapt reproduce: --format: mat given twice in 'mat,csv,mat'"),
-])
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("xls", "teleadapt reproduce: --format: unknown format 'xls'; choose from csv, parquet, mat"),
+        ("csv,xls", "teleadapt reproduce: --format: unknown format 'xls'; choose from csv, parquet, mat"),
+        ("csv,", "teleadapt reproduce: --format: an empty format in 'csv,'; choose from csv, parquet, mat"),
+        ("mat,csv,mat", "teleadapt reproduce: --format: mat given twice in 'mat,csv,mat'"),
+    ],
+)
 def test_reproduce_bad_format(tmp_path, value, message):
     out = tmp_path / "out"
     proc = _reproduce("--out", str(out), "--scenario", str(_scenario(tmp_path)), "--format", value)

@@ -46,9 +46,14 @@ def _worst_relative(ref, fast) -> dict[str, float]:
 # The paper's three studies: contact and free motion (continuous in the paper, here at 1 kHz with the
 # filtered peer acceleration) and the rehabilitation replica (encoders, task-sensor noise, friction,
 # projection, damped inverse and torque saturation in the frictionless variant).
-PAPER_RUNS = [("contact_motion", "proposed"), ("contact_motion", "baseline"), ("free_motion", "proposed"),
-              ("rehab_experiment", "proposed"), ("rehab_experiment", "baseline_nominal"),
-              ("rehab_experiment_frictionless", "proposed")]
+PAPER_RUNS = [
+    ("contact_motion", "proposed"),
+    ("contact_motion", "baseline"),
+    ("free_motion", "proposed"),
+    ("rehab_experiment", "proposed"),
+    ("rehab_experiment", "baseline_nominal"),
+    ("rehab_experiment_frictionless", "proposed"),
+]
 
 
 @pytest.mark.parametrize("name,controller", PAPER_RUNS)
@@ -66,8 +71,9 @@ def test_agreement_check_detects_a_tiny_change():
     """The comparison above is sharp: initial kinematic estimates changed by 1e-9 (relative) fail it."""
     sc = _scenario("contact_motion")
     ref = simulate(sc, "proposed", duration=1.0)
-    shifted = dataclasses.replace(sc, master=dataclasses.replace(
-        sc.master, theta_hat_k0=tuple(v * (1 + 1e-9) for v in sc.master.theta_hat_k0)))
+    shifted = dataclasses.replace(
+        sc, master=dataclasses.replace(sc.master, theta_hat_k0=tuple(v * (1 + 1e-9) for v in sc.master.theta_hat_k0))
+    )
     fast = simulate_compiled(shifted, "proposed", duration=1.0)
     assert max(_worst_relative(ref, fast).values()) > 1e-10
 
@@ -75,13 +81,15 @@ def test_agreement_check_detects_a_tiny_change():
 def test_batch_metrics_equal_single_runs_and_reference_metrics():
     sc = _scenario("free_motion")
     runs = []
-    for k, scale in enumerate((1.0, 0.9, 1.2)):
+    for scale in (1.0, 0.9, 1.2):
         master = dataclasses.replace(sc.master, theta_hat_k0=tuple(v * scale for v in sc.master.theta_hat_k0))
-        runs.append(dataclasses.replace(sc, master=master, simulation=dataclasses.replace(sc.simulation, output_dt=1e-3)))
+        runs.append(
+            dataclasses.replace(sc, master=master, simulation=dataclasses.replace(sc.simulation, output_dt=1e-3))
+        )
     got = run_batch(runs, "proposed", duration=25.0, threads=2)  # long enough to settle (about 20 s)
     assert got.shape == (3, len(BATCH_METRICS))
     col = {name: i for i, name in enumerate(BATCH_METRICS)}
-    for row, run in zip(got, runs):
+    for row, run in zip(got, runs, strict=True):
         r = simulate_compiled(run, "proposed", duration=25.0)  # every sample recorded
         assert row[col["diverged"]] == 0.0 and row[col["samples"]] == 25001
         assert row[col["rms_position_error"]] == pytest.approx(metrics.rms_position_error(r), rel=1e-12)
@@ -126,16 +134,26 @@ def _random_measurements(rng, n, m, steps, q0, x0, measured):
     for _ in range(steps):
         q = q + rng.normal(0.0, 2e-3, n)
         x = x + rng.normal(0.0, 1e-3, m)
-        yield Measurement(q=q.copy(), x=x.copy(), x_peer=x + rng.normal(0.0, 1e-2, m),
-                          xd_peer=rng.normal(0.0, 0.1, m), qd=rng.normal(0.0, 0.3, n) if measured else None,
-                          xd=rng.normal(0.0, 0.1, m) if measured else None)
+        yield Measurement(
+            q=q.copy(),
+            x=x.copy(),
+            x_peer=x + rng.normal(0.0, 1e-2, m),
+            xd_peer=rng.normal(0.0, 0.1, m),
+            qd=rng.normal(0.0, 0.3, n) if measured else None,
+            xd=rng.normal(0.0, 0.1, m) if measured else None,
+        )
 
 
-@pytest.mark.parametrize("name,controller,measured", [
-    ("contact_motion", "proposed", False), ("contact_motion", "baseline", True),
-    ("rehab_experiment_frictionless", "proposed", False),  # projection, damped inverse, saturation
-    ("rehab_experiment", "baseline_nominal", False), ("planar3_free_motion", "proposed", False),  # m < n
-])
+@pytest.mark.parametrize(
+    "name,controller,measured",
+    [
+        ("contact_motion", "proposed", False),
+        ("contact_motion", "baseline", True),
+        ("rehab_experiment_frictionless", "proposed", False),  # projection, damped inverse, saturation
+        ("rehab_experiment", "baseline_nominal", False),
+        ("planar3_free_motion", "proposed", False),  # m < n
+    ],
+)
 def test_compiled_step_agrees_with_sampled_peb(name, controller, measured):
     sc = _scenario(name)
     master, _, ctrl, _ = build_sampled(sc, controller)
@@ -151,8 +169,7 @@ def test_compiled_step_agrees_with_sampled_peb(name, controller, measured):
         if k % 2:
             tau_fast = fast.step(k * ctrl.dt, ctrl.dt, meas, st_fast)
         else:
-            y = np.concatenate([meas.q, meas.x, meas.x_peer, meas.xd_peer]
-                               + ([meas.qd, meas.xd] if measured else []))
+            y = np.concatenate([meas.q, meas.x, meas.x_peer, meas.xd_peer] + ([meas.qd, meas.xd] if measured else []))
             tau_fast = st_fast.step_packed(y)
         scale = max(1.0, np.max(np.abs(tau_ref)))
         assert np.max(np.abs(tau_fast - tau_ref)) / scale < 1e-11, k
@@ -235,7 +252,13 @@ def test_second_process_loads_compiled_code_from_cache():
         print(json.dumps({"hits": sum(loop.run.stats.cache_hits.values()),
                           "misses": sum(loop.run.stats.cache_misses.values())}))
         """)
-    outs = [json.loads(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
-                                      timeout=600).stdout.strip().splitlines()[-1]) for _ in range(2)]
+    outs = [
+        json.loads(
+            subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=600)
+            .stdout.strip()
+            .splitlines()[-1]
+        )
+        for _ in range(2)
+    ]
     assert outs[0]["hits"] + outs[0]["misses"] == 1  # the first may compile (a cold cache) or load
     assert outs[1] == {"hits": 1, "misses": 0}

@@ -3,10 +3,15 @@ force the environment applies to the slave, ``e_f = f_h - f_env = f_h + f_e`` (f
 
 import numpy as np
 import pytest
-from checks import synthetic_result
 
-from teleadapt.analysis.metrics import (CLEARLY_LARGER, environment_force, force_tracking_claims, summary,
-                                        transparency_error)
+from checks import synthetic_result
+from teleadapt.analysis.metrics import (
+    CLEARLY_LARGER,
+    environment_force,
+    force_tracking_claims,
+    summary,
+    transparency_error,
+)
 from teleadapt.analysis.plots import force_figure
 from teleadapt.sim.run import simulate
 
@@ -39,8 +44,7 @@ def test_perfect_force_tracking_has_zero_transparency_error():
 
 def test_transparency_error_is_operator_force_minus_environment_force():
     r = _contact(error_x=10.0, error_y=3.0)
-    np.testing.assert_allclose(transparency_error(r), np.column_stack([10.0 * np.sin(T), 3.0 * np.cos(T)]),
-                               atol=1e-12)
+    np.testing.assert_allclose(transparency_error(r), np.column_stack([10.0 * np.sin(T), 3.0 * np.cos(T)]), atol=1e-12)
     rms = summary(r)["rms_transparency_error"]
     assert rms == pytest.approx([10.0 * np.sqrt(np.mean(np.sin(T) ** 2)), 3.0 * np.sqrt(np.mean(np.cos(T) ** 2))])
 

@@ -120,16 +120,19 @@ def test_a_known_cycle_is_detected(tmp_path):
     # pkg.sub.c -> pkg.a (``from .. import a``: a module named by ``from pkg import name``).
     # pkg.d imports pkg.a only: it is not in the cycle.  pkg.e -> pkg.sub.f, whose package
     # __init__ imports pkg.e: a cycle through the implicit parent-package edge.
-    _write(tmp_path, {
-        "pkg/__init__.py": "",
-        "pkg/a.py": "import pkg.sub.b\n",
-        "pkg/sub/__init__.py": "from ..e import X\n",
-        "pkg/sub/b.py": "def f():\n    from .c import g\n    return g\n",
-        "pkg/sub/c.py": "from .. import a\n",
-        "pkg/sub/f.py": "Y = 1\n",
-        "pkg/d.py": "from pkg import a\n",
-        "pkg/e.py": "X = 1\ndef h():\n    from pkg.sub.f import Y\n    return Y\n",
-    })
+    _write(
+        tmp_path,
+        {
+            "pkg/__init__.py": "",
+            "pkg/a.py": "import pkg.sub.b\n",
+            "pkg/sub/__init__.py": "from ..e import X\n",
+            "pkg/sub/b.py": "def f():\n    from .c import g\n    return g\n",
+            "pkg/sub/c.py": "from .. import a\n",
+            "pkg/sub/f.py": "Y = 1\n",
+            "pkg/d.py": "from pkg import a\n",
+            "pkg/e.py": "X = 1\ndef h():\n    from pkg.sub.f import Y\n    return Y\n",
+        },
+    )
     graph = import_graph(tmp_path, "pkg")
     assert graph["pkg.sub.b"] == {"pkg.sub.c"}  # the function-level relative import; own __init__ is no edge
     assert graph["pkg.sub.c"] == {"pkg.a"}  # ``from .. import a``: the module, not the package
@@ -142,10 +145,13 @@ def test_a_known_cycle_is_detected(tmp_path):
 
 
 def test_an_acyclic_package_passes(tmp_path):
-    _write(tmp_path, {
-        "pkg/__init__.py": "",
-        "pkg/a.py": "from . import b\n",
-        "pkg/b.py": "def f():\n    from pkg.c import Z\n",
-        "pkg/c.py": "Z = 0\n",
-    })
+    _write(
+        tmp_path,
+        {
+            "pkg/__init__.py": "",
+            "pkg/a.py": "from . import b\n",
+            "pkg/b.py": "def f():\n    from pkg.c import Z\n",
+            "pkg/c.py": "Z = 0\n",
+        },
+    )
     assert cycles(import_graph(tmp_path, "pkg")) == []

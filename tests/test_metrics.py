@@ -4,9 +4,16 @@ import numpy as np
 import pytest
 
 from checks import expect_scenario_error, raw_scenario, synthetic_result
-
-from teleadapt.analysis.metrics import (decay_rate, final_position_error, lyapunov_check, peak_torque,
-                                        rms_position_error, settling_threshold, settling_time, summary)
+from teleadapt.analysis.metrics import (
+    decay_rate,
+    final_position_error,
+    lyapunov_check,
+    peak_torque,
+    rms_position_error,
+    settling_threshold,
+    settling_time,
+    summary,
+)
 from teleadapt.scenarios.schema import parse_scenario
 from teleadapt.sim.result import Result, signal_units
 
@@ -14,10 +21,15 @@ from teleadapt.sim.result import Result, signal_units
 def _result(e, t=None, V=None):
     t = np.linspace(0.0, 10.0, e.size) if t is None else t
     x_m = np.column_stack([e, np.zeros_like(e)])
-    sig = {"x_m": x_m, "x_s": np.zeros_like(x_m),
-           "tau_m": np.column_stack([np.sin(t), 3 * np.cos(t)]), "tau_s": -np.ones((t.size, 2)),
-           "f_h": np.column_stack([np.ones_like(t), np.zeros_like(t)]), "f_e": np.zeros((t.size, 2)),
-           "V": (np.exp(-t) if V is None else V)[:, None]}
+    sig = {
+        "x_m": x_m,
+        "x_s": np.zeros_like(x_m),
+        "tau_m": np.column_stack([np.sin(t), 3 * np.cos(t)]),
+        "tau_s": -np.ones((t.size, 2)),
+        "f_h": np.column_stack([np.ones_like(t), np.zeros_like(t)]),
+        "f_e": np.zeros((t.size, 2)),
+        "V": (np.exp(-t) if V is None else V)[:, None],
+    }
     return Result(t=t, signals=sig)
 
 
@@ -68,8 +80,13 @@ def test_summary_keys_are_in_the_task_unit():
     # 100 exp(-0.5 t) = 1 px at t = 2 ln(100) = 9.21 s
     assert m["settling_time_s"] == pytest.approx(2 * np.log(100.0), abs=0.011)
     assert m["settling_time_axes_s"] == [m["settling_time_s"], 0.0]
-    metre_names = {"rms_position_error_m", "final_position_error_m", "settling_time_1mm_s",
-                   "settling_time_axes_1mm_s", "final_error_axes_m"}
+    metre_names = {
+        "rms_position_error_m",
+        "final_position_error_m",
+        "settling_time_1mm_s",
+        "settling_time_axes_1mm_s",
+        "final_error_axes_m",
+    }
     assert not metre_names & set(m)  # no key names a unit the values may not be in
 
 

@@ -24,11 +24,11 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from checks import along, d5
-from checks import assert_close as _assert_close
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from checks import along, d5
+from checks import assert_close as _assert_close
 from teleadapt.models.catalog import two_link
 from teleadapt.models.model import side_model
 from teleadapt.models.regressor import ParameterizationError, dynamic_parameterization
@@ -46,9 +46,7 @@ CONFIGS = {
     "free": dict(kind="operator", active=(False, False, False)),
     "grouped_force_xy": dict(kind="operator", force_axes=(0, 1), parameterization="grouped"),
     "grouped_gravity": dict(kind="environment", gravity=9.81, parameterization="grouped"),
-    "grouped_gravity_force_xy": dict(
-        kind="operator", gravity=9.81, force_axes=(0, 1), parameterization="grouped"
-    ),
+    "grouped_gravity_force_xy": dict(kind="operator", gravity=9.81, force_axes=(0, 1), parameterization="grouped"),
 }
 CONFIG_NAMES = list(CONFIGS)
 
@@ -86,7 +84,7 @@ def random_params(sm, rng) -> np.ndarray:
 
 def phys(sm, p) -> dict:
     """Physical reading of ``p``: robot parameters, interaction terms (0 when absent), force, sign."""
-    d = dict(zip(sm.parameter_names, p))
+    d = dict(zip(sm.parameter_names, p, strict=True))
     s = "h" if sm.kind == "operator" else "e"
     return dict(
         l1=d["l1"],
@@ -345,7 +343,7 @@ def test_property_2_robot_alone_skew_symmetry(name):
     for _ in range(25):
         p = random_params(sm, rng)
         q, qd, _, _ = random_state(rng)
-        Mdot = along(lambda x: sm.M_q(x, p), q, qd)
+        Mdot = along(lambda x, p=p: sm.M_q(x, p), q, qd)
         Cq = sm.C_q(q, qd, p)
         scale = np.max(np.abs(Mdot)) + 2 * np.max(np.abs(Cq))
         assert skew_part_error(Mdot - 2 * Cq) <= FD5_TOL * scale
@@ -363,7 +361,7 @@ def test_property_4_combined_model(name):
         b = phys(sm, p)["b"]
         q, qd, _, _ = random_state(rng)
         xi = rng.uniform(-2, 2, 2)
-        Mdot = along(lambda x: sm.M(x, p), q, qd)
+        Mdot = along(lambda x, p=p: sm.M(x, p), q, qd)
         C, J = sm.C(q, qd, p), sm.J(q, p)
         lhs = xi @ (Mdot - 2 * C) @ xi
         rhs = -2 * b * xi @ J.T @ J @ xi
@@ -383,8 +381,8 @@ def test_appendix_1_matrix_step_holds_only_as_a_quadratic_form():
         m_h = phys(sm, p)["m"]
         q, qd, _, _ = random_state(rng)
         J, Jd = sm.J(q, p), sm.J_dot(q, qd, p)
-        Mdot = along(lambda x: sm.M(x, p), q, qd)
-        Mqdot = along(lambda x: sm.M_q(x, p), q, qd)
+        Mdot = along(lambda x, p=p: sm.M(x, p), q, qd)
+        Mqdot = along(lambda x, p=p: sm.M_q(x, p), q, qd)
         printed = Mqdot + 2 * m_h * J.T @ Jd
         correct = Mqdot + m_h * (Jd.T @ J + J.T @ Jd)
         scale = np.max(np.abs(Mdot))
@@ -436,9 +434,7 @@ def test_kinematic_regressor_and_jacobians(name):
         assert_close(sm.Y_k(q, qd) @ theta_hat, J_hat @ qd, 4.0 * np.max(np.abs(qd)), what="Y_k theta_hat = J_hat qd")
         # J = dh/dq by a plain central difference (independent of the symbolic Jacobian)
         step = 1e-6
-        J_fd = np.stack(
-            [(sm.h(q + step * e, p) - sm.h(q - step * e, p)) / (2 * step) for e in np.eye(2)], axis=1
-        )
+        J_fd = np.stack([(sm.h(q + step * e, p) - sm.h(q - step * e, p)) / (2 * step) for e in np.eye(2)], axis=1)
         assert_close(J, J_fd, L, FD2_TOL, "J vs central difference of h")
         # h is the tip of the hand-written point-mass model
         assert_close(sm.h(q, p), positions(q, ph["l1"], ph["l2"])[1], L, what="h")
@@ -446,7 +442,7 @@ def test_kinematic_regressor_and_jacobians(name):
         assert_close(sm.h_k(q, theta_k), sm.h(q, p), L, what="h_k(q, theta_k(p)) = h(q, p)")
         assert_close(sm.h_k(q, theta_hat), positions(q, *theta_hat)[1], 4.0, what="h_k at an estimate")
         # J_dot = d/dt J along qd
-        Jd_fd = along(lambda x: sm.J(x, p), q, qd)
+        Jd_fd = along(lambda x, p=p: sm.J(x, p), q, qd)
         assert_close(sm.J_dot(q, qd, p), Jd_fd, scale, FD5_TOL, "J_dot vs difference of J")
         assert_close(sm.J_dot_k(q, qd, theta_k), sm.J_dot(q, qd, p), scale, what="J_dot_k")
 
@@ -474,7 +470,7 @@ def test_paper_parameter_vectors_are_the_printed_expressions():
         l1 * l2 * kh, l1**2 * (m1 + m2 + mh), l1**2 * bh, f1 * l1, f1 * l2,
     ]  # fmt: skip
     assert len(m.dynamic.theta) == 10
-    assert all(sp.expand(a - b) == 0 for a, b in zip(m.dynamic.theta, expected))
+    assert all(sp.expand(a - b) == 0 for a, b in zip(m.dynamic.theta, expected, strict=True))
     sl = model("slave_contact")
     s = _syms(sl)
     l1, l2, m1, m2, me, be, ke = (s[k] for k in ("l1", "l2", "m1", "m2", "m_e", "b_e", "k_e"))
@@ -483,12 +479,12 @@ def test_paper_parameter_vectors_are_the_printed_expressions():
         l1 * l2 * ke, l1**2 * (m1 + m2 + me), l1**2 * be,
     ]  # fmt: skip
     assert len(sl.dynamic.theta) == 8
-    assert all(sp.expand(a - b) == 0 for a, b in zip(sl.dynamic.theta, expected))
+    assert all(sp.expand(a - b) == 0 for a, b in zip(sl.dynamic.theta, expected, strict=True))
     fr = model("free")
     s = _syms(fr)
     expected = [s["l2"] ** 2 * s["m2"], s["l1"] * s["l2"] * s["m2"], s["l1"] ** 2 * (s["m1"] + s["m2"])]
     assert len(fr.dynamic.theta) == 3
-    assert all(sp.expand(a - b) == 0 for a, b in zip(fr.dynamic.theta, expected))
+    assert all(sp.expand(a - b) == 0 for a, b in zip(fr.dynamic.theta, expected, strict=True))
 
 
 def test_module_copy_of_the_printed_vectors_matches_the_paper():
@@ -566,7 +562,7 @@ def test_printed_C_q_of_section_4_is_wrong():
         assert_close((Cp @ qd)[1], h * qd[0] * qd[1], scale, what="printed row 2")
         row2_gap = max(row2_gap, abs((Cp @ qd)[1] - c_ref[1]) / scale)
         # (b) M_q_dot - 2 C_printed is not skew; M_q_dot - 2 C_ours is
-        Mdot = along(lambda x: sm.M_q(x, p), q, qd)
+        Mdot = along(lambda x, p=p: sm.M_q(x, p), q, qd)
         m_scale = np.max(np.abs(Mdot)) + 2 * np.max(np.abs(Cp))
         assert skew_part_error(Mdot - 2 * C) <= FD5_TOL * m_scale
         skew_gap = max(skew_gap, skew_part_error(Mdot - 2 * Cp) / m_scale)

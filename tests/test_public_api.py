@@ -41,8 +41,9 @@ PUBLIC = {
 
 def _fresh(code: str) -> str:
     """Run ``code`` in a fresh interpreter; its stdout."""
-    out = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
-                         timeout=300, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=300, check=True
+    )
     return out.stdout.strip()
 
 
@@ -71,7 +72,7 @@ def test_version_is_the_distributions():
 
 def test_unknown_attribute_raises_attribute_error_naming_it():
     with pytest.raises(AttributeError, match="no_such_thing"):
-        ta.no_such_thing  # noqa: B018
+        _ = ta.no_such_thing
     assert not hasattr(ta, "load_model")  # the numeric API is ``load_robot`` here
 
 

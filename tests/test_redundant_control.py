@@ -12,9 +12,9 @@ import types
 import numpy as np
 import pytest
 import sympy as sp
-from checks import assert_close, d5
 from scipy.integrate import solve_ivp
 
+from checks import assert_close, d5
 from teleadapt.control.peb import AdaptivePEB, PEBGains
 from teleadapt.control.robust import DampedInverse
 from teleadapt.interaction.forces import ZeroForce
@@ -40,19 +40,30 @@ def planar3():
     """Planar 3R arm in a horizontal plane, 2-D tool-point task; (model, true p)."""
     l1, l2, l3, m1, m2, m3 = sp.symbols("l1 l2 l3 m1 m2 m3", positive=True)
     joints = [RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0)), RevoluteJoint((l2, 0, 0))]
-    arm = chain_arm("planar3", joints, [_rod(m1, l1), _rod(m2, l2), _rod(m3, l3)], (l3, 0, 0),
-                    (l1, l2, l3, m1, m2, m3), (l1, l2, l3), gravity=(0, 0, 0), task_axes=(0, 1))
+    arm = chain_arm(
+        "planar3",
+        joints,
+        [_rod(m1, l1), _rod(m2, l2), _rod(m3, l3)],
+        (l3, 0, 0),
+        (l1, l2, l3, m1, m2, m3),
+        (l1, l2, l3),
+        gravity=(0, 0, 0),
+        task_axes=(0, 1),
+    )
     combined = combine(arm, Interaction.make("environment", 2, mass=False, damping=False, stiffness=False))
-    mdl = _compile("planar3", "environment", arm, combined, group_monomials(combined),
-                   kinematic_parameterization(arm))
+    mdl = _compile("planar3", "environment", arm, combined, group_monomials(combined), kinematic_parameterization(arm))
     assert (mdl.n, mdl.m) == (3, 2)
-    p = mdl.parameter_vector(dict(zip(("l1", "l2", "l3", "m1", "m2", "m3"), L_TRUE + M_TRUE)))
+    p = mdl.parameter_vector(dict(zip(("l1", "l2", "l3", "m1", "m2", "m3"), L_TRUE + M_TRUE, strict=True)))
     return mdl, p
 
 
 def _gains(mdl, alpha=1.5):
-    return PEBGains(alpha=alpha, K=np.array([[40.0, 5.0], [5.0, 30.0]]), L_d=2.0 * np.eye(mdl.p_d),
-                    L_k=np.diag(np.linspace(0.5, 1.0, mdl.w)))
+    return PEBGains(
+        alpha=alpha,
+        K=np.array([[40.0, 5.0], [5.0, 30.0]]),
+        L_d=2.0 * np.eye(mdl.p_d),
+        L_k=np.diag(np.linspace(0.5, 1.0, mdl.w)),
+    )
 
 
 def _law(mdl, **kw):
@@ -71,6 +82,7 @@ def _random_inputs(rng, mdl, p):
 
 
 # -- qd_r: pseudo-inverse and null space ------------------------------------------------------------
+
 
 @pytest.mark.parametrize("k_N", [0.0, 3.0])
 def test_reference_velocity_tracks_task_reference(planar3, k_N):
@@ -132,6 +144,7 @@ def _theta_k_path(law, th_d, t0, th_k0, h):
     for sign in (1, -1):
         th, t, dt = th_k0.copy(), t0, sign * h
         for j in (1, 2):
+
             def f(tt, yy):
                 return _theta_k_rate(law, th_d, tt, yy)
 
@@ -212,8 +225,7 @@ def test_damped_inverse_nonsquare(planar3):
     assert_close(inv(J_near), ref, np.abs(ref).max(), 1e-12, "damped J^#")
     law = _law(mdl, inverse=inv, null_space_gain=1.0)
     q = np.array([0.2, 1e-3, 2e-3])
-    ws = law.prepare(q, np.zeros(3), np.zeros(2), np.zeros(2), np.array([0.01, 0.0]), np.zeros(2),
-                     mdl.theta_d(p), th_k)
+    ws = law.prepare(q, np.zeros(3), np.zeros(2), np.zeros(2), np.array([0.01, 0.0]), np.zeros(2), mdl.theta_d(p), th_k)
     assert_close(ws.J_hat_inv, ref, np.abs(ref).max(), 1e-12, "the law's damped J^#")
     with pytest.raises(ValueError, match="more rows than columns"):
         inv(np.ones((3, 2)))
@@ -255,6 +267,7 @@ def test_redundant_step_allocates_nothing(planar3):
 
 # -- the square path --------------------------------------------------------------------------------
 
+
 def test_square_path_unchanged():
     """m == n: the plain J^-1 formulas, no null-space buffers, and the null-space arguments do nothing."""
     mdl = side_model("two_link_planar", "environment", active=(False, False, False))
@@ -280,8 +293,12 @@ def test_square_path_unchanged():
         qd_r = J_inv @ xd_r
         qdd_r0 = J_inv @ (-alpha * (xd - xd_p) - Jd @ qd_r)
         M_hat = np.stack([mdl.Y_M(q)[j] @ th_d for j in range(2)], axis=1)
-        for got, want, what in ((ws.qd_r, qd_r, "qd_r"), (ws.qdd_r0, qdd_r0, "qdd_r0"),
-                                (qdd_r, J_inv @ xdd_p + qdd_r0, "qdd_r"), (ws.A, M_hat @ J_inv, "A")):
+        for got, want, what in (
+            (ws.qd_r, qd_r, "qd_r"),
+            (ws.qdd_r0, qdd_r0, "qdd_r0"),
+            (qdd_r, J_inv @ xdd_p + qdd_r0, "qdd_r"),
+            (ws.A, M_hat @ J_inv, "A"),
+        ):
             assert_close(got, want, max(1.0, np.abs(want).max()), 1e-12, what)
         ws2 = with_null.prepare(q, qd, x, xd, x_p, xd_p, th_d, th_k)
         tau2, _, qdd_r2 = with_null.finish(ws2, q, qd, xdd_p, th_d)
@@ -290,6 +307,7 @@ def test_square_path_unchanged():
 
 
 # -- constructor errors -----------------------------------------------------------------------------
+
 
 def test_constructor_errors(planar3):
     mdl, _ = planar3
@@ -304,8 +322,9 @@ def test_constructor_errors(planar3):
     with pytest.raises(TypeError, match="DampedInverse"):
         AdaptivePEB(mdl, g, inverse=np.linalg.pinv)
     fake = types.SimpleNamespace(n=2, m=3)  # a 3-D task for a 2-joint arm
-    with pytest.raises(ValueError, match="task dimension m=3 exceeds joint count n=2: the PEB law needs "
-                                         "J_hat to have full row rank"):
+    with pytest.raises(
+        ValueError, match="task dimension m=3 exceeds joint count n=2: the PEB law needs J_hat to have full row rank"
+    ):
         AdaptivePEB(fake, g)
     law = AdaptivePEB(mdl, g, null_space_gain=2, q_null=[0.1, 0.2, 0.3])
     assert law.null_space_gain == 2.0 and law.q_null.tolist() == [0.1, 0.2, 0.3]
@@ -313,6 +332,7 @@ def test_constructor_errors(planar3):
 
 
 # -- closed loop ------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("k_N, T, factor", [(0.0, 2.0, 10.0), (1.0, 1.0, 4.0)])
 def test_closed_loop_redundant_teleoperation(planar3, k_N, T, factor):
@@ -333,17 +353,28 @@ def test_closed_loop_redundant_teleoperation(planar3, k_N, T, factor):
     def side(model):
         gains = PEBGains(alpha=2.0, K=40.0 * np.eye(2), L_d=1e-6 * np.eye(model.p_d), L_k=0.5 * np.eye(model.w))
         law = AdaptivePEB(model, gains, null_space_gain=k_N, q_null=np.array([0.3, 0.9, 0.6]))
-        return Side(model=model, p=p, force=ZeroForce(2), impedance=(0.0, 0.0, 0.0), controller=law,
-                    friction=Friction(viscous=(0.0,) * 3, coulomb=(0.0,) * 3))
+        return Side(
+            model=model,
+            p=p,
+            force=ZeroForce(2),
+            impedance=(0.0, 0.0, 0.0),
+            controller=law,
+            friction=Friction(viscous=(0.0,) * 3, coulomb=(0.0,) * 3),
+        )
 
     loop = ClosedLoop(side(master_mdl), side(mdl), peer_acceleration="exact")
     th_d0 = 0.6 * mdl.theta_d(p)
-    X0 = loop.pack(q_m=np.array([0.3, 0.9, 0.6]), q_s=np.array([0.1, 1.3, 0.4]),
-                   theta_hat_md=th_d0, theta_hat_sd=th_d0, theta_hat_mk=TH_K_WRONG, theta_hat_sk=TH_K_WRONG)
-    sol = solve_ivp(loop.rhs, (0.0, T), X0, method="DOP853", rtol=1e-8, atol=1e-10,
-                    t_eval=np.linspace(0.0, T, 41))
+    X0 = loop.pack(
+        q_m=np.array([0.3, 0.9, 0.6]),
+        q_s=np.array([0.1, 1.3, 0.4]),
+        theta_hat_md=th_d0,
+        theta_hat_sd=th_d0,
+        theta_hat_mk=TH_K_WRONG,
+        theta_hat_sk=TH_K_WRONG,
+    )
+    sol = solve_ivp(loop.rhs, (0.0, T), X0, method="DOP853", rtol=1e-8, atol=1e-10, t_eval=np.linspace(0.0, T, 41))
     assert sol.success, sol.message
-    sig = [loop.signals(t, X) for t, X in zip(sol.t, sol.y.T)]
+    sig = [loop.signals(t, X) for t, X in zip(sol.t, sol.y.T, strict=True)]
     err = np.array([np.linalg.norm(s["x_m"] - s["x_s"]) for s in sig])
     V = np.array([s["V"][0] for s in sig])  # ~7e5: mostly the constant theta_tilde_d term
     assert err[0] > 0.07
@@ -353,6 +384,7 @@ def test_closed_loop_redundant_teleoperation(planar3, k_N, T, factor):
 
 
 # -- joint damping: -k_D s, the extension that damps the null-space part of s ---------------------------
+
 
 def test_joint_damping_adds_minus_k_D_s(planar3):
     mdl, p = planar3

@@ -26,9 +26,9 @@ import math
 
 import numpy as np
 import pytest
+
 from checks import along
 from checks import assert_close as _assert_close
-
 from teleadapt.models.catalog import rehab
 from teleadapt.models.model import side_model
 
@@ -254,7 +254,7 @@ def test_property_2_skew_symmetry(kind):
         q, qd, _, _ = random_state(rng)
         scale = coriolis_scale(v, qd) / max(float(np.max(np.abs(qd))), 1e-12)  # ~ |M_dot|, |C|
         for Mfn, C in ((sm.M, sm.C(q, qd, p)), (sm.M_q, sm.C_q(q, qd, p))):
-            Mdot = along(lambda x: Mfn(x, p), q, qd)
+            Mdot = along(lambda x, Mfn=Mfn, p=p: Mfn(x, p), q, qd)
             assert skew_part_error(Mdot - 2 * C) <= FD5_TOL * scale
             assert_close(Mdot, C + C.T, scale, FD5_TOL, "M_dot = C + C^T")
 
@@ -278,8 +278,13 @@ def test_christoffel_matrix_and_euler_lagrange_vector(kind):
         el = euler_lagrange_coriolis(q, qd, v)
         assert_close(C @ qd, el, coriolis_scale(v, qd), FD5_TOL, "C qd vs Euler-Lagrange")
         # and via the compiled regressor with qdr = qd, qddr = 0
-        assert_close(sm.Y_d(q, qd, qd, np.zeros(2)) @ sm.theta_d(p), el, coriolis_scale(v, qd), FD5_TOL,
-                     "Y_d(q, qd, qd, 0) theta_d vs Euler-Lagrange")
+        assert_close(
+            sm.Y_d(q, qd, qd, np.zeros(2)) @ sm.theta_d(p),
+            el,
+            coriolis_scale(v, qd),
+            FD5_TOL,
+            "Y_d(q, qd, qd, 0) theta_d vs Euler-Lagrange",
+        )
 
 
 def test_printed_C_q_fails_property_2_and_euler_lagrange():
@@ -294,7 +299,7 @@ def test_printed_C_q_fails_property_2_and_euler_lagrange():
         qd = qd + np.sign(qd) * 0.5  # keep both rates away from 0
         cs = coriolis_scale(v, qd)
         m_scale = cs / float(np.max(np.abs(qd)))
-        Mdot = along(lambda x: sm.M(x, p), q, qd)
+        Mdot = along(lambda x, p=p: sm.M(x, p), q, qd)
         el = euler_lagrange_coriolis(q, qd, v)
         Cp, C = printed_C(q, qd, v), sm.C(q, qd, p)
         # ours passes on the same samples
@@ -329,7 +334,7 @@ def test_kinematic_regressor_and_jacobians(kind):
         J = sm.J(q, p)
         # h is the printed task map, J its complex-step Jacobian and the printed J
         assert_close(sm.h(q, p), paper_h(q, l1, l2), L, what="h")
-        J_cs = np.stack(cs_partials(lambda x: paper_h(x, l1, l2), q), axis=1)
+        J_cs = np.stack(cs_partials(lambda x, l1=l1, l2=l2: paper_h(x, l1, l2), q), axis=1)
         assert_close(J, J_cs, L, what="J vs complex-step dh/dq")
         assert_close(J, paper_J(q, l1, l2), L, what="J vs printed J")
         step = 1e-6
@@ -342,13 +347,17 @@ def test_kinematic_regressor_and_jacobians(kind):
         theta_hat = rng.uniform(0.05, 1.0, 2)
         assert_close(sm.h_k(q, theta_hat), paper_h(q, *theta_hat), 2.0, what="h_k at an estimate")
         assert_close(sm.J_k(q, theta_hat), paper_J(q, *theta_hat), 2.0, what="J_k at an estimate")
-        assert_close(sm.Y_k(q, qd) @ theta_hat, paper_J(q, *theta_hat) @ qd, 2.0 * np.max(np.abs(qd)),
-                     what="Y_k theta_hat = J_hat qd")
+        assert_close(
+            sm.Y_k(q, qd) @ theta_hat,
+            paper_J(q, *theta_hat) @ qd,
+            2.0 * np.max(np.abs(qd)),
+            what="Y_k theta_hat = J_hat qd",
+        )
         # J_dot = d/dt J along qd
-        Jd_fd = along(lambda x: sm.J(x, p), q, qd)
+        Jd_fd = along(lambda x, p=p: sm.J(x, p), q, qd)
         scale = L * float(qd @ qd)
         assert_close(sm.J_dot(q, qd, p), Jd_fd, scale, FD5_TOL, "J_dot vs five-point dJ/dt")
-        Jd_hand = along(lambda x: paper_J(x, l1, l2), q, qd)
+        Jd_hand = along(lambda x, l1=l1, l2=l2: paper_J(x, l1, l2), q, qd)
         assert_close(sm.J_dot(q, qd, p), Jd_hand, scale, FD5_TOL, "J_dot vs five-point of printed J")
         assert_close(sm.J_dot_k(q, qd, theta_k), sm.J_dot(q, qd, p), scale, what="J_dot_k")
 
@@ -426,8 +435,12 @@ def test_grouped_contact_model_is_consistent():
     rng = np.random.default_rng(101)
     for _ in range(30):
         v = random_values(rng)
-        v.update(m_h=rng.uniform(0.05, 1.0), b_h=rng.uniform(1.0, 50.0), k_h=rng.uniform(10.0, 1000.0),
-                 f_h1_star=rng.uniform(-20.0, 20.0))
+        v.update(
+            m_h=rng.uniform(0.05, 1.0),
+            b_h=rng.uniform(1.0, 50.0),
+            k_h=rng.uniform(10.0, 1000.0),
+            f_h1_star=rng.uniform(-20.0, 20.0),
+        )
         p = sm.parameter_vector(v)
         q, qd, qdr, qddr = random_state(rng)
         l1, l2 = v["l1"], v["l2"]
@@ -435,8 +448,9 @@ def test_grouped_contact_model_is_consistent():
         M_ref = paper_M(q, v) + v["m_h"] * J.T @ J
         M, C, G = sm.M(q, p), sm.C(q, qd, p), sm.G(q, p)
         assert_close(M, M_ref, np.max(np.abs(M_ref)), what="M with tip mass")
+
         # Coriolis of T = qd^T (M_q + m_h J^T J) qd / 2 plus the damper b_h J^T J qd
-        def M_tip(x):
+        def M_tip(x, l1=l1, l2=l2, v=v):
             Jx = paper_J(x, l1, l2)  # the printed J, checked against dh/dq in the kinematics test
             return paper_M(x, v) + v["m_h"] * Jx.T @ Jx
 

@@ -5,8 +5,8 @@ import re
 
 import numpy as np
 import pytest
-from checks import synthetic_result
 
+from checks import synthetic_result
 from teleadapt.analysis import plots
 from teleadapt.analysis.metrics import summary
 from teleadapt.analysis.report import parameter_table, render_report
@@ -88,9 +88,12 @@ def test_metre_run_is_reported_in_millimetres():
 def test_transparency_error_replaces_f_h_minus_f_e():
     sc = load_scenario(builtin_path("contact_motion"))
     m = _ok(_converging())
-    row = _table_row(render_report({"contact_motion/proposed": m}, {"contact_motion": sc}, {}), "contact_motion/proposed")
-    assert f"| 0.00 N, {3 / np.sqrt(2):#.3g} N |" in row.replace(f"{m['rms_transparency_error'][1]:#.3g}",
-                                                                  f"{3 / np.sqrt(2):#.3g}")
+    row = _table_row(
+        render_report({"contact_motion/proposed": m}, {"contact_motion": sc}, {}), "contact_motion/proposed"
+    )
+    assert f"| 0.00 N, {3 / np.sqrt(2):#.3g} N |" in row.replace(
+        f"{m['rms_transparency_error'][1]:#.3g}", f"{3 / np.sqrt(2):#.3g}"
+    )
     assert "1.20e+03" not in row and "1.2e+03" not in row  # f_h - f_e = 2 f_h would be 1200 N in x
 
 
@@ -98,7 +101,7 @@ def _contact_report(y_errors, x_errors, **overrides):
     """Report of contact_motion with ``e_f`` amplitudes (proposed, baseline) in y and x."""
     sc = load_scenario(builtin_path("contact_motion"))
     metrics = {}
-    for c, ey, ex in zip(("proposed", "baseline"), y_errors, x_errors):
+    for c, ey, ex in zip(("proposed", "baseline"), y_errors, x_errors, strict=True):
         f_h = np.tile([-600.0, -200.0], (T.size, 1))
         error = np.column_stack([ex * np.sin(T), ey * np.sin(T)])
         x = np.column_stack([0.6 + 0 * T, 0.2 + 0 * T])
@@ -131,7 +134,8 @@ def test_failed_run_is_marked_and_no_claim_is_judged_on_it():
         assert "The force claims cannot be checked: the baseline run: **FAILED**" in report
         assert "- y: proposed" not in report
     assert "at t = 0.53 s: the state became non-finite" in _table_row(
-        _contact_report((1.0, 3.0), (10.0, 20.0), **{"contact_motion/baseline": _failed()}), "baseline")
+        _contact_report((1.0, 3.0), (10.0, 20.0), **{"contact_motion/baseline": _failed()}), "baseline"
+    )
 
 
 def test_interrupted_scenario_reports_what_exists():
@@ -173,9 +177,14 @@ def test_figures_of_a_run_that_stopped_early(samples):
         plots.plt.close(fig)
 
 
-@pytest.mark.parametrize("meta, level, label", [({"task_unit": "px", "settling_threshold": 1.0}, 1.0, "1 px"),
-                                                ({"task_unit": "px", "settling_threshold": 0.25}, 0.25, "0.25 px"),
-                                                ({"task_unit": "m"}, 1e-3, "1 mm")])
+@pytest.mark.parametrize(
+    "meta, level, label",
+    [
+        ({"task_unit": "px", "settling_threshold": 1.0}, 1.0, "1 px"),
+        ({"task_unit": "px", "settling_threshold": 0.25}, 0.25, "0.25 px"),
+        ({"task_unit": "m"}, 1e-3, "1 mm"),
+    ],
+)
 def test_comparison_threshold_line_is_in_the_task_unit(meta, level, label):
     fig = plots.comparison_figure([_converging(**meta)])
     line = next(ln for ln in fig.axes[0].get_lines() if ln.get_label() == label)

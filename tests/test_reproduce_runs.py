@@ -21,12 +21,14 @@ from teleadapt.sim.run import output_times, simulate
 
 
 def _run(*args, cwd=None, timeout=600):
-    return subprocess.run([sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=timeout
+    )
 
 
 def _toml(doc: dict) -> str:
     """A minimal TOML writer for scenario documents (tables, arrays, numbers, strings)."""
+
     def value(v):
         if isinstance(v, bool):
             return "true" if v else "false"
@@ -69,14 +71,25 @@ def _diverging(doc):
 @pytest.fixture(scope="module")
 def scenarios(tmp_path_factory):
     d = tmp_path_factory.mktemp("scenarios")
-    return {"good": _scenario_file(d, "good"), "other": _scenario_file(d, "other"),
-            "bad": _scenario_file(d, "bad", _diverging)}
+    return {
+        "good": _scenario_file(d, "good"),
+        "other": _scenario_file(d, "other"),
+        "bad": _scenario_file(d, "bad", _diverging),
+    }
 
 
 def test_a_diverging_run_is_a_result_and_the_others_still_run(tmp_path, scenarios):
     out = tmp_path / "out"
-    proc = _run("reproduce", "--quiet", "--out", str(out), "--scenario", str(scenarios["bad"]),
-                "--scenario", str(scenarios["good"]))
+    proc = _run(
+        "reproduce",
+        "--quiet",
+        "--out",
+        str(out),
+        "--scenario",
+        str(scenarios["bad"]),
+        "--scenario",
+        str(scenarios["good"]),
+    )
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "bad/proposed failed" in proc.stderr
@@ -153,8 +166,17 @@ def test_a_second_reproduce_into_a_locked_folder_stops_at_once(tmp_path, scenari
 
 def test_two_concurrent_reproduce_runs_never_crash_each_other(tmp_path, scenarios):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", "--out", str(out), "--scenario",
-           str(scenarios["good"])]
+    cmd = [
+        sys.executable,
+        "-m",
+        "teleadapt.cli",
+        "reproduce",
+        "--quiet",
+        "--out",
+        str(out),
+        "--scenario",
+        str(scenarios["good"]),
+    ]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(3)]
     results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
     codes = sorted(rc for rc, _ in results)
@@ -170,9 +192,24 @@ def test_two_concurrent_reproduce_runs_never_crash_each_other(tmp_path, scenario
 def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(tmp_path, scenarios):
     out = tmp_path / "out"
     slow = _scenario_file(tmp_path, "slow", duration=60.0)
-    proc = subprocess.Popen([sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", "--out", str(out),
-                             "--scenario", str(scenarios["good"]), "--scenario", str(slow)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "teleadapt.cli",
+            "reproduce",
+            "--quiet",
+            "--out",
+            str(out),
+            "--scenario",
+            str(scenarios["good"]),
+            "--scenario",
+            str(slow),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 300
     while not (out / "good_baseline.csv").exists():
         assert proc.poll() is None, proc.communicate()

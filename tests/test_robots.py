@@ -27,8 +27,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 import sympy as sp
-from checks import along, assert_close
 
+from checks import along, assert_close
 from teleadapt.analysis.metrics import lyapunov_check
 from teleadapt.check import check_model, load_model
 from teleadapt.models import cache as kernel_cache
@@ -77,8 +77,9 @@ class Case:
 def robot(request) -> Case:
     """The robot alone (free motion) under gravity, base parameterization: what ``load_model`` compiles."""
     desc = ROBOTS[request.param]
-    side = side_model(desc, "environment", gravity=gravity_of(desc), active=(False, False, False),
-                      parameterization="base")
+    side = side_model(
+        desc, "environment", gravity=gravity_of(desc), active=(False, False, False), parameterization="base"
+    )
     return Case(desc, side, desc.values())
 
 
@@ -109,9 +110,11 @@ def combined_in_kernel_cache():
     todo.sort(key=lambda n: order.index(n) if n in order else len(order))
 
     def derive(name):
-        code = ("import sys; from teleadapt.models.model import side_model, ROBOTS; d = ROBOTS[sys.argv[1]]; "
-                f"side_model(d, {COMBINED['kind']!r}, gravity=9.81 if d.gravity_direction else 0.0, "
-                f"active={COMBINED['active']!r}, parameterization={COMBINED['parameterization']!r})")
+        code = (
+            "import sys; from teleadapt.models.model import side_model, ROBOTS; d = ROBOTS[sys.argv[1]]; "
+            f"side_model(d, {COMBINED['kind']!r}, gravity=9.81 if d.gravity_direction else 0.0, "
+            f"active={COMBINED['active']!r}, parameterization={COMBINED['parameterization']!r})"
+        )
         subprocess.run([sys.executable, "-c", code, name], capture_output=True, timeout=600, check=False)
 
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -122,8 +125,13 @@ def combined_in_kernel_cache():
 def combined(request, combined_in_kernel_cache) -> Case:
     """The slave/environment combined model (12) with mass, damping and stiffness terms."""
     desc = ROBOTS[request.param]
-    side = side_model(desc, COMBINED["kind"], gravity=gravity_of(desc), active=COMBINED["active"],
-                      parameterization=COMBINED["parameterization"])
+    side = side_model(
+        desc,
+        COMBINED["kind"],
+        gravity=gravity_of(desc),
+        active=COMBINED["active"],
+        parameterization=COMBINED["parameterization"],
+    )
     return Case(desc, side, {**desc.values(), **ENVIRONMENT})
 
 
@@ -149,8 +157,13 @@ def check_skew(c: Case, damping: float = 0.0):
         # the quadratic form, the way the stability proof uses it
         quad = x @ (M_dot - 2.0 * c.side.C(q, qd, c.p)) @ x
         assert abs(quad + 2.0 * damping * (J @ x) @ (J @ x)) <= DERIVATIVE * np.max(np.abs(M_dot)) * (x @ x) * c.side.n
-    assert_close(np.array(sym), np.zeros_like(np.array(sym)), scale(refs), DERIVATIVE,
-                 f"{c.desc.name}: skew part of M_dot - 2C + 2 b J^T J")
+    assert_close(
+        np.array(sym),
+        np.zeros_like(np.array(sym)),
+        scale(refs),
+        DERIVATIVE,
+        f"{c.desc.name}: skew part of M_dot - 2C + 2 b J^T J",
+    )
 
 
 def check_inertia(c: Case):
@@ -173,8 +186,9 @@ def test_property_3_kinematic_regressor(robot):
     assert_close(np.array(lhs), np.array(rhs), scale(rhs), EXACT, f"{robot.desc.name}: Y_k theta_k = J qd")
     for q, qd, *_ in robot.states:  # the controller's kernels at the true theta_k are the plant's
         assert_close(s.J_k(q, theta_k), s.J(q, p), np.max(np.abs(s.J(q, p))), EXACT, "J_k(theta_k) = J")
-        assert_close(s.J_dot_k(q, qd, theta_k), s.J_dot(q, qd, p), np.max(np.abs(s.J(q, p))), EXACT,
-                     "J_dot_k(theta_k) = J_dot")
+        assert_close(
+            s.J_dot_k(q, qd, theta_k), s.J_dot(q, qd, p), np.max(np.abs(s.J(q, p))), EXACT, "J_dot_k(theta_k) = J_dot"
+        )
         assert_close(s.h_k(q, theta_k), s.h(q, p), np.max(np.abs(s.h(q, p))), EXACT, "h_k(theta_k) = h")
 
 
@@ -196,8 +210,9 @@ def test_jacobian_dot_is_dJ_dt(robot):
     s, p = robot.side, robot.p
     for q, qd, *_ in robot.states:
         fd = along(lambda qq: s.J(qq, p), q, qd)
-        assert_close(s.J_dot(q, qd, p), fd, max(np.max(np.abs(fd)), 1e-300), DERIVATIVE,
-                     f"{robot.desc.name}: J_dot vs dJ/dt")
+        assert_close(
+            s.J_dot(q, qd, p), fd, max(np.max(np.abs(fd)), 1e-300), DERIVATIVE, f"{robot.desc.name}: J_dot vs dJ/dt"
+        )
 
 
 def test_gravity_is_switched_on(robot):
@@ -226,8 +241,13 @@ def test_combined_damping_breaks_plain_skew_symmetry(combined):
     M_dot = along(lambda qq: c.side.M(qq, c.p), q, qd)
     S = M_dot - 2.0 * c.side.C(q, qd, c.p)
     J = c.side.J(q, c.p)
-    assert_close((S + S.T) / 2, -2.0 * ENVIRONMENT["b_e"] * J.T @ J, np.max(np.abs(M_dot)), DERIVATIVE,
-                 "symmetric part of M_dot - 2C")
+    assert_close(
+        (S + S.T) / 2,
+        -2.0 * ENVIRONMENT["b_e"] * J.T @ J,
+        np.max(np.abs(M_dot)),
+        DERIVATIVE,
+        "symmetric part of M_dot - 2C",
+    )
     assert np.max(np.abs(S + S.T)) > 1e3 * DERIVATIVE * np.max(np.abs(M_dot))
 
 
@@ -329,11 +349,12 @@ def test_pinocchio_from_written_urdf(name, tmp_path):
     assert S.shape == (side.m, 3)
     sts = states(side.n, seed=7)
     for label, ours, theirs in (
-            ("M", lambda q, qd: side.M(q, p), lambda q, qd: ref.M(q)),
-            ("C qd + G", lambda q, qd: side.C(q, qd, p) @ qd + side.G(q, p), lambda q, qd: ref.bias(q, qd)),
-            ("G", lambda q, qd: side.G(q, p), lambda q, qd: ref.G(q)),
-            ("h", lambda q, qd: side.h(q, p), lambda q, qd: S @ ref.tool_position(q) + offset),
-            ("J", lambda q, qd: side.J(q, p), lambda q, qd: S @ ref.tool_jacobian(q))):
+        ("M", lambda q, qd: side.M(q, p), lambda q, qd: ref.M(q)),
+        ("C qd + G", lambda q, qd: side.C(q, qd, p) @ qd + side.G(q, p), lambda q, qd: ref.bias(q, qd)),
+        ("G", lambda q, qd: side.G(q, p), lambda q, qd: ref.G(q)),
+        ("h", lambda q, qd: side.h(q, p), lambda q, qd: S @ ref.tool_position(q) + offset),
+        ("J", lambda q, qd: side.J(q, p), lambda q, qd: S @ ref.tool_jacobian(q)),
+    ):
         a = np.array([ours(q, qd) for q, qd, *_ in sts])
         b = np.array([theirs(q, qd) for q, qd, *_ in sts])
         assert np.max(np.abs(b)) > 0.0, f"{name}: Pinocchio's {label} is zero"
@@ -347,7 +368,7 @@ def rank_ratio(c: Case, count: int = 30) -> float:
     norms = np.linalg.norm(Y, axis=0)
     # normalising would make a column of pure round-off look independent: no column may vanish
     # (legitimate columns differ by units, e.g. px^2 against kg m^2, by far less than 1e12)
-    assert norms.min() > 1e-12 * norms.max(), dict(zip(c.side.theta_d_names, norms))
+    assert norms.min() > 1e-12 * norms.max(), dict(zip(c.side.theta_d_names, norms, strict=True))
     sv = np.linalg.svd(Y / norms, compute_uv=False)
     return float(sv[-1] / sv[0])
 
@@ -368,8 +389,9 @@ def test_base_parameters_exact_at_other_true_values(robot):
     theta = robot.side.theta_d(p)
     sts = states(robot.side.n, 30, seed=5)
     Y = np.vstack([robot.side.Y_d(*st) for st in sts])
-    tau = np.concatenate([robot.side.M(q, p) @ qqr + robot.side.C(q, qd, p) @ qr + robot.side.G(q, p)
-                          for q, qd, qr, qqr in sts])
+    tau = np.concatenate(
+        [robot.side.M(q, p) @ qqr + robot.side.C(q, qd, p) @ qr + robot.side.G(q, p) for q, qd, qr, qqr in sts]
+    )
     # scale the columns so that the conditioning, not the units, decides the accuracy
     w = np.linalg.norm(Y, axis=0)
     theta_ls = np.linalg.lstsq(Y / w, tau, rcond=None)[0] / w

@@ -36,8 +36,9 @@ def at_1khz_with_encoders(sc):
         assert sc.timing.dt == DT and sc.sensors.encoder_counts and not sc.sensors.measure_velocity
         return sc
     s = as_sampled(sc, dt=DT)
-    return dataclasses.replace(s, sensors=dataclasses.replace(s.sensors, encoder_counts=ENCODER_COUNTS,
-                                                              measure_velocity=False))
+    return dataclasses.replace(
+        s, sensors=dataclasses.replace(s.sensors, encoder_counts=ENCODER_COUNTS, measure_velocity=False)
+    )
 
 
 def _settles(sc) -> float | None:
@@ -56,8 +57,10 @@ def test_builtin_scenario_converges_at_1khz_with_encoders(name):
 
 # -- the rule ------------------------------------------------------------------------------------------
 #: The 3-DOF scenarios' gains before issue 11/7: both diverge at 1 kHz (t = 0.045 s and 0.067 s).
-OLD_GAINS = {"planar3_free_motion": {"K": 200.0, "joint_damping": 2.0, "L_d": 20.0},
-             "spatial3_free_motion": {"K": 20.0, "joint_damping": 0.0, "L_d": 0.5}}
+OLD_GAINS = {
+    "planar3_free_motion": {"K": 200.0, "joint_damping": 2.0, "L_d": 20.0},
+    "spatial3_free_motion": {"K": 20.0, "joint_damping": 0.0, "L_d": 0.5},
+}
 
 
 def _with_gains(sc, K, joint_damping, L_d):

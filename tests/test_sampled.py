@@ -4,8 +4,8 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
-from checks import expect_scenario_error, raw_scenario
 
+from checks import expect_scenario_error, raw_scenario
 from teleadapt.control.peb import make_controller
 from teleadapt.control.robust import BoxProjection, DampedInverse
 from teleadapt.control.sampled import Measurement, SampledPEB
@@ -21,8 +21,9 @@ def rehab():
 
 
 def _sampled(sc, dt, **sensors):
-    tm = dc.replace(sc.timing, policy="sampled", dt=dt, substeps=2, velocity_cutoff_hz=0.2 / dt,
-                    acceleration_cutoff_hz=0.1 / dt)
+    tm = dc.replace(
+        sc.timing, policy="sampled", dt=dt, substeps=2, velocity_cutoff_hz=0.2 / dt, acceleration_cutoff_hz=0.1 / dt
+    )
     sim = dc.replace(sc.simulation, peer_acceleration="filtered", output_dt=0.01)
     return dc.replace(sc, timing=tm, simulation=sim, sensors=dc.replace(sc.sensors, **sensors))
 
@@ -109,8 +110,9 @@ def test_damped_inverse_is_exact_away_from_singularities_and_bounded_near_them()
         assert np.linalg.norm(dls(Js), 2) <= 1.0 / (2 * 0.05 * np.sqrt(1 - (s / 0.02) ** 2)) + 1e-9
 
 
-@pytest.mark.parametrize("dt, fragment", [(0.0, "must be > 0"), (-1e-3, "must be > 0"),
-                                          (0.0007, "must divide the duration 10 s")])
+@pytest.mark.parametrize(
+    "dt, fragment", [(0.0, "must be > 0"), (-1e-3, "must be > 0"), (0.0007, "must divide the duration 10 s")]
+)
 def test_bad_sample_time_is_named(dt, fragment):
     d = raw_scenario("rehab_experiment")
     d["timing"]["dt"] = dt
@@ -172,8 +174,12 @@ def test_realtime_api_rejects_bad_configuration(rehab):
         SampledPEB(master.controller, 1e-3, velocity_cutoff_hz=800.0)
     with pytest.raises(ValueError, match="dt must be > 0"):
         SampledPEB(master.controller, 0.0)
-    law = make_controller("proposed", master.model, master.controller.gains,
-                          projection_k=BoxProjection(np.array([0.3, 0.3]), np.array([0.4, 0.4])))
+    law = make_controller(
+        "proposed",
+        master.model,
+        master.controller.gains,
+        projection_k=BoxProjection(np.array([0.3, 0.3]), np.array([0.4, 0.4])),
+    )
     with pytest.raises(ValueError, match=r"theta_hat_k0\[0\] = 0.2286 lies outside"):
         SampledPEB(law, 1e-3).init(np.zeros(2), np.zeros(2), rehab.master.theta_hat_d0, rehab.master.theta_hat_k0)
 

@@ -4,8 +4,8 @@ import copy
 
 import numpy as np
 import pytest
-from checks import expect_scenario_error, raw_scenario
 
+from checks import expect_scenario_error, raw_scenario
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import ScenarioError, load_scenario
 

@@ -27,8 +27,12 @@ def test_example_2_jacobian_is_the_printed_one():
         q1, q2 = RNG.uniform(-np.pi, np.pi, 2)
         s1, s12, s120 = np.sin(q1), np.sin(q1 + q2), np.sin(q1 + q2 + q0)
         c1, c12, c120 = np.cos(q1), np.cos(q1 + q2), np.cos(q1 + q2 + q0)
-        printed = np.array([[-(l1 * s1 + l2 * s12 + l0 * s120), -(l2 * s12 + l0 * s120)],
-                            [l1 * c1 + l2 * c12 + l0 * c120, l2 * c12 + l0 * c120]])
+        printed = np.array(
+            [
+                [-(l1 * s1 + l2 * s12 + l0 * s120), -(l2 * s12 + l0 * s120)],
+                [l1 * c1 + l2 * c12 + l0 * c120, l2 * c12 + l0 * c120],
+            ]
+        )
         assert_close(mdl.J(np.array([q1, q2]), p), printed, 1.0, 1e-14, "Example 2 J")
 
 

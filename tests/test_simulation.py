@@ -66,10 +66,12 @@ def test_proposed_adapts_kinematic_estimates(free_proposed):
 def test_filtered_peer_acceleration_approaches_exact(free_motion):
     """A fast first-order differentiator of the peer velocity reproduces the exact q_ddot_r loop."""
     exact = simulate(_tight(free_motion), "proposed", duration=3.0)
-    filt = simulate(_tight(free_motion, peer_acceleration="filtered", filter_time_constant=1e-4),
-                    "proposed", duration=3.0)
-    slow = simulate(_tight(free_motion, peer_acceleration="filtered", filter_time_constant=3e-2),
-                    "proposed", duration=3.0)
+    filt = simulate(
+        _tight(free_motion, peer_acceleration="filtered", filter_time_constant=1e-4), "proposed", duration=3.0
+    )
+    slow = simulate(
+        _tight(free_motion, peer_acceleration="filtered", filter_time_constant=3e-2), "proposed", duration=3.0
+    )
     err_fast = np.abs(filt["x_m"] - exact["x_m"]).max()
     err_slow = np.abs(slow["x_m"] - exact["x_m"]).max()
     assert err_fast < 1e-4

@@ -41,9 +41,18 @@ def doc(text):
 
 # -- specs ---------------------------------------------------------------------------------------
 def test_spec_forms_and_layout(doc):
-    plan = make_plan(["gains.alpha=uniform(0.1,0.5)", "both.theta_hat_k0[1]=grid(0.8,1.2,3)",
-                      "master.parameters.m1=list(4,5)", "gains.K_m=loguniform(100,400)",
-                      "slave.parameters.m2=normal(2.3,0.1)"], doc, runs=4, seed=7)
+    plan = make_plan(
+        [
+            "gains.alpha=uniform(0.1,0.5)",
+            "both.theta_hat_k0[1]=grid(0.8,1.2,3)",
+            "master.parameters.m1=list(4,5)",
+            "gains.K_m=loguniform(100,400)",
+            "slave.parameters.m2=normal(2.3,0.1)",
+        ],
+        doc,
+        runs=4,
+        seed=7,
+    )
     assert plan.n_runs == 3 * 2 * 4 and plan.values.shape == (24, 5)
     alpha, k0, m1, K_m, _ = plan.values.T
     assert np.all((0.1 <= alpha) & (alpha < 0.5)) and np.all((100 <= K_m) & (K_m < 400))
@@ -55,9 +64,18 @@ def test_spec_forms_and_layout(doc):
     assert run["gains"]["alpha"] == alpha[5] and run["master"]["parameters"]["m1"] == m1[5]
     assert doc["gains"]["alpha"] == 0.25  # the base document is untouched
     # deterministic in the seed
-    again = make_plan(["gains.alpha=uniform(0.1,0.5)", "both.theta_hat_k0[1]=grid(0.8,1.2,3)",
-                       "master.parameters.m1=list(4,5)", "gains.K_m=loguniform(100,400)",
-                       "slave.parameters.m2=normal(2.3,0.1)"], doc, runs=4, seed=7)
+    again = make_plan(
+        [
+            "gains.alpha=uniform(0.1,0.5)",
+            "both.theta_hat_k0[1]=grid(0.8,1.2,3)",
+            "master.parameters.m1=list(4,5)",
+            "gains.K_m=loguniform(100,400)",
+            "slave.parameters.m2=normal(2.3,0.1)",
+        ],
+        doc,
+        runs=4,
+        seed=7,
+    )
     assert np.array_equal(plan.values, again.values)
     other = make_plan(["gains.alpha=uniform(0.1,0.5)"], doc, runs=4, seed=8)
     assert not np.array_equal(plan.values[:4, 0], other.values[:, 0])
@@ -82,13 +100,25 @@ def test_unknown_name_suggests_close_matches(doc):
         parse_vary("robot=list(1)", doc)
 
 
-@pytest.mark.parametrize("spec, match", [
-    ("uniform(1,1)", "a < b"), ("uniform(2,1)", "a < b"), ("grid(1,2,0)", "n >= 2"), ("grid(1,1,3)", "a != b"),
-    ("grid(1,2,2.5)", "integer n"), ("list()", "at least one value"), ("loguniform(0,1)", "0 < a < b"),
-    ("normal(1,0)", "sigma > 0"), ("normal(1,-1)", "sigma > 0"), ("uniform(1)", "uniform\\(a,b\\)"),
-    ("unifrm(1,2)", "malformed"), ("uniform(1,x)", "must be numbers"), ("uniform(1,inf)", "finite"),
-    ("uniform[1,2]", "malformed"),
-])
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ("uniform(1,1)", "a < b"),
+        ("uniform(2,1)", "a < b"),
+        ("grid(1,2,0)", "n >= 2"),
+        ("grid(1,1,3)", "a != b"),
+        ("grid(1,2,2.5)", "integer n"),
+        ("list()", "at least one value"),
+        ("loguniform(0,1)", "0 < a < b"),
+        ("normal(1,0)", "sigma > 0"),
+        ("normal(1,-1)", "sigma > 0"),
+        ("uniform(1)", "uniform\\(a,b\\)"),
+        ("unifrm(1,2)", "malformed"),
+        ("uniform(1,x)", "must be numbers"),
+        ("uniform(1,inf)", "finite"),
+        ("uniform[1,2]", "malformed"),
+    ],
+)
 def test_bad_specs(doc, spec, match):
     with pytest.raises(SweepError, match=match) as info:
         parse_vary(f"gains.alpha={spec}", doc)
@@ -125,8 +155,12 @@ def test_evaluate_schema_and_divergence(text):
     base = base_document(text, duration=0.05)
     plan = make_plan(["gains.alpha=list(0.2,0.3)"], base)
     rows = evaluate_chunk(base, plan.varies, [0, 1], plan.values, ("proposed", "baseline"))
-    assert [(r["run_id"], r["controller"]) for r in rows] == [(0, "proposed"), (0, "baseline"),
-                                                             (1, "proposed"), (1, "baseline")]
+    assert [(r["run_id"], r["controller"]) for r in rows] == [
+        (0, "proposed"),
+        (0, "baseline"),
+        (1, "proposed"),
+        (1, "baseline"),
+    ]
     assert [r["gains.alpha"] for r in rows] == [0.2, 0.2, 0.3, 0.3]
     assert all(set(r) == {"run_id", "controller", "gains.alpha", *METRICS} for r in rows)
     assert all(r["diverged"] == 0.0 and math.isnan(r["settling_time_s"]) and r["rms_position_error"] > 0 for r in rows)
@@ -145,8 +179,11 @@ def _store(root, text, seed=0, names=("gains.alpha",)):
 
 
 def _rows(runs):
-    return [{"run_id": r, "controller": c, "gains.alpha": 0.1 * r, **dict.fromkeys(METRICS, 0.5)}
-            for r in runs for c in ("proposed", "baseline")]
+    return [
+        {"run_id": r, "controller": c, "gains.alpha": 0.1 * r, **dict.fromkeys(METRICS, 0.5)}
+        for r in runs
+        for c in ("proposed", "baseline")
+    ]
 
 
 def test_store_parts_resume_and_finish(tmp_path, text):
@@ -217,8 +254,23 @@ def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
         port = s.getsockname()[1]
     out = tmp_path / "out"
     start = time.monotonic()
-    rc = main(["sweep", "free_motion", "--vary", "gains.alpha=uniform(0.1,0.5)", "--runs", "2", "--duration", "0.05",
-               "--out", str(out), "--scheduler", f"tcp://127.0.0.1:{port}", "--quiet"])
+    rc = main(
+        [
+            "sweep",
+            "free_motion",
+            "--vary",
+            "gains.alpha=uniform(0.1,0.5)",
+            "--runs",
+            "2",
+            "--duration",
+            "0.05",
+            "--out",
+            str(out),
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+            "--quiet",
+        ]
+    )
     assert rc == 2 and time.monotonic() - start < 15
     assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port} within 5 s" in capsys.readouterr().err
     assert not out.exists()
@@ -232,9 +284,28 @@ def _digest(path):
 def test_killed_sweep_resumes_without_recomputing(tmp_path):
     """A real sweep on the embedded cluster, SIGKILLed with its workers midway, then rerun."""
     out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "teleadapt.sweep.cli", "sweep", "free_motion", "--vary",
-           "gains.alpha=uniform(0.1,0.5)", "--vary", "both.theta_hat_k0[0]=list(0.9,1.1)", "--runs", "6",
-           "--seed", "3", "--duration", "0.05", "--chunk-size", "2", "--out", str(out), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "teleadapt.sweep.cli",
+        "sweep",
+        "free_motion",
+        "--vary",
+        "gains.alpha=uniform(0.1,0.5)",
+        "--vary",
+        "both.theta_hat_k0[0]=list(0.9,1.1)",
+        "--runs",
+        "6",
+        "--seed",
+        "3",
+        "--duration",
+        "0.05",
+        "--chunk-size",
+        "2",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     parts = out / "parts"
     env = {**os.environ, TEST_DELAY_ENV: "1.5"}  # every chunk takes >= 1.5 s: 6 chunks, 2 workers
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -258,7 +329,7 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path):
     assert len(list(parts.glob("part-*.parquet"))) == 6
     table = pq.read_table(out / "results.parquet")
     assert table.column_names == ["run_id", "controller", "gains.alpha", "both.theta_hat_k0[0]", *METRICS]
-    pairs = list(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist()))
+    pairs = list(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist(), strict=True))
     assert sorted(pairs) == sorted((r, c) for r in range(12) for c in ("proposed", "baseline"))
     assert all(not math.isnan(v) for v in table.column("rms_position_error").to_pylist())
     assert set(table.column("both.theta_hat_k0[0]").to_pylist()) == {0.9, 1.1}
@@ -278,8 +349,21 @@ def scheduler():
 
 
 def test_existing_scheduler_and_a_failing_run(tmp_path, scheduler, capsys, monkeypatch):
-    args = ["sweep", "free_motion", "--vary", "gains.alpha=list(0.2,0.3,0.4)", "--duration", "0.05",
-            "--controllers", "proposed", "--chunk-size", "2", "--scheduler", scheduler, "--quiet"]
+    args = [
+        "sweep",
+        "free_motion",
+        "--vary",
+        "gains.alpha=list(0.2,0.3,0.4)",
+        "--duration",
+        "0.05",
+        "--controllers",
+        "proposed",
+        "--chunk-size",
+        "2",
+        "--scheduler",
+        scheduler,
+        "--quiet",
+    ]
     assert main(args + ["--out", str(tmp_path / "ok")]) == 0
     table = pq.read_table(tmp_path / "ok" / "results.parquet")
     assert table.column("gains.alpha").to_pylist() == [0.2, 0.3, 0.4]
@@ -302,9 +386,25 @@ def test_a_thousand_run_sweep_completes_on_the_embedded_cluster(tmp_path, capsys
     from teleadapt.cli import main
 
     out = tmp_path / "big"
-    code = main(["sweep", "free_motion", "--vary", "both.theta_hat_k0[0]=uniform(0.9,1.1)",
-                 "--vary", "gains.alpha=uniform(0.2,0.3)", "--runs", "1000", "--duration", "0.05",
-                 "--chunk-size", "100", "--out", str(out), "--quiet"])
+    code = main(
+        [
+            "sweep",
+            "free_motion",
+            "--vary",
+            "both.theta_hat_k0[0]=uniform(0.9,1.1)",
+            "--vary",
+            "gains.alpha=uniform(0.2,0.3)",
+            "--runs",
+            "1000",
+            "--duration",
+            "0.05",
+            "--chunk-size",
+            "100",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     table = pq.read_table(out / "results.parquet")
     assert table.num_rows == 2000

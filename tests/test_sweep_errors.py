@@ -48,24 +48,37 @@ def test_duplicate_controllers_in_the_scenario_file(tmp_path, capsys):
     path.write_text(text.replace('controllers = ["proposed", "baseline"]', 'controllers = ["proposed", "proposed"]'))
     assert 'controllers = ["proposed", "proposed"]' in path.read_text()
     line = _refused(capsys, [str(path), *QUICK, "--out", str(tmp_path / "o")])
-    assert line == ("teleadapt sweep: the scenario is invalid: controllers[1]: 'proposed' is listed twice "
-                    "(also controllers[0]); list each controller once")
+    assert line == (
+        "teleadapt sweep: the scenario is invalid: controllers[1]: 'proposed' is listed twice "
+        "(also controllers[0]); list each controller once"
+    )
 
 
 # -- the scheduler address --------------------------------------------------------------------------------
 FORM = "expected SCHEME://HOST:PORT such as tcp://10.0.0.5:8786, with SCHEME one of tcp, tls, ws, wss, ucx, inproc"
 
 
-@pytest.mark.parametrize("address, message", [
-    ("foo://127.0.0.1:8786", f"--scheduler 'foo://127.0.0.1:8786': unknown scheme 'foo'; {FORM}"),
-    ("tcp://127.0.0.1", f"--scheduler 'tcp://127.0.0.1': no port; {FORM}"),
-    ("", f"--scheduler: empty address; {FORM}"),
-    ("tcp://:8786", f"--scheduler 'tcp://:8786': '' is not a host name or IP address (an IPv6 address goes in "
-                    f"brackets, [::1]); {FORM}"),
-    ("tcp://host:99999", "--scheduler 'tcp://host:99999': the port must be an integer from 1 to 65535, got '99999'"),
-    ("tcp://host:8786/path", "--scheduler 'tcp://host:8786/path': the port must be an integer from 1 to 65535, "
-                             "got '8786/path'"),
-])
+@pytest.mark.parametrize(
+    "address, message",
+    [
+        ("foo://127.0.0.1:8786", f"--scheduler 'foo://127.0.0.1:8786': unknown scheme 'foo'; {FORM}"),
+        ("tcp://127.0.0.1", f"--scheduler 'tcp://127.0.0.1': no port; {FORM}"),
+        ("", f"--scheduler: empty address; {FORM}"),
+        (
+            "tcp://:8786",
+            f"--scheduler 'tcp://:8786': '' is not a host name or IP address (an IPv6 address goes in "
+            f"brackets, [::1]); {FORM}",
+        ),
+        (
+            "tcp://host:99999",
+            "--scheduler 'tcp://host:99999': the port must be an integer from 1 to 65535, got '99999'",
+        ),
+        (
+            "tcp://host:8786/path",
+            "--scheduler 'tcp://host:8786/path': the port must be an integer from 1 to 65535, got '8786/path'",
+        ),
+    ],
+)
 def test_malformed_scheduler_is_refused_at_once(tmp_path, capsys, address, message):
     start = time.monotonic()
     line = _refused(capsys, ["free_motion", *QUICK, "--out", str(tmp_path / "o"), "--scheduler", address])
@@ -77,8 +90,13 @@ def test_malformed_scheduler_is_refused_at_once(tmp_path, capsys, address, messa
 def test_scheduler_address_forms():
     from teleadapt.sweep.spec import check_scheduler_address
 
-    for good in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://sched.example.org:8786", "ws://[::1]:8786",
-                 "inproc://10.0.0.1/1234/1"):
+    for good in (
+        "tcp://127.0.0.1:8786",
+        "127.0.0.1:8786",
+        "tls://sched.example.org:8786",
+        "ws://[::1]:8786",
+        "inproc://10.0.0.1/1234/1",
+    ):
         assert check_scheduler_address(good) == good
     for bad in ("tcp://::1:8786", "ucx://host", "inproc://", "   "):
         with pytest.raises(SweepError, match="--scheduler"):
@@ -111,37 +129,81 @@ def test_an_output_folder_that_cannot_be_written(capsys, where):
 def test_an_output_folder_under_a_file(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
     line = _refused(capsys, ["free_motion", *QUICK, "--out", str(tmp_path / "file" / "sweep")])
-    assert line == f"teleadapt sweep: --out {tmp_path / 'file' / 'sweep'}: {tmp_path / 'file'} is not a folder; " \
-                   "choose another --out"
+    assert (
+        line == f"teleadapt sweep: --out {tmp_path / 'file' / 'sweep'}: {tmp_path / 'file'} is not a folder; "
+        "choose another --out"
+    )
 
 
 # -- durations ---------------------------------------------------------------------------------------
 def test_a_duration_that_is_not_whole_samples_is_refused_at_validation(tmp_path, capsys):
-    line = _refused(capsys, ["rehab_experiment", "--vary", "gains.alpha=list(0.2)", "--duration", "0.0105",
-                             "--out", str(tmp_path / "o"), "--quiet"])
-    assert line == ("teleadapt sweep: --duration: must be a whole number of samples timing.dt = 0.001 s of "
-                    "rehab_experiment, got 0.0105 s (10.5 samples; e.g. 0.01 s)")
+    line = _refused(
+        capsys,
+        [
+            "rehab_experiment",
+            "--vary",
+            "gains.alpha=list(0.2)",
+            "--duration",
+            "0.0105",
+            "--out",
+            str(tmp_path / "o"),
+            "--quiet",
+        ],
+    )
+    assert line == (
+        "teleadapt sweep: --duration: must be a whole number of samples timing.dt = 0.001 s of "
+        "rehab_experiment, got 0.0105 s (10.5 samples; e.g. 0.01 s)"
+    )
     # a continuous-time scenario runs with 1 ms samples in a sweep, whatever its (unused) timing.dt
     text = builtin_path("free_motion").read_text(encoding="utf-8").replace("duration = 60.0", "duration = 0.0505", 1)
     path = tmp_path / "half_ms.toml"
     path.write_text(text + "\n[timing]\ndt = 0.0005\n")
     assert tomllib.loads(path.read_text())["duration"] == 0.0505
     line = _refused(capsys, [str(path), "--vary", "gains.alpha=list(0.2)", "--out", str(tmp_path / "o"), "--quiet"])
-    assert line == ("teleadapt sweep: the scenario is invalid: duration: a sweep runs a continuous-time scenario "
-                    "with 0.001 s samples, so the duration must be a whole number of them, got 0.0505 s")
+    assert line == (
+        "teleadapt sweep: the scenario is invalid: duration: a sweep runs a continuous-time scenario "
+        "with 0.001 s samples, so the duration must be a whole number of them, got 0.0505 s"
+    )
     assert not (tmp_path / "o").exists()
 
 
 def test_a_sweep_that_cannot_finish_is_refused_with_the_numbers(tmp_path, capsys):
-    line = _refused(capsys, ["free_motion", "--vary", "gains.alpha=list(0.2,0.3)", "--duration", "1e9",
-                             "--out", str(tmp_path / "o"), "--quiet"])
-    assert line.startswith("teleadapt sweep: this sweep is 2 run(s) x 2 controller(s) of 1e+09 s at 0.001 s samples: "
-                           "4,000,000,000,000 closed-loop steps, at least ")
-    assert line.endswith(" h of compute, over the limit of --max-hours 24; shorten the duration, make fewer runs, "
-                         "or raise --max-hours")
+    line = _refused(
+        capsys,
+        [
+            "free_motion",
+            "--vary",
+            "gains.alpha=list(0.2,0.3)",
+            "--duration",
+            "1e9",
+            "--out",
+            str(tmp_path / "o"),
+            "--quiet",
+        ],
+    )
+    assert line.startswith(
+        "teleadapt sweep: this sweep is 2 run(s) x 2 controller(s) of 1e+09 s at 0.001 s samples: "
+        "4,000,000,000,000 closed-loop steps, at least "
+    )
+    assert line.endswith(
+        " h of compute, over the limit of --max-hours 24; shorten the duration, make fewer runs, or raise --max-hours"
+    )
     # the limit is the user's: ten 1e4 s runs are 2e8 steps, more than a second of compute
-    line = _refused(capsys, ["free_motion", "--vary", "gains.alpha=grid(0.2,0.3,10)", "--duration", "1e4",
-                             "--max-hours", "0.0001", "--out", str(tmp_path / "o"), "--quiet"])
+    line = _refused(
+        capsys,
+        [
+            "free_motion",
+            "--vary",
+            "gains.alpha=grid(0.2,0.3,10)",
+            "--duration",
+            "1e4",
+            "--max-hours",
+            "0.0001",
+            "--out",
+            str(tmp_path / "o"),
+            "--quiet",
+        ],
+    )
     assert "200,000,000 closed-loop steps" in line and "over the limit of --max-hours 0.0001" in line
     line = _refused(capsys, ["free_motion", *QUICK, "--max-hours", "0", "--out", str(tmp_path / "o")])
     assert line == "teleadapt sweep: --max-hours must be a finite number > 0, got 0.0"
@@ -163,8 +225,14 @@ def _same(a, b) -> bool:
     """Equal tables, NaN (a run that never settled) equal to NaN."""
     if a.column_names != b.column_names:
         return False
-    return all(np.array_equal(np.asarray(a.column(c).to_pylist()), np.asarray(b.column(c).to_pylist()),
-                              equal_nan=a.column(c).type != "string") for c in a.column_names)
+    return all(
+        np.array_equal(
+            np.asarray(a.column(c).to_pylist()),
+            np.asarray(b.column(c).to_pylist()),
+            equal_nan=a.column(c).type != "string",
+        )
+        for c in a.column_names
+    )
 
 
 def test_a_corrupt_results_file_is_rebuilt_from_intact_parts(tmp_path, capsys):
@@ -177,9 +245,11 @@ def test_a_corrupt_results_file_is_rebuilt_from_intact_parts(tmp_path, capsys):
     results.write_bytes(b"PAR1 not a parquet file")
     assert main(["sweep", *args]) == 0
     captured = capsys.readouterr()
-    assert captured.err.strip() == (f"teleadapt sweep: {results} is corrupt (unreadable: Parquet magic bytes not found "
-                                    "in footer. Either the file is corrupted or this is not a parquet file.); "
-                                    f"rebuilding it from {out / 'parts'}")
+    assert captured.err.strip() == (
+        f"teleadapt sweep: {results} is corrupt (unreadable: Parquet magic bytes not found "
+        "in footer. Either the file is corrupted or this is not a parquet file.); "
+        f"rebuilding it from {out / 'parts'}"
+    )
     assert _same(pq.read_table(results), good) and f"{results} (2 rows)" in captured.out
 
     pq.write_table(good.slice(0, 1), results)  # readable, but not this sweep's rows
@@ -190,9 +260,11 @@ def test_a_corrupt_results_file_is_rebuilt_from_intact_parts(tmp_path, capsys):
     results.write_bytes(b"PAR1 not a parquet file")
     os.remove(out / "parts" / "part-00000.parquet")
     line = _refused(capsys, args)
-    assert line == (f"teleadapt sweep: {results} is corrupt (unreadable: Parquet magic bytes not found in footer. "
-                    f"Either the file is corrupted or this is not a parquet file.) and the parts in {out / 'parts'} "
-                    "are incomplete; pass --overwrite to discard this sweep and compute it again")
+    assert line == (
+        f"teleadapt sweep: {results} is corrupt (unreadable: Parquet magic bytes not found in footer. "
+        f"Either the file is corrupted or this is not a parquet file.) and the parts in {out / 'parts'} "
+        "are incomplete; pass --overwrite to discard this sweep and compute it again"
+    )
     assert main(["sweep", *args, "--overwrite"]) == 0
     table = pq.read_table(results)
     assert table.column("run_id").to_pylist() == [0, 1]

@@ -25,11 +25,19 @@ import numpy as np
 import sympy as sp
 
 from .models.chain import InertialLink, RigidLink
-from .models.model import ROBOTS  # noqa: F401  (one registry: the models' own)
+from .models.model import ROBOTS as ROBOTS  # re-exported: one registry, the models' own
 from .robot import RobotModel, load_description, load_model  # re-exported: the numeric API lives in robot.py
 
-__all__ = ["RobotModel", "CheckLine", "CheckReport", "load_description", "load_model", "check_model",
-           "EXACT_TOL", "DERIVATIVE_TOL"]
+__all__ = [
+    "RobotModel",
+    "CheckLine",
+    "CheckReport",
+    "load_description",
+    "load_model",
+    "check_model",
+    "EXACT_TOL",
+    "DERIVATIVE_TOL",
+]
 
 EXACT_TOL = 1e-9
 DERIVATIVE_TOL = 1e-7
@@ -45,8 +53,9 @@ class CheckLine:
 
     def format(self) -> str:
         worst = "       -" if self.worst is None else f"{self.worst:8.1e}"
-        return f"{self.status:4s}  {worst}  (tol {self.tolerance:.0e})  {self.name}" + \
-            (f"  [{self.detail}]" if self.detail else "")
+        return f"{self.status:4s}  {worst}  (tol {self.tolerance:.0e})  {self.name}" + (
+            f"  [{self.detail}]" if self.detail else ""
+        )
 
 
 @dataclass(frozen=True)
@@ -60,8 +69,13 @@ class CheckReport:
         return all(line.status != "FAIL" for line in self.lines)
 
     def format(self) -> str:
-        return "\n".join([*self.header, *(line.format() for line in self.lines),
-                          "all checks passed" if self.ok else "SOME CHECKS FAILED"])
+        return "\n".join(
+            [
+                *self.header,
+                *(line.format() for line in self.lines),
+                "all checks passed" if self.ok else "SOME CHECKS FAILED",
+            ]
+        )
 
 
 def _rel(errors, refs) -> float:
@@ -109,16 +123,18 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
     # Property 1 (and 4 on a combined model)
     lhs = [model.Y_d(q, qd, qr, qqr) @ model.theta_d for q, qd, qr, qqr in states]
     rhs = [model.M(q) @ qqr + model.C(q, qd) @ qr + model.G(q) for q, qd, qr, qqr in states]
-    lines.append(_line("Y_d theta_d = M qddr + C qdr + G", _rel([a - b for a, b in zip(lhs, rhs)], rhs), EXACT_TOL))
+    lines.append(
+        _line("Y_d theta_d = M qddr + C qdr + G", _rel([a - b for a, b in zip(lhs, rhs, strict=True)], rhs), EXACT_TOL)
+    )
     # Property 3
     lhs = [model.Y_k(q, qd) @ model.theta_k for q, qd, *_ in states]
     rhs = [model.jacobian(q) @ qd for q, qd, *_ in states]
-    lines.append(_line("Y_k theta_k = J qd", _rel([a - b for a, b in zip(lhs, rhs)], rhs), EXACT_TOL))
+    lines.append(_line("Y_k theta_k = J qd", _rel([a - b for a, b in zip(lhs, rhs, strict=True)], rhs), EXACT_TOL))
     # Property 2 (robot) / 4 (combined): M_dot - 2C skew-symmetric; on a combined model with damping b
     # its symmetric part is -2 b J^T J (docs/paper-errata.md, entry 8), which is taken out first
     b = next((model.values[k] for k in ("b_e", "b_h") if k in model.side.parameter_names), 0.0)
     skew, Ms = [], []
-    for q, qd, x, _ in states:
+    for q, qd, _x, _ in states:
         Md = _d(model.M, q, qd)
         J = model.jacobian(q)
         S = Md - 2 * model.C(q, qd) + 2 * b * J.T @ J
@@ -133,8 +149,15 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
         lines.append(_line(label, _rel(skew, Ms), DERIVATIVE_TOL, "M_dot by differences"))
     eig = min(float(np.linalg.eigvalsh(model.M(q)).min()) for q, *_ in states)
     asym = _rel([model.M(q) - model.M(q).T for q, *_ in states], [model.M(q) for q, *_ in states])
-    lines.append(CheckLine("M symmetric positive definite", asym, EXACT_TOL,
-                           "pass" if eig > 0 and asym <= EXACT_TOL else "FAIL", f"min eigenvalue {eig:.3g}"))
+    lines.append(
+        CheckLine(
+            "M symmetric positive definite",
+            asym,
+            EXACT_TOL,
+            "pass" if eig > 0 and asym <= EXACT_TOL else "FAIL",
+            f"min eigenvalue {eig:.3g}",
+        )
+    )
     # J = dh/dq and J_dot = dJ/dt
     err, ref = [], []
     for q, qd, *_ in states:
@@ -150,15 +173,26 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
     Y = np.vstack([model.Y_d(*st) for st in states])
     sv = np.linalg.svd(Y / np.maximum(np.linalg.norm(Y, axis=0), 1e-300), compute_uv=False)
     ratio = float(sv[-1] / sv[0])
-    lines.append(CheckLine(f"Y_d columns full rank ({Y.shape[1]} parameters)", ratio, 1e-8,
-                           "pass" if ratio > 1e-8 else "FAIL",
-                           f"smallest/largest singular value of the scaled stack; {model.parameterization} set"))
-    lines.extend(_pinocchio_lines(model, states) if pinocchio else
-                 [CheckLine("Pinocchio agreement", None, EXACT_TOL, "skip", "not requested")])
-    header = (f"{model.description.name}: n = {n} joints, m = {m} task axes, {model.side.p_d} dynamic and "
-              f"{model.side.w} kinematic parameters, gravity {model.gravity:g} m/s^2",
-              *((model.description.summary,) if model.description.summary else ()),
-              f"compiled in {model.side.build_seconds:.2f} s" + (" (kernel cache)" if model.side.from_cache else ""))
+    lines.append(
+        CheckLine(
+            f"Y_d columns full rank ({Y.shape[1]} parameters)",
+            ratio,
+            1e-8,
+            "pass" if ratio > 1e-8 else "FAIL",
+            f"smallest/largest singular value of the scaled stack; {model.parameterization} set",
+        )
+    )
+    lines.extend(
+        _pinocchio_lines(model, states)
+        if pinocchio
+        else [CheckLine("Pinocchio agreement", None, EXACT_TOL, "skip", "not requested")]
+    )
+    header = (
+        f"{model.description.name}: n = {n} joints, m = {m} task axes, {model.side.p_d} dynamic and "
+        f"{model.side.w} kinematic parameters, gravity {model.gravity:g} m/s^2",
+        *((model.description.summary,) if model.description.summary else ()),
+        f"compiled in {model.side.build_seconds:.2f} s" + (" (kernel cache)" if model.side.from_cache else ""),
+    )
     return CheckReport(model.description.name, tuple(lines), header)
 
 
@@ -183,9 +217,11 @@ def _pinocchio_lines(model: RobotModel, states) -> list[CheckLine]:
     try:
         from .models.pinocchio_ref import PinocchioReference
         from .models.urdf_writer import chain_to_urdf
+
         vals = model.values
-        text = chain_to_urdf(model.description.name, chain.joints, [_rigid(ln, vals) for ln in chain.links],
-                             chain.tool_xyz, vals)
+        text = chain_to_urdf(
+            model.description.name, chain.joints, [_rigid(ln, vals) for ln in chain.links], chain.tool_xyz, vals
+        )
         gvec = model.gravity * np.array(chain.gravity_direction, float)
         ref_engine = PinocchioReference.from_urdf_string(text, gravity=gvec)
     except ImportError as exc:
@@ -193,18 +229,24 @@ def _pinocchio_lines(model: RobotModel, states) -> list[CheckLine]:
     S, offset = chain.task_map(vals)
     out = []
     for label, ours, theirs in (
-            ("M", lambda st: model.M(st[0]), lambda st: ref_engine.M(st[0])),
-            ("C qd + G", lambda st: model.C(st[0], st[1]) @ st[1] + model.G(st[0]),
-             lambda st: ref_engine.bias(st[0], st[1])),
-            ("G", lambda st: model.G(st[0]), lambda st: ref_engine.G(st[0])),
-            ("task position h", lambda st: model.fk(st[0]), lambda st: S @ ref_engine.tool_position(st[0]) + offset),
-            ("J", lambda st: model.jacobian(st[0]), lambda st: S @ ref_engine.tool_jacobian(st[0]))):
+        ("M", lambda st: model.M(st[0]), lambda st: ref_engine.M(st[0])),
+        (
+            "C qd + G",
+            lambda st: model.C(st[0], st[1]) @ st[1] + model.G(st[0]),
+            lambda st: ref_engine.bias(st[0], st[1]),
+        ),
+        ("G", lambda st: model.G(st[0]), lambda st: ref_engine.G(st[0])),
+        ("task position h", lambda st: model.fk(st[0]), lambda st: S @ ref_engine.tool_position(st[0]) + offset),
+        ("J", lambda st: model.jacobian(st[0]), lambda st: S @ ref_engine.tool_jacobian(st[0])),
+    ):
         a = [ours(st) for st in states]
         b = [theirs(st) for st in states]
         if label == "G" and max(float(np.max(np.abs(x))) for x in b) == 0.0:
-            out.append(CheckLine(f"Pinocchio: {label}", 0.0, EXACT_TOL, "pass", "zero (no gravity)")
-                       if all(np.all(x == 0) for x in a) else
-                       CheckLine(f"Pinocchio: {label}", float("inf"), EXACT_TOL, "FAIL", "ours is non-zero"))
+            out.append(
+                CheckLine(f"Pinocchio: {label}", 0.0, EXACT_TOL, "pass", "zero (no gravity)")
+                if all(np.all(x == 0) for x in a)
+                else CheckLine(f"Pinocchio: {label}", float("inf"), EXACT_TOL, "FAIL", "ours is non-zero")
+            )
             continue
-        out.append(_line(f"Pinocchio: {label}", _rel([x - y for x, y in zip(a, b)], b), EXACT_TOL))
+        out.append(_line(f"Pinocchio: {label}", _rel([x - y for x, y in zip(a, b, strict=True)], b), EXACT_TOL))
     return out

@@ -16,24 +16,33 @@ def _check_model(args) -> int:
     from .models.regressor import ParameterizationError
     from .models.urdf import URDFError
 
-    if args.task_axes is not None and (not args.task_axes or set(args.task_axes) - set("xyz")
-                                       or len(set(args.task_axes)) != len(args.task_axes)):
-        print(f"teleadapt check-model: --task-axes must be distinct letters of xyz, got {args.task_axes!r}",
-              file=sys.stderr)
+    if args.task_axes is not None and (
+        not args.task_axes or set(args.task_axes) - set("xyz") or len(set(args.task_axes)) != len(args.task_axes)
+    ):
+        print(
+            f"teleadapt check-model: --task-axes must be distinct letters of xyz, got {args.task_axes!r}",
+            file=sys.stderr,
+        )
         return 2
     import math
 
-    for bad, text in ((args.samples < 1, f"--samples must be an integer >= 1, got {args.samples}"),
-                      (args.seed < 0, f"--seed must be an integer >= 0, got {args.seed}"),
-                      (not math.isfinite(args.gravity),
-                       f"--gravity must be a finite number [m/s^2], got {args.gravity}")):
+    for bad, text in (
+        (args.samples < 1, f"--samples must be an integer >= 1, got {args.samples}"),
+        (args.seed < 0, f"--seed must be an integer >= 0, got {args.seed}"),
+        (not math.isfinite(args.gravity), f"--gravity must be a finite number [m/s^2], got {args.gravity}"),
+    ):
         if bad:
             print(f"teleadapt check-model: {text}", file=sys.stderr)
             return 2
     try:
         axes = None if args.task_axes is None else tuple("xyz".index(c) for c in args.task_axes)
-        model = load_model(args.description, args.uncertain or None, gravity=args.gravity,
-                           parameterization=args.parameterization, task_axes=axes)
+        model = load_model(
+            args.description,
+            args.uncertain or None,
+            gravity=args.gravity,
+            parameterization=args.parameterization,
+            task_axes=axes,
+        )
     except (DescriptionError, URDFError, ParameterizationError, ValueError) as exc:
         print(f"teleadapt check-model: {exc}", file=sys.stderr)
         return 2
@@ -55,20 +64,30 @@ def build_parser() -> argparse.ArgumentParser:
     add_reproduce(sub)
     chk = sub.add_parser("check-model", help="compile a robot and check its identities and Pinocchio agreement")
     chk.add_argument("description", metavar="DESCRIPTION", help="a built-in robot name or a URDF file")
-    chk.add_argument("--uncertain", nargs="+", metavar="NAME", default=[],
-                     help="URDF values to make uncertain: LINK.mass, LINK.mx|my|mz, LINK.ixx..izz, JOINT.x|y|z, "
-                          "tool.x|y|z; LINK is a moving link's URDF name or link1..linkN in chain order, JOINT a "
-                          "joint's URDF name (default: every link's inertial values and the non-zero link "
-                          "translations)")
-    chk.add_argument("--task-axes", default=None, metavar="AXES",
-                     help="tool coordinates forming the task of a URDF, e.g. xy (default: xyz)")
+    chk.add_argument(
+        "--uncertain",
+        nargs="+",
+        metavar="NAME",
+        default=[],
+        help="URDF values to make uncertain: LINK.mass, LINK.mx|my|mz, LINK.ixx..izz, JOINT.x|y|z, "
+        "tool.x|y|z; LINK is a moving link's URDF name or link1..linkN in chain order, JOINT a "
+        "joint's URDF name (default: every link's inertial values and the non-zero link "
+        "translations)",
+    )
+    chk.add_argument(
+        "--task-axes",
+        default=None,
+        metavar="AXES",
+        help="tool coordinates forming the task of a URDF, e.g. xy (default: xyz)",
+    )
     chk.add_argument("--gravity", type=float, default=9.81, help="[m/s^2] along the robot's gravity direction")
     chk.add_argument("--parameterization", default="base", choices=("base", "grouped", "paper"))
     chk.add_argument("--samples", type=int, default=20, help="random states per identity (default 20)")
     chk.add_argument("--seed", type=int, default=0)
     chk.add_argument("--no-pinocchio", action="store_true", help="skip the comparison with Pinocchio")
-    chk.add_argument("--show-parameters", action="store_true",
-                     help="print which physical combination each dynamic parameter is")
+    chk.add_argument(
+        "--show-parameters", action="store_true", help="print which physical combination each dynamic parameter is"
+    )
     chk.set_defaults(func=_check_model)
     from .sweep.cli import add_parser as add_sweep
 

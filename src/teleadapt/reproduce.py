@@ -47,23 +47,50 @@ def add_parser(subparsers) -> None:
     from .sim.cost import DEFAULT_MAX_HOURS
 
     rep = subparsers.add_parser(
-        "reproduce", help="run the paper's studies (or your scenarios) and write a results folder",
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="built-in scenarios: " + ", ".join(BUILTIN_SCENARIOS)
-               + "\ndefault: " + ", ".join(PAPER_SCENARIOS)
-               + "\n\nexit status: 0 done, 1 a run failed (the others still ran), 2 bad input, 130 interrupted")
-    rep.add_argument("--out", default="results",
-                     help="output folder (default: ./results); an earlier reproduce's folder is replaced, any other "
-                          "non-empty folder is refused")
-    rep.add_argument("--scenario", action="append", default=[], metavar="NAME_OR_FILE",
-                     help="a built-in scenario (see below) or a scenario TOML file; repeatable; default: the "
-                          "paper's studies")
-    rep.add_argument("--duration", type=float, default=None, metavar="S",
-                     help="override every scenario's duration [s] (for quick looks)")
-    rep.add_argument("--max-hours", type=float, default=DEFAULT_MAX_HOURS, metavar="H",
-                     help=f"refuse work estimated to need more than H hours of compute (default {DEFAULT_MAX_HOURS:g})")
-    rep.add_argument("--format", default=("csv",), action=_FormatsAction, metavar="FMT[,FMT...]",
-                     help="the files of every run's signals, comma-separated from csv, parquet, mat (default: csv)")
+        "reproduce",
+        help="run the paper's studies (or your scenarios) and write a results folder",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="built-in scenarios: "
+        + ", ".join(BUILTIN_SCENARIOS)
+        + "\ndefault: "
+        + ", ".join(PAPER_SCENARIOS)
+        + "\n\nexit status: 0 done, 1 a run failed (the others still ran), 2 bad input, 130 interrupted",
+    )
+    rep.add_argument(
+        "--out",
+        default="results",
+        help="output folder (default: ./results); an earlier reproduce's folder is replaced, any other "
+        "non-empty folder is refused",
+    )
+    rep.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        metavar="NAME_OR_FILE",
+        help="a built-in scenario (see below) or a scenario TOML file; repeatable; default: the paper's studies",
+    )
+    rep.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="override every scenario's duration [s] (for quick looks)",
+    )
+    rep.add_argument(
+        "--max-hours",
+        type=float,
+        default=DEFAULT_MAX_HOURS,
+        metavar="H",
+        help=f"refuse work estimated to need more than H hours of compute (default {DEFAULT_MAX_HOURS:g})",
+    )
+    rep.add_argument(
+        "--format",
+        default=("csv",),
+        action=_FormatsAction,
+        metavar="FMT[,FMT...]",
+        help="the files of every run's signals, comma-separated from csv, parquet, mat (default: csv)",
+    )
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=handle)
 
@@ -128,8 +155,9 @@ def handle(args) -> int:
         return _error(str(exc))
     with folder:
         if folder.replaced and not args.quiet:
-            print(f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)",
-                  file=sys.stderr)
+            print(
+                f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr
+            )
         return _run_all(runs, scenarios, folder, args.quiet)
 
 
@@ -154,9 +182,14 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool) -> int:
         folder.write_text("report.md", render_report(metrics, scenarios, figures))
         folder.set_status(status)
 
-    bar = tqdm(total=total, unit="sim-s", desc="reproduce", disable=quiet,
-               mininterval=0.5 if sys.stderr.isatty() else 5.0,
-               bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sim-s [{elapsed}<{remaining}]")
+    bar = tqdm(
+        total=total,
+        unit="sim-s",
+        desc="reproduce",
+        disable=quiet,
+        mininterval=0.5 if sys.stderr.isatty() else 5.0,
+        bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sim-s [{elapsed}<{remaining}]",
+    )
     try:
         with bar, _sigterm_as_interrupt():
             for sc, ctrl in runs:
@@ -189,13 +222,17 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool) -> int:
     except KeyboardInterrupt:
         publish("interrupted")
         folder.remove_partials()
-        print(f"\nteleadapt: interrupted; {len(metrics)} of {len(runs)} runs are kept in {folder.path}",
-              file=sys.stderr)
+        print(
+            f"\nteleadapt: interrupted; {len(metrics)} of {len(runs)} runs are kept in {folder.path}", file=sys.stderr
+        )
         return 130
     publish("failed" if failed else "complete")
     if failed:
-        print(f"teleadapt: {len(failed)} of {len(runs)} runs failed ({', '.join(failed)}); every run is in "
-              f"{folder.path}, the failed ones marked in metrics.json and report.md", file=sys.stderr)
+        print(
+            f"teleadapt: {len(failed)} of {len(runs)} runs failed ({', '.join(failed)}); every run is in "
+            f"{folder.path}, the failed ones marked in metrics.json and report.md",
+            file=sys.stderr,
+        )
         return 1
     if not quiet:
         print(f"teleadapt: wrote {len(runs)} runs, metrics.json and report.md to {folder.path}")
@@ -229,6 +266,7 @@ def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """SIGTERM stops a run as Ctrl-C does (finished runs kept, exit 130)."""
+
     def raise_interrupt(signum, frame):
         raise KeyboardInterrupt
 
@@ -290,8 +328,10 @@ class ResultsFolder:
         except BlockingIOError:
             holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "?"
             os.close(fd)
-            raise FolderError(f"--out {path} is being written by another teleadapt reproduce (pid {holder}); "
-                              "wait for it or choose another folder") from None
+            raise FolderError(
+                f"--out {path} is being written by another teleadapt reproduce (pid {holder}); "
+                "wait for it or choose another folder"
+            ) from None
         except OSError as exc:
             os.close(fd)
             raise FolderError(f"--out {path}: cannot lock it ({exc.strerror or exc})") from None
@@ -317,8 +357,10 @@ class ResultsFolder:
             raise FolderError(f"--out {path}: cannot read it ({exc.strerror})") from None
         except (OSError, ValueError, AttributeError):
             pass
-        raise FolderError(f"--out {path} is not empty and is not a teleadapt results folder (it has no "
-                          f"{MANIFEST}); give a new or empty folder")
+        raise FolderError(
+            f"--out {path} is not empty and is not a teleadapt results folder (it has no "
+            f"{MANIFEST}); give a new or empty folder"
+        )
 
     @classmethod
     def _clear(cls, path: Path) -> int:
@@ -381,8 +423,13 @@ class ResultsFolder:
         self._commit(tmp, name)
 
     def set_status(self, status: str) -> None:
-        doc = {"tool": "teleadapt reproduce", "status": status, "pid": os.getpid(), "started": self._started,
-               "files": list(self.files)}
+        doc = {
+            "tool": "teleadapt reproduce",
+            "status": status,
+            "pid": os.getpid(),
+            "started": self._started,
+            "files": list(self.files),
+        }
         self.write_text(MANIFEST, json.dumps(doc, indent=2))
 
     def remove_partials(self) -> None:

@@ -33,8 +33,11 @@ def load_description(spec: str | Path | RobotDescription, uncertain=None, task_a
     spec = str(spec)
     if spec in ROBOTS:
         if uncertain:
-            raise DescriptionError("uncertain", f"{spec} is a built-in robot whose datasheet declares its uncertain "
-                                                f"values {list(ROBOTS[spec].parameter_names)}; --uncertain is for URDFs")
+            raise DescriptionError(
+                "uncertain",
+                f"{spec} is a built-in robot whose datasheet declares its uncertain "
+                f"values {list(ROBOTS[spec].parameter_names)}; --uncertain is for URDFs",
+            )
         return ROBOTS[spec]
     path = Path(spec)
     if path.suffix.lower() == ".urdf" or path.exists():
@@ -140,9 +143,17 @@ class RobotModel:
         return [f"theta_{i + 1} = {t}" for i, t in enumerate(dyn.theta)]
 
 
-def load_model(spec, uncertain=None, *, gravity: float = 9.81, kind: str = "environment",
-               active=(False, False, False), parameterization: str = "base",
-               values: dict[str, float] | None = None, task_axes=None) -> RobotModel:
+def load_model(
+    spec,
+    uncertain=None,
+    *,
+    gravity: float = 9.81,
+    kind: str = "environment",
+    active=(False, False, False),
+    parameterization: str = "base",
+    values: dict[str, float] | None = None,
+    task_axes=None,
+) -> RobotModel:
     """Compile a robot into NumPy functions of ``q`` [rad] and ``qd`` [rad/s] (``teleadapt.load_robot``).
 
     Parameters
@@ -189,6 +200,8 @@ def load_model(spec, uncertain=None, *, gravity: float = 9.81, kind: str = "envi
         gravity = 0.0  # a horizontal robot
     side = side_model(desc, kind, gravity=gravity, active=active, parameterization=parameterization)
     vals = desc.values(values)
-    for name, v in zip(("m_e", "b_e", "k_e") if kind == "environment" else ("m_h", "b_h", "k_h"), (2.0, 5.0, 50.0)):
+    for name, v in zip(
+        ("m_e", "b_e", "k_e") if kind == "environment" else ("m_h", "b_h", "k_h"), (2.0, 5.0, 50.0), strict=True
+    ):
         vals.setdefault(name, v)  # a representative operator/environment when its terms are active
     return RobotModel(desc, side, vals, gravity, parameterization or "base")

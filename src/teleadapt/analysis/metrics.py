@@ -39,9 +39,11 @@ __all__ = [
 ]
 
 #: How ``transparency_error_sign`` of :func:`summary` states the convention.
-TRANSPARENCY_ERROR_SIGN = ("e_f = f_h - f_env = f_h + f_e; f_h: force of the operator on the master (1), (7); "
-                           "f_e: force of the slave on the environment (2), (8); f_env = -f_e: force of the "
-                           "environment on the slave; e_f = 0 is perfect force tracking")
+TRANSPARENCY_ERROR_SIGN = (
+    "e_f = f_h - f_env = f_h + f_e; f_h: force of the operator on the master (1), (7); "
+    "f_e: force of the slave on the environment (2), (8); f_env = -f_e: force of the "
+    "environment on the slave; e_f = 0 is perfect force tracking"
+)
 
 #: One run's error is "clearly larger" than another's when it is at least this many times the other.
 CLEARLY_LARGER = 2.0
@@ -121,8 +123,13 @@ def lyapunov_check(r, rel_tol: float = 1e-6) -> dict:
     V = r["V"][:, 0]
     inc = np.diff(V)
     worst = float(inc.max()) if inc.size else 0.0
-    return {"non_increasing": bool(worst <= rel_tol * abs(V[0])), "max_increase": worst,
-            "V_0": float(V[0]), "V_end": float(V[-1]), "rel_tol": rel_tol}
+    return {
+        "non_increasing": bool(worst <= rel_tol * abs(V[0])),
+        "max_increase": worst,
+        "V_0": float(V[0]),
+        "V_end": float(V[-1]),
+        "rel_tol": rel_tol,
+    }
 
 
 def settling_threshold(task_unit: str, stated: float | None = None) -> float:
@@ -161,9 +168,12 @@ def summary(r) -> dict:
     unit = r.meta.get("task_unit", "m")
     threshold = settling_threshold(unit, r.meta.get("settling_threshold"))
     return {
-        "task_unit": unit, "force_unit": force_unit(unit), "task_labels": r.meta.get("task_labels", ["x", "y"]),
+        "task_unit": unit,
+        "force_unit": force_unit(unit),
+        "task_labels": r.meta.get("task_labels", ["x", "y"]),
         "settling_threshold": threshold,
-        "theta_k_names": r.meta.get("theta_k_names", []), "theta_k_true_m": r.meta.get("theta_k_true_m"),
+        "theta_k_names": r.meta.get("theta_k_names", []),
+        "theta_k_true_m": r.meta.get("theta_k_true_m"),
         "rms_position_error": rms_position_error(r),
         "final_position_error": final_position_error(r),
         "settling_time_s": settling_time(r, threshold),
@@ -179,8 +189,9 @@ def summary(r) -> dict:
         "final_theta_hat_mk": [float(v) for v in r["theta_hat_mk"][-1]],
         "final_theta_hat_sk": [float(v) for v in r["theta_hat_sk"][-1]],
         "max_loop_condition": float(np.nanmax(r["loop_cond"])) if np.isfinite(r["loop_cond"]).any() else None,
-        "solver": {k: r.meta.get(k) for k in ("timing", "method", "rtol", "atol", "nfev", "wall_s",
-                                              "peer_acceleration", "dt")},
+        "solver": {
+            k: r.meta.get(k) for k in ("timing", "method", "rtol", "atol", "nfev", "wall_s", "peer_acceleration", "dt")
+        },
     }
 
 

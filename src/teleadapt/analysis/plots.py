@@ -12,11 +12,11 @@ import textwrap
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from ..sim.result import force_unit  # noqa: E402
-from .metrics import display_unit, environment_force, settling_threshold, transparency_error  # noqa: E402
+from ..sim.result import force_unit
+from .metrics import display_unit, environment_force, settling_threshold, transparency_error
 
 __all__ = ["position_figure", "force_figure", "estimates_figure", "comparison_figure", "fit_title"]
 
@@ -85,12 +85,14 @@ def force_figure(r):
     below them the transparency error ``e_f = f_h - f_env`` of every axis."""
     unit = force_unit(_unit(r))
     m = r["f_h"].shape[1]
-    curves = [(r["f_h"], "-", "$f_h$: operator on master"),
-              (environment_force(r), "--", "$f_{env} = -f_e$: environment on slave")]
+    curves = [
+        (r["f_h"], "-", "$f_h$: operator on master"),
+        (environment_force(r), "--", "$f_{env} = -f_e$: environment on slave"),
+    ]
     fig, axs = _stacked(m + 1)
     _per_axis(axs[:m], r, curves, " force", unit)
     e_f = transparency_error(r)
-    for name, column in zip(_task_names(r, m), e_f.T):
+    for name, column in zip(_task_names(r, m), e_f.T, strict=False):
         axs[m].plot(r.t, column, label=name)
     axs[m].set_ylabel(f"$e_f = f_h - f_{{env}}$ [{unit}]")
     axs[m].grid(True, alpha=0.3)

@@ -7,16 +7,20 @@ and why, and no claim is judged on it; a run missing from ``metrics`` (interrupt
 
 from __future__ import annotations
 
+from typing import TypeGuard
+
 from .metrics import CLEARLY_LARGER, display_unit, force_tracking_claims
 
 __all__ = ["render_report", "parameter_table"]
 
 #: Meaning of the transparency error, as the report states it.
-TRANSPARENCY_TEXT = ("Forces: `f_h` is the force of the operator on the master ((1), (7)), `f_e` the force of the "
-                     "slave on the environment ((2), (8)), so the environment applies `f_env = −f_e` to the slave. "
-                     "The transparency error is `e_f = f_h − f_env = f_h + f_e`, the force the operator applies "
-                     "minus the force the environment applies; it is zero when the operator feels the "
-                     "environment (docs/paper-errata.md, entry 10).")
+TRANSPARENCY_TEXT = (
+    "Forces: `f_h` is the force of the operator on the master ((1), (7)), `f_e` the force of the "
+    "slave on the environment ((2), (8)), so the environment applies `f_env = −f_e` to the slave. "
+    "The transparency error is `e_f = f_h − f_env = f_h + f_e`, the force the operator applies "
+    "minus the force the environment applies; it is zero when the operator feels the "
+    "environment (docs/paper-errata.md, entry 10)."
+)
 
 
 def _fmt(v, unit="", scale=1.0, digits=3):
@@ -27,6 +31,7 @@ def _fmt(v, unit="", scale=1.0, digits=3):
 
 def _solver(sv) -> str:
     """The integrator of a run; entries the run did not record are left out."""
+
     def given(fmt: str, *keys: str) -> list[str]:
         return [fmt.format(*(sv[k] for k in keys))] if all(sv.get(k) is not None for k in keys) else []
 
@@ -78,14 +83,18 @@ def parameter_table(sc) -> list[str]:
     if sc.parameterization != "paper" or printed_by_case is None:
         return []
     master, slave = build_sides(sc, sc.controllers[0])
-    rows = ["| side | entry | derived from the physical values | printed in the paper | agree |", "|---|---|---|---|---|"]
+    rows = [
+        "| side | entry | derived from the physical values | printed in the paper | agree |",
+        "|---|---|---|---|---|",
+    ]
     for side in (master, slave):
         mdl = side.model
         motion = "free" if mdl.symbolic.interaction.is_free else "contact"
         printed = printed_by_case.get((mdl.kind, motion))
         static = mdl.theta_d(side.p)  # f* = 0
-        moving = None
+        moving, omega = None, 0.0
         if isinstance(side.force, RaisedCosineForce):
+            omega = side.force.omega
             p1 = side.p.copy()
             for axis, idx in enumerate(mdl.force_index):
                 if idx >= 0:
@@ -93,7 +102,7 @@ def parameter_table(sc) -> list[str]:
             moving = mdl.theta_d(p1) - static  # coefficient of (1 - cos omega t)
         for j, name in enumerate(mdl.theta_d_names):
             if moving is not None and moving[j] != 0.0:
-                ours = f"{moving[j]:.6g}·(1 − cos {side.force.omega:g}t)"
+                ours = f"{moving[j]:.6g}·(1 − cos {omega:g}t)"
                 ref = printed[j] if printed else None
                 ok = isinstance(ref, tuple) and np.isclose(ref[0], moving[j])
                 ref_s = f"{ref[0]:g}·{ref[1]}" if isinstance(ref, tuple) else "—"
@@ -106,7 +115,7 @@ def parameter_table(sc) -> list[str]:
     return rows
 
 
-def _has_result(m: dict | None) -> bool:
+def _has_result(m: dict | None) -> TypeGuard[dict]:
     """Did the run finish with metrics (not failed, not missing)?"""
     return m is not None and not _failed(m) and "rms_position_error" in m
 
@@ -128,11 +137,13 @@ def _run_row(key: str, m: dict) -> str:
         return f"| {key} | {_no_result_text(m)} |" + " — |" * 8
     scale, shown = display_unit(m.get("task_unit", "m"))
     lv = m["lyapunov"]
-    return (f"| {key} | ok | {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
-            f"| {_fmt(m['final_position_error'], ' ' + shown, scale)} "
-            f"| {_fmt(m['settling_time_s'], ' s')} (< {_threshold_text(m)}) | {_fmt(m['peak_torque_Nm'], ' N m')} "
-            f"| {_transparency_cell(m)} | {'yes' if lv['non_increasing'] else 'no'} | {lv['max_increase']:.2e} J "
-            f"| {_solver(m['solver'])} |")
+    return (
+        f"| {key} | ok | {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
+        f"| {_fmt(m['final_position_error'], ' ' + shown, scale)} "
+        f"| {_fmt(m['settling_time_s'], ' s')} (< {_threshold_text(m)}) | {_fmt(m['peak_torque_Nm'], ' N m')} "
+        f"| {_transparency_cell(m)} | {'yes' if lv['non_increasing'] else 'no'} | {lv['max_increase']:.2e} J "
+        f"| {_solver(m['solver'])} |"
+    )
 
 
 def _controller_row(c: str, m: dict | None, scale: float, shown: str) -> str:
@@ -140,13 +151,15 @@ def _controller_row(c: str, m: dict | None, scale: float, shown: str) -> str:
     if not _has_result(m):
         return f"| {c} | {_no_result_text(m)} |" + " — |" * 6
     rate = m["decay_rate_1_per_s"]
-    return (f"| {c} | {_fmt(m['settling_time_s'], ' s')} "
-            f"| {', '.join(_fmt(v, ' s') for v in m['settling_time_axes_s'])} "
-            f"| {', '.join(f'{v * scale:+.3g} {shown}' for v in m['final_error_axes'])} "
-            f"| {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
-            f"| {'n/a' if rate is None else f'{rate:.3g} 1/s'} | {_transparency_cell(m)} "
-            f"| {', '.join('%.4g' % v for v in m['final_theta_hat_mk'])}; "
-            f"{', '.join('%.4g' % v for v in m['final_theta_hat_sk'])} |")
+    return (
+        f"| {c} | {_fmt(m['settling_time_s'], ' s')} "
+        f"| {', '.join(_fmt(v, ' s') for v in m['settling_time_axes_s'])} "
+        f"| {', '.join(f'{v * scale:+.3g} {shown}' for v in m['final_error_axes'])} "
+        f"| {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
+        f"| {'n/a' if rate is None else f'{rate:.3g} 1/s'} | {_transparency_cell(m)} "
+        f"| {', '.join(f'{v:.4g}' for v in m['final_theta_hat_mk'])}; "
+        f"{', '.join(f'{v:.4g}' for v in m['final_theta_hat_sk'])} |"
+    )
 
 
 def _scenario_table(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
@@ -157,21 +170,28 @@ def _scenario_table(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
     first = done[0]
     scale, shown = display_unit(first.get("task_unit", "m"))
     axes, thr = ", ".join(first.get("task_labels", ["x", "y"])), _threshold_text(first)
-    lines = ["", f"| controller | ‖Δx‖ stays < {thr} after | {axes}: \\|Δx_i\\| stays < {thr} after "
-                 f"| final Δ{axes} | RMS ‖Δx‖ | decay rate of ‖Δx‖ | RMS transparency error e_f {axes} "
-                 "| final θ̂_k (master; slave) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        f"| controller | ‖Δx‖ stays < {thr} after | {axes}: \\|Δx_i\\| stays < {thr} after "
+        f"| final Δ{axes} | RMS ‖Δx‖ | decay rate of ‖Δx‖ | RMS transparency error e_f {axes} "
+        "| final θ̂_k (master; slave) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     lines += [_controller_row(c, m, scale, shown) for c, m in runs]
     true_k, names = first.get("theta_k_true_m"), first.get("theta_k_names", [])
     gains = f"α = {sc.gains['alpha_m']:g} 1/s (master), {sc.gains['alpha_s']:g} 1/s (slave)"
     if true_k:
-        gains += (f"; true θ_k ({', '.join(names)}) = {', '.join('%.4g' % v for v in true_k)} (master; Remark 2: "
-                  "the estimates need not converge to them).")
+        gains += (
+            f"; true θ_k ({', '.join(names)}) = {', '.join(f'{v:.4g}' for v in true_k)} (master; Remark 2: "
+            "the estimates need not converge to them)."
+        )
     return lines + ["", gains if true_k else gains + "."]
 
 
-_CLAIM_TEXT = {"y": "good force tracking in y with the proposed scheme, not with [6]",
-               "x": "errors in x with both schemes, smaller overall with the proposed scheme"}
+_CLAIM_TEXT = {
+    "y": "good force tracking in y with the proposed scheme, not with [6]",
+    "x": "errors in x with both schemes, smaller overall with the proposed scheme",
+}
 
 
 def _claim_line(axis: str, v: dict, unit: str) -> str:
@@ -179,11 +199,17 @@ def _claim_line(axis: str, v: dict, unit: str) -> str:
     if v["ratio"] is not None:
         nums += f", ratio {v['ratio']:#.3g}"
     if axis == "y":
-        why = (f"the baseline's error is at least {CLEARLY_LARGER:g} times the proposed scheme's" if v["holds"]
-               else f"the baseline's error is not at least {CLEARLY_LARGER:g} times the proposed scheme's")
+        why = (
+            f"the baseline's error is at least {CLEARLY_LARGER:g} times the proposed scheme's"
+            if v["holds"]
+            else f"the baseline's error is not at least {CLEARLY_LARGER:g} times the proposed scheme's"
+        )
     else:
-        why = ("the proposed scheme's error is the smaller one" if v["holds"]
-               else "the proposed scheme's error is not smaller than the baseline's")
+        why = (
+            "the proposed scheme's error is the smaller one"
+            if v["holds"]
+            else "the proposed scheme's error is not smaller than the baseline's"
+        )
     verdict = "holds" if v["holds"] else "does not hold"
     return f"- {axis}: {nums}. The paper's claim ({_CLAIM_TEXT[axis]}) **{verdict}** as measured: {why}."
 
@@ -191,13 +217,18 @@ def _claim_line(axis: str, v: dict, unit: str) -> str:
 def force_claim_lines(runs: dict[str, dict | None]) -> list[str]:
     """The verdict on the paper's force-tracking claims (Section 5.1.1) from the metrics of the
     ``proposed`` and ``baseline`` runs of one contact scenario (``None``: not run)."""
-    lines = ["", "Force tracking, as measured: RMS over the run of the transparency error "
-                 "`e_f = f_h − f_env = f_h + f_e` per axis (Figs 5b, 6b; zero is perfect tracking)."]
-    for c in ("proposed", "baseline"):
-        if not _has_result(runs.get(c)):
-            return lines + [f"- The force claims cannot be checked: the {c} run: {_no_result_text(runs.get(c))}."]
-    claims = force_tracking_claims(runs["proposed"], runs["baseline"])
-    unit = runs["proposed"].get("force_unit", "N")
+    lines = [
+        "",
+        "Force tracking, as measured: RMS over the run of the transparency error "
+        "`e_f = f_h − f_env = f_h + f_e` per axis (Figs 5b, 6b; zero is perfect tracking).",
+    ]
+    proposed, baseline = runs.get("proposed"), runs.get("baseline")
+    if not _has_result(proposed):
+        return lines + [f"- The force claims cannot be checked: the proposed run: {_no_result_text(proposed)}."]
+    if not _has_result(baseline):
+        return lines + [f"- The force claims cannot be checked: the baseline run: {_no_result_text(baseline)}."]
+    claims = force_tracking_claims(proposed, baseline)
+    unit = proposed.get("force_unit", "N")
     return lines + [_claim_line(axis, claims[axis], unit) for axis in ("y", "x") if axis in claims]
 
 
@@ -212,8 +243,11 @@ def _header(metrics: dict, scenarios: dict) -> list[str]:
     expected = [f"{name}/{c}" for name, sc in scenarios.items() for c in sc.controllers]
     missing = [k for k in expected if k not in metrics]
     if failed:
-        lines += [f"**{len(failed)} of {len(expected)} runs FAILED:** {', '.join(failed)}; they are marked in the "
-                  "tables and no claim is judged on them.", ""]
+        lines += [
+            f"**{len(failed)} of {len(expected)} runs FAILED:** {', '.join(failed)}; they are marked in the "
+            "tables and no claim is judged on them.",
+            "",
+        ]
     if missing:
         lines += [f"**{len(missing)} of {len(expected)} runs were not run** (interrupted): {', '.join(missing)}.", ""]
     return lines
@@ -227,7 +261,8 @@ def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]])
     lines += [
         "Simulation of both closed loops, in continuous time (Section 5.1) or sampled at 1 kHz (the replica "
         "of Section 5.2); integrator, tolerances and the way q̈ᵣ is obtained are listed per run. Positions "
-        "are in each task's unit (mm, or px in image space). " + TRANSPARENCY_TEXT, "",
+        "are in each task's unit (mm, or px in image space). " + TRANSPARENCY_TEXT,
+        "",
         "| run | status | RMS ‖x_m−x_s‖ | final ‖x_m−x_s‖ | ‖x_m−x_s‖ stays below the threshold after | peak torque "
         "| RMS transparency error e_f per axis | V non-increasing | max ΔV | solver |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -244,14 +279,21 @@ def render_report(metrics: dict, scenarios: dict, figures: dict[str, list[str]])
             lines += force_claim_lines(dict(runs))
         params = parameter_table(sc)
         if params:
-            lines += ["", "True dynamic parameters (the scenario's physical values put into the derived vector):",
-                      ""] + params
+            lines += [
+                "",
+                "True dynamic parameters (the scenario's physical values put into the derived vector):",
+                "",
+            ] + params
         lines.append("")
     lines += ["## Figures", ""]
     for key, files in figures.items():
         lines.append(f"- {key}: " + ", ".join(f"[{f}]({f})" for f in files))
-    lines += ["", "Lyapunov function: V of (32)–(34) is guaranteed non-increasing only for the proposed scheme "
-              "with constant true parameters (free motion). In contact motion θ_md contains f_h1*(t)·l1 and "
-              "f_h1*(t)·l2, which vary with time, so (35) does not apply; for the baseline V omits the "
-              "kinematic term and is not a Lyapunov function.", ""]
+    lines += [
+        "",
+        "Lyapunov function: V of (32)–(34) is guaranteed non-increasing only for the proposed scheme "
+        "with constant true parameters (free motion). In contact motion θ_md contains f_h1*(t)·l1 and "
+        "f_h1*(t)·l2, which vary with time, so (35) does not apply; for the baseline V omits the "
+        "kinematic term and is not a Lyapunov function.",
+        "",
+    ]
     return "\n".join(lines)

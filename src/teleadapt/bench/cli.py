@@ -11,12 +11,17 @@ __all__ = ["add_parser"]
 def add_parser(subparsers) -> None:
     """Register the ``bench`` sub-command on an ``argparse`` subparsers object."""
     p = subparsers.add_parser(
-        "bench", help="time the compiled controller step, runs and batches against the NumPy reference",
+        "bench",
+        help="time the compiled controller step, runs and batches against the NumPy reference",
         description="Time the compiled controller step (2-, 3- and 6-DOF), the 40 s contact motion at 1 kHz and "
-                    "batches of 1 to 10,000 runs, each against the NumPy reference measured in the same run.")
-    p.add_argument("--quick", action="store_true",
-                   help="a short version (about a minute once compiled): no 6-DOF model, shorter references and "
-                        "batches of 1, 100 and 1000 runs")
+        "batches of 1 to 10,000 runs, each against the NumPy reference measured in the same run.",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a short version (about a minute once compiled): no 6-DOF model, shorter references and "
+        "batches of 1, 100 and 1000 runs",
+    )
     p.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON to FILE")
     p.set_defaults(func=_bench)
 

@@ -21,8 +21,14 @@ _D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)  # [m]
 _A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)  # [m]
 _ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)  # [rad]
 _MASS = (3.7, 8.393, 2.275, 1.219, 1.219, 0.1879)  # [kg]
-_COM = ((0.0, -0.0256, 0.0019), (0.2125, 0.0, 0.1134), (0.15, 0.0, 0.0265), (0.0, -0.0018, 0.0163),
-        (0.0, 0.0018, 0.0163), (0.0, 0.0, -0.0012))  # [m], in DH frame i
+_COM = (
+    (0.0, -0.0256, 0.0019),
+    (0.2125, 0.0, 0.1134),
+    (0.15, 0.0, 0.0265),
+    (0.0, -0.0018, 0.0163),
+    (0.0, 0.0018, 0.0163),
+    (0.0, 0.0, -0.0012),
+)  # [m], in DH frame i
 
 
 def _rod_inertia(m, length: float) -> tuple:
@@ -48,6 +54,15 @@ def ur5_like() -> RobotDescription:
         rows.append(DHRow(d=d, a=a, alpha=_ALPHA[i], link=RigidLink(m, _COM[i], _rod_inertia(m, length))))
     joints, links, tool = from_dh(rows)
     kinematic = tuple(p.name for p in params if p.name[0] in "ad")
-    return chain_description("ur5_like", joints, links, tool, params, kinematic, task_axes=(0, 1, 2),
-                             gravity_direction=(0.0, 0.0, -1.0), home=(0.0, -1.2, 1.5, -0.3, 1.2, 0.0),
-                             summary="6-DOF arm with UR5 DH geometry and masses, 3-D tool position task")
+    return chain_description(
+        "ur5_like",
+        joints,
+        links,
+        tool,
+        params,
+        kinematic,
+        task_axes=(0, 1, 2),
+        gravity_direction=(0.0, 0.0, -1.0),
+        home=(0.0, -1.2, 1.5, -0.3, 1.2, 0.0),
+        summary="6-DOF arm with UR5 DH geometry and masses, 3-D tool position task",
+    )

@@ -21,6 +21,7 @@ import statistics
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -79,11 +80,22 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) 
     ref_us = _per_call_us(lambda: ref.step(0.0, dt, meas, st_ref), max(calls // 20, 200))
     packed_us = _per_call_us(lambda: st_fast.step_packed(y), calls)
     step_us = _per_call_us(lambda: fast.step(0.0, dt, meas, st_fast), calls)
-    say(f"  step {label}: NumPy {ref_us:8.1f} us | compiled {packed_us:6.3f} us packed, {step_us:6.3f} us "
-        f"via Measurement | x{ref_us / packed_us:,.0f}")
-    return {"model": label, "n": n, "m": m, "p_d": law.model.p_d, "w": law.model.w,
-            "numpy_us": ref_us, "compiled_packed_us": packed_us, "compiled_measurement_us": step_us,
-            "ratio": ref_us / packed_us, "warmup_s": warm}
+    say(
+        f"  step {label}: NumPy {ref_us:8.1f} us | compiled {packed_us:6.3f} us packed, {step_us:6.3f} us "
+        f"via Measurement | x{ref_us / packed_us:,.0f}"
+    )
+    return {
+        "model": label,
+        "n": n,
+        "m": m,
+        "p_d": law.model.p_d,
+        "w": law.model.w,
+        "numpy_us": ref_us,
+        "compiled_packed_us": packed_us,
+        "compiled_measurement_us": step_us,
+        "ratio": ref_us / packed_us,
+        "warmup_s": warm,
+    }
 
 
 def _controller_steps(quick: bool, say) -> list[dict]:
@@ -103,8 +115,19 @@ def _controller_steps(quick: bool, say) -> list[dict]:
         master, _, ctrl, _ = build_sampled(sc, "proposed")
         x0 = initial_state(sc)
         q0 = x0["q_m"]
-        out.append(_step_case(label, ctrl.law, 1e-3, q0, master.model.h(q0, master.p), x0["theta_hat_md"],
-                              x0["theta_hat_mk"], calls, say))
+        out.append(
+            _step_case(
+                label,
+                ctrl.law,
+                1e-3,
+                q0,
+                master.model.h(q0, master.p),
+                x0["theta_hat_md"],
+                x0["theta_hat_mk"],
+                calls,
+                say,
+            )
+        )
     if not quick:
         desc = ur5_like()
         say("  6-DOF model: deriving or loading from the kernel cache (minutes on first use)...")
@@ -133,13 +156,24 @@ def _contact_motion(quick: bool, say) -> dict:
     bare = _wall(lambda: run_batch([sc], "proposed", duration=T, threads=1), 3 if quick else 5)
     T_ref = 4.0 if quick else T
     ref = _wall(lambda: simulate(sc, "proposed", duration=T_ref), 1) * (T / T_ref)
-    say(f"  contact motion 40 s at 1 kHz: NumPy {ref:.2f} s{' (from a 4 s run)' if quick else ''} | compiled "
+    say(
+        f"  contact motion 40 s at 1 kHz: NumPy {ref:.2f} s{' (from a 4 s run)' if quick else ''} | compiled "
         f"{compiled * 1e3:.1f} ms with signals at 100 Hz, {bare * 1e3:.1f} ms metrics only | "
-        f"{T / bare:,.0f}x real time | x{ref / compiled:,.0f}")
-    return {"duration_s": T, "dt_s": sc.timing.dt, "substeps": sc.timing.substeps, "numpy_s": ref,
-            "numpy_measured_duration_s": T_ref, "compiled_s": compiled, "compiled_metrics_only_s": bare,
-            "real_time_factor": T / bare, "ratio": ref / compiled, "ratio_metrics_only": ref / bare,
-            "warmup_s": warm}
+        f"{T / bare:,.0f}x real time | x{ref / compiled:,.0f}"
+    )
+    return {
+        "duration_s": T,
+        "dt_s": sc.timing.dt,
+        "substeps": sc.timing.substeps,
+        "numpy_s": ref,
+        "numpy_measured_duration_s": T_ref,
+        "compiled_s": compiled,
+        "compiled_metrics_only_s": bare,
+        "real_time_factor": T / bare,
+        "ratio": ref / compiled,
+        "ratio_metrics_only": ref / bare,
+        "warmup_s": warm,
+    }
 
 
 def _batch(quick: bool, say) -> list[dict]:
@@ -159,10 +193,14 @@ def _batch(quick: bool, say) -> list[dict]:
     ref_rate = steps / _wall(lambda: simulate(one, "proposed", duration=T), 1)
     rng = np.random.default_rng(1)
     out = []
-    for B in ((1, 100, 1000) if quick else (1, 100, 10000)):
-        runs = [dataclasses.replace(base, master=dataclasses.replace(
-            base.master, theta_hat_k0=tuple(float(v) for v in rng.uniform(0.8, 1.2, 2))))
-            for _ in range(B)]
+    for B in (1, 100, 1000) if quick else (1, 100, 10000):
+        runs = [
+            dataclasses.replace(
+                base,
+                master=dataclasses.replace(base.master, theta_hat_k0=tuple(float(v) for v in rng.uniform(0.8, 1.2, 2))),
+            )
+            for _ in range(B)
+        ]
         run_batch(runs[:1], "proposed", duration=T)  # warm
         t = time.perf_counter()
         job = prepare_batch(runs, "proposed", duration=T)
@@ -171,11 +209,23 @@ def _batch(quick: bool, say) -> list[dict]:
         job.run()
         wall = time.perf_counter() - t
         rate = B * steps / wall
-        say(f"  batch {B:>6} runs x {T:g} s: {rate:,.0f} closed-loop steps/s (NumPy {ref_rate:,.0f}) | "
-            f"x{rate / ref_rate:,.0f} | {wall:.3f} s, plus {setup:.3f} s packing in Python")
-        out.append({"runs": B, "duration_s": T, "wall_s": wall, "setup_s": setup, "steps_per_s": rate,
-                    "steps_per_s_with_setup": B * steps / (wall + setup), "numpy_steps_per_s": ref_rate,
-                    "ratio": rate / ref_rate, "threads": numba.get_num_threads()})
+        say(
+            f"  batch {B:>6} runs x {T:g} s: {rate:,.0f} closed-loop steps/s (NumPy {ref_rate:,.0f}) | "
+            f"x{rate / ref_rate:,.0f} | {wall:.3f} s, plus {setup:.3f} s packing in Python"
+        )
+        out.append(
+            {
+                "runs": B,
+                "duration_s": T,
+                "wall_s": wall,
+                "setup_s": setup,
+                "steps_per_s": rate,
+                "steps_per_s_with_setup": B * steps / (wall + setup),
+                "numpy_steps_per_s": ref_rate,
+                "ratio": rate / ref_rate,
+                "threads": numba.get_num_threads(),
+            }
+        )
     return out
 
 
@@ -194,13 +244,16 @@ print(time.perf_counter() - t0, sum(loop.run.stats.cache_hits.values()), sum(loo
 
 
 def _second_process(say) -> dict:
-    res = subprocess.run([sys.executable, "-c", _SECOND_PROCESS], capture_output=True, text=True, timeout=900,
-                         check=False)
+    res = subprocess.run(
+        [sys.executable, "-c", _SECOND_PROCESS], capture_output=True, text=True, timeout=900, check=False
+    )
     if res.returncode != 0:
         return {"error": res.stderr.strip().splitlines()[-1] if res.stderr.strip() else "failed"}
     seconds, hits, misses = res.stdout.split()
-    say(f"  a second process: import, load and first 10 ms run in {float(seconds):.2f} s "
-        f"(Numba cache hits {hits}, misses {misses})")
+    say(
+        f"  a second process: import, load and first 10 ms run in {float(seconds):.2f} s "
+        f"(Numba cache hits {hits}, misses {misses})"
+    )
     return {"start_to_first_run_s": float(seconds), "cache_hits": int(hits), "cache_misses": int(misses)}
 
 
@@ -226,11 +279,23 @@ def run_suite(quick: bool = False, say=print) -> dict:
     import numba
 
     t0 = time.perf_counter()
-    say(f"teleadapt bench{' --quick' if quick else ''}: {os.cpu_count()} cores, Numba {numba.__version__}, "
-        f"{numba.get_num_threads()} threads")
-    res = {"meta": {"quick": quick, "python": platform.python_version(), "numpy": np.__version__,
-                    "numba": numba.__version__, "cpu_count": os.cpu_count(), "machine": platform.machine(),
-                    "processor": platform.processor(), "commit": _commit(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}}
+    say(
+        f"teleadapt bench{' --quick' if quick else ''}: {os.cpu_count()} cores, Numba {numba.__version__}, "
+        f"{numba.get_num_threads()} threads"
+    )
+    res: dict[str, Any] = {
+        "meta": {
+            "quick": quick,
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "numba": numba.__version__,
+            "cpu_count": os.cpu_count(),
+            "machine": platform.machine(),
+            "processor": platform.processor(),
+            "commit": _commit(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+    }
     res["controller_step"] = _controller_steps(quick, say)
     res["contact_motion_1khz"] = _contact_motion(quick, say)
     res["batch"] = _batch(quick, say)
@@ -246,8 +311,17 @@ def run_suite(quick: bool = False, say=print) -> dict:
 
 def _commit() -> str | None:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5, check=False,
-                              cwd=os.path.dirname(__file__)).stdout.strip() or None
+        return (
+            subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+                check=False,
+                cwd=os.path.dirname(__file__),
+            ).stdout.strip()
+            or None
+        )
     except (OSError, subprocess.SubprocessError):
         return None
 

@@ -73,6 +73,7 @@ reads, is identical, so that a comparison isolates kinematic adaptation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -106,6 +107,14 @@ class Workspace:
         z = np.zeros
         # redundant robots (m < n) only: J J^T, A_m = (J J^T)^-1 and its scratch, N, z, z_dot and scratch
         self.redundant = m < n
+        # arrays when redundant, else None; read only on the redundant path (hence Any, not Optional)
+        self.JJt: Any
+        self.A_m: Any
+        self.inv_work_m: Any
+        self.N: Any
+        self.eye_n: Any
+        self.z: Any
+        self.tmp_n2: Any
         if self.redundant:
             self.JJt, self.A_m, self.inv_work_m = z((m, m)), z((m, m)), z((m + 1, 2 * m))
             self.N, self.eye_n = z((n, n)), np.eye(n)
@@ -198,16 +207,26 @@ class AdaptivePEB:
     row rank) or a null-space argument is invalid.
     """
 
-    def __init__(self, model: SideModel, gains: PEBGains, adapt_kinematics: bool = True,
-                 task_position: str = "sensor", inverse: DampedInverse | None = None,
-                 projection_d: BoxProjection | None = None, projection_k: BoxProjection | None = None,
-                 null_space_gain: float = 0.0, q_null: np.ndarray | None = None, joint_damping: float = 0.0):
+    def __init__(
+        self,
+        model: SideModel,
+        gains: PEBGains,
+        adapt_kinematics: bool = True,
+        task_position: str = "sensor",
+        inverse: DampedInverse | None = None,
+        projection_d: BoxProjection | None = None,
+        projection_k: BoxProjection | None = None,
+        null_space_gain: float = 0.0,
+        q_null: np.ndarray | None = None,
+        joint_damping: float = 0.0,
+    ):
         if task_position not in TASK_POSITION:
             raise ValueError(f"task_position must be one of {TASK_POSITION}, got {task_position!r}")
         n, m = model.n, model.m
         if m > n:
-            raise ValueError(f"task dimension m={m} exceeds joint count n={n}: the PEB law needs J_hat to "
-                             "have full row rank")
+            raise ValueError(
+                f"task dimension m={m} exceeds joint count n={n}: the PEB law needs J_hat to have full row rank"
+            )
         k_N = _nonnegative("null_space_gain", null_space_gain, "1/s")
         if q_null is None:
             q_n = np.zeros(n)
@@ -220,8 +239,10 @@ class AdaptivePEB:
         q_n.flags.writeable = False
         self.redundant = m < n
         if self.redundant and inverse is not None and not hasattr(inverse, "damping"):
-            raise TypeError("with m < n the inverse must be a DampedInverse (its damping enters qdd_r), "
-                            f"got {type(inverse).__name__}")
+            raise TypeError(
+                "with m < n the inverse must be a DampedInverse (its damping enters qdd_r), "
+                f"got {type(inverse).__name__}"
+            )
         self.joint_damping = _nonnegative("joint_damping", joint_damping, "N m s/rad")
         self.null_space_gain = k_N
         self.q_null = q_n
@@ -257,7 +278,9 @@ class AdaptivePEB:
         mdl = self.model
         return Workspace(mdl.n, mdl.m, mdl.p_d, mdl.w)
 
-    def prepare(self, q, qd, x, xd, x_peer, xd_peer, theta_hat_d, theta_hat_k, ws: Workspace | None = None) -> Workspace:
+    def prepare(
+        self, q, qd, x, xd, x_peer, xd_peer, theta_hat_d, theta_hat_k, ws: Workspace | None = None
+    ) -> Workspace:
         """Terms of the law from own joint/task measurements and the peer's task position/velocity.
 
         Writes into ``ws`` (a fresh workspace when None) and returns it.

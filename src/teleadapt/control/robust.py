@@ -48,8 +48,9 @@ class BoxProjection:
         bad = np.nonzero((theta < self.low) | (theta > self.high))[0]
         if bad.size:
             j = int(bad[0])
-            raise ValueError(f"{field}[{j}] = {theta[j]:g} lies outside its projection set "
-                             f"[{self.low[j]:g}, {self.high[j]:g}]")
+            raise ValueError(
+                f"{field}[{j}] = {theta[j]:g} lies outside its projection set [{self.low[j]:g}, {self.high[j]:g}]"
+            )
 
     def rate(self, theta: np.ndarray, theta_dot: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Continuous-time projection of an update ``theta_dot`` (``out`` may be ``theta_dot``)."""

@@ -81,21 +81,31 @@ class SampledState:
 def _check_cutoff(name: str, f_c: float, dt: float) -> float:
     nyquist = 0.5 / dt
     if not (f_c > 0.0 and f_c < nyquist):
-        raise ValueError(f"{name} must lie in (0, {nyquist:g}) Hz (below the Nyquist frequency 1/(2 dt) "
-                         f"for dt = {dt:g} s), got {f_c!r}")
+        raise ValueError(
+            f"{name} must lie in (0, {nyquist:g}) Hz (below the Nyquist frequency 1/(2 dt) "
+            f"for dt = {dt:g} s), got {f_c!r}"
+        )
     return math.exp(-2.0 * math.pi * f_c * dt)
 
 
 class SampledPEB:
     """Sampled-time wrapper of :class:`~teleadapt.control.peb.AdaptivePEB` with an ``init``/``step`` API."""
 
-    def __init__(self, law: AdaptivePEB, dt: float, velocity_cutoff_hz: float = 50.0,
-                 acceleration_cutoff_hz: float = 20.0, tau_max: np.ndarray | None = None,
-                 peer_acceleration: str = "filtered"):
+    def __init__(
+        self,
+        law: AdaptivePEB,
+        dt: float,
+        velocity_cutoff_hz: float = 50.0,
+        acceleration_cutoff_hz: float = 20.0,
+        tau_max: np.ndarray | None = None,
+        peer_acceleration: str = "filtered",
+    ):
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
         if peer_acceleration not in ("filtered", "zero"):
-            raise ValueError(f"peer_acceleration must be 'filtered' or 'zero' in sampled time, got {peer_acceleration!r}")
+            raise ValueError(
+                f"peer_acceleration must be 'filtered' or 'zero' in sampled time, got {peer_acceleration!r}"
+            )
         self.peer_acceleration = peer_acceleration
         self.law = law
         self.dt = float(dt)
@@ -114,13 +124,28 @@ class SampledPEB:
             law.projection_k.check_contains(th_k, "theta_hat_k0")
         q0 = np.array(q0, float)
         n, m = q0.size, np.size(x0)
-        state = SampledState(theta_hat_d=th_d, theta_hat_k=th_k, q_prev=q0.copy(), qd_est=np.zeros(n),
-                             x_prev=np.array(x0, float), x_est=np.zeros(m), xd_sensor=np.zeros(m),
-                             xd_est=np.zeros(m), xd_peer_prev=np.zeros(m), xdd_peer_est=np.zeros(m),
-                             tau=np.zeros(n), ws=law.workspace(), J_nom=np.zeros((m, n)),
-                             scratch_n=np.zeros(n), scratch_m=np.zeros(m),
-                             scratch_d=np.zeros(th_d.size), scratch_k=np.zeros(th_k.size))
-        law.task_state(q0, state.qd_est, state.x_prev, state.xd_sensor, th_k, out=(state.x_est, state.xd_est, state.J_nom))
+        state = SampledState(
+            theta_hat_d=th_d,
+            theta_hat_k=th_k,
+            q_prev=q0.copy(),
+            qd_est=np.zeros(n),
+            x_prev=np.array(x0, float),
+            x_est=np.zeros(m),
+            xd_sensor=np.zeros(m),
+            xd_est=np.zeros(m),
+            xd_peer_prev=np.zeros(m),
+            xdd_peer_est=np.zeros(m),
+            tau=np.zeros(n),
+            ws=law.workspace(),
+            J_nom=np.zeros((m, n)),
+            scratch_n=np.zeros(n),
+            scratch_m=np.zeros(m),
+            scratch_d=np.zeros(th_d.size),
+            scratch_k=np.zeros(th_k.size),
+        )
+        law.task_state(
+            q0, state.qd_est, state.x_prev, state.xd_sensor, th_k, out=(state.x_est, state.xd_est, state.J_nom)
+        )
         return state
 
     @staticmethod
@@ -156,15 +181,31 @@ class SampledPEB:
             self._filtered_difference(self.a_v, meas.x, state.x_prev, state.xd_sensor, dt, state.scratch_m)
         state.q_prev[:] = meas.q
         state.x_prev[:] = meas.x
-        law.task_state(meas.q, state.qd_est, meas.x, state.xd_sensor, state.theta_hat_k,
-                       out=(state.x_est, state.xd_est, state.J_nom))
+        law.task_state(
+            meas.q,
+            state.qd_est,
+            meas.x,
+            state.xd_sensor,
+            state.theta_hat_k,
+            out=(state.x_est, state.xd_est, state.J_nom),
+        )
         if self.peer_acceleration == "filtered":  # the peer's acceleration from its communicated velocity
-            self._filtered_difference(self.a_a, meas.xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt,
-                                      state.scratch_m)
+            self._filtered_difference(
+                self.a_a, meas.xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt, state.scratch_m
+            )
         state.xd_peer_prev[:] = meas.xd_peer
 
-        ws = law.prepare(meas.q, state.qd_est, state.x_est, state.xd_est, meas.x_peer, meas.xd_peer,
-                         state.theta_hat_d, state.theta_hat_k, ws=state.ws)
+        ws = law.prepare(
+            meas.q,
+            state.qd_est,
+            state.x_est,
+            state.xd_est,
+            meas.x_peer,
+            meas.xd_peer,
+            state.theta_hat_d,
+            state.theta_hat_k,
+            ws=state.ws,
+        )
         tau, th_d_dot, _ = law.finish(ws, meas.q, state.qd_est, state.xdd_peer_est, state.theta_hat_d)
         np.multiply(th_d_dot, dt, out=state.scratch_d)  # forward Euler, then projection
         state.theta_hat_d += state.scratch_d

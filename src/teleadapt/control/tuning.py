@@ -66,11 +66,17 @@ def sample_rate_check(sc, dt: float | None = None, limit: float = RATE_DT_LIMIT)
     x0 = initial_state(sc)
     kd = float(sc.gains.get("joint_damping") or 0.0)
     rates = {}
-    for side, tag in zip(sides, ("m", "s")):
+    for side, tag in zip(sides, ("m", "s"), strict=True):
         q = x0[f"q_{tag}"]
         M = side.model.M(q, side.p)
         J_hat = side.model.J_k(q, x0[f"theta_hat_{tag}k"])
         rates[tag] = velocity_loop_rate(M, J_hat, sc.gains[f"K_{tag}"], kd)
     worst = max(rates.values())
-    return {"dt": dt, "limit": limit, "rates": rates, "rate_dt": {k: v * dt for k, v in rates.items()},
-            "ok": worst * dt <= limit, "gain_scale": max_stable_gain_scale(worst, dt, limit)}
+    return {
+        "dt": dt,
+        "limit": limit,
+        "rates": rates,
+        "rate_dt": {k: v * dt for k, v in rates.items()},
+        "ok": worst * dt <= limit,
+        "gain_scale": max_stable_gain_scale(worst, dt, limit),
+    }

@@ -34,10 +34,14 @@ class CompiledState:
 
     def __init__(self, module, buffer: np.ndarray):
         self.module, self.buffer = module, buffer
-        view = lambda name: buffer[module.LAYOUT[name][0]:sum(module.LAYOUT[name])]
+
+        def view(name):
+            return buffer[module.LAYOUT[name][0] : sum(module.LAYOUT[name])]
+
         self.theta_hat_d, self.theta_hat_k = view("theta_hat_d"), view("theta_hat_k")
         self.x_est, self.xd_est, self.tau = view("x_est"), view("xd_est"), view("tau")
-        self.q, self.x, self.x_peer, self.xd_peer = view("meas_q"), view("meas_x"), view("meas_x_peer"), view("meas_xd_peer")
+        self.q, self.x = view("meas_q"), view("meas_x")
+        self.x_peer, self.xd_peer = view("meas_x_peer"), view("meas_xd_peer")
         self.qd, self.xd = view("meas_qd"), view("meas_xd")
         self.packed_size = module.N + 3 * module.MT
         self._step = module.controller_step
@@ -53,11 +57,18 @@ class CompiledState:
 class CompiledSampledPEB:
     """:class:`~teleadapt.control.sampled.SampledPEB` with its ``step`` compiled (same arguments)."""
 
-    def __init__(self, law: AdaptivePEB, dt: float, velocity_cutoff_hz: float = 50.0,
-                 acceleration_cutoff_hz: float = 20.0, tau_max: np.ndarray | None = None,
-                 peer_acceleration: str = "filtered"):
-        self._bind(SampledPEB(law, dt, velocity_cutoff_hz, acceleration_cutoff_hz, tau_max,
-                              peer_acceleration))  # validates every argument
+    def __init__(
+        self,
+        law: AdaptivePEB,
+        dt: float,
+        velocity_cutoff_hz: float = 50.0,
+        acceleration_cutoff_hz: float = 20.0,
+        tau_max: np.ndarray | None = None,
+        peer_acceleration: str = "filtered",
+    ):
+        self._bind(
+            SampledPEB(law, dt, velocity_cutoff_hz, acceleration_cutoff_hz, tau_max, peer_acceleration)
+        )  # validates every argument
 
     @classmethod
     def from_sampled(cls, ctrl: SampledPEB) -> CompiledSampledPEB:
@@ -76,12 +87,18 @@ class CompiledSampledPEB:
         ref.init(q0, x0, theta_hat_d0, theta_hat_k0)  # the same checks as the reference
         b = np.zeros(mod.SIZE)
         _law_slots(mod, b, self.law)
-        for name, value in (("a_v", ref.a_v), ("a_a", ref.a_a), ("dt", ref.dt),
-                            ("peer_filtered", float(ref.peer_acceleration == "filtered")),
-                            ("saturate", float(ref.tau_max is not None)),
-                            ("tau_max", np.zeros(mod.N) if ref.tau_max is None else ref.tau_max),
-                            ("theta_hat_d", theta_hat_d0), ("theta_hat_k", theta_hat_k0), ("meas_q", q0),
-                            ("meas_x", x0)):
+        for name, value in (
+            ("a_v", ref.a_v),
+            ("a_a", ref.a_a),
+            ("dt", ref.dt),
+            ("peer_filtered", float(ref.peer_acceleration == "filtered")),
+            ("saturate", float(ref.tau_max is not None)),
+            ("tau_max", np.zeros(mod.N) if ref.tau_max is None else ref.tau_max),
+            ("theta_hat_d", theta_hat_d0),
+            ("theta_hat_k", theta_hat_k0),
+            ("meas_q", q0),
+            ("meas_x", x0),
+        ):
             _put(mod, b, name, value)
         mod.controller_init(b)
         return CompiledState(mod, b)

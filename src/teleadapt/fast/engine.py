@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,7 @@ __all__ = [
     "simulate_compiled",
 ]
 
-_SIDE_MODULES: dict[int, object] = {}
+_SIDE_MODULES: dict[int, tuple[SideModel, Any]] = {}
 
 
 def side_module(model: SideModel):
@@ -79,8 +80,10 @@ def _force_terms(force: ForceProfile, m: int) -> tuple[np.ndarray, np.ndarray, f
     if isinstance(force, OffsetForce):
         c, a, w = _force_terms(force.base, m)
         return c + np.array(force.offset, float), a, w
-    raise TypeError(f"the compiled engine supports zero, constant and raised-cosine forces (with an offset), "
-                    f"not {type(force).__name__}")
+    raise TypeError(
+        f"the compiled engine supports zero, constant and raised-cosine forces (with an offset), "
+        f"not {type(force).__name__}"
+    )
 
 
 def _put(mod, b: np.ndarray, name: str, value) -> None:
@@ -88,13 +91,16 @@ def _put(mod, b: np.ndarray, name: str, value) -> None:
     v = np.ravel(np.asarray(value, dtype=float))
     if v.size != size:
         raise ValueError(f"{name}: expected {size} values, got {v.size}")
-    b[off:off + size] = v
+    b[off : off + size] = v
 
 
 def _law_slots(mod, b: np.ndarray, law: AdaptivePEB) -> None:
     """The configuration slots of an :class:`AdaptivePEB` (gains, options, projections)."""
     g = law.gains
-    put = lambda name, value: _put(mod, b, name, value)
+
+    def put(name, value):
+        _put(mod, b, name, value)
+
     put("alpha", g.alpha)
     put("null_space_gain", law.null_space_gain)
     put("joint_damping", law.joint_damping)
@@ -121,7 +127,10 @@ def side_buffer(mod, side: Side, ctrl: SampledPEB, sensors, q0, theta_hat_d0, th
     initial joint position (at rest), ``theta_hat_*0`` the initial estimates.
     """
     b = np.zeros(mod.SIZE)
-    put = lambda name, value: _put(mod, b, name, value)
+
+    def put(name, value):
+        _put(mod, b, name, value)
+
     _law_slots(mod, b, side.controller)
     put("a_v", ctrl.a_v)
     put("a_a", ctrl.a_a)
@@ -167,8 +176,13 @@ def as_sampled(sc, dt: float = 1e-3, substeps: int = 1, peer_acceleration: str =
     """
     if sc.timing.policy == "sampled":
         return sc
-    timing = TimingSpec(policy="sampled", dt=dt, substeps=substeps, velocity_cutoff_hz=sc.timing.velocity_cutoff_hz,
-                        acceleration_cutoff_hz=sc.timing.acceleration_cutoff_hz)
+    timing = TimingSpec(
+        policy="sampled",
+        dt=dt,
+        substeps=substeps,
+        velocity_cutoff_hz=sc.timing.velocity_cutoff_hz,
+        acceleration_cutoff_hz=sc.timing.acceleration_cutoff_hz,
+    )
     every = max(1, round(sc.simulation.output_dt / dt))
     sim = dataclasses.replace(sc.simulation, peer_acceleration=peer_acceleration, output_dt=every * dt)
     return dataclasses.replace(sc, timing=timing, simulation=sim)
@@ -178,8 +192,10 @@ def _prepare(sc, controller: str):
     from ..sim.build import build_sampled, initial_state
 
     if sc.timing.policy != "sampled":
-        raise ValueError(f"{sc.name}: the compiled engine runs sampled-data scenarios (timing.policy = 'sampled'); "
-                         "use teleadapt.fast.as_sampled(scenario) for a continuous one")
+        raise ValueError(
+            f"{sc.name}: the compiled engine runs sampled-data scenarios (timing.policy = 'sampled'); "
+            "use teleadapt.fast.as_sampled(scenario) for a continuous one"
+        )
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     loop, sm, ss = loop_module(master.model, slave.model)
     x0 = initial_state(sc)
@@ -218,8 +234,9 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None) -> 
     from ..models.model import ROBOTS
 
     threshold = settling_threshold(ROBOTS[sc.robot].task_unit, sc.settling_threshold)
-    status, k = loop.run(bm, bs, steps, sc.timing.dt, sc.timing.substeps, every, rec, noise, False, 0,
-                         threshold, metrics)
+    status, k = loop.run(
+        bm, bs, steps, sc.timing.dt, sc.timing.substeps, every, rec, noise, False, 0, threshold, metrics
+    )
     wall = time.perf_counter() - wall
     meta = sampled_meta(sc, controller, T, master, slave, engine="numba")
     meta["wall_s"] = wall
@@ -241,24 +258,35 @@ def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
     col = 0
     for mod, tag in ((sm, "m"), (ss, "s")):
         for name, width in mod.RECORD:
-            key = {"theta_hat_d": f"theta_hat_{tag}d", "theta_hat_k": f"theta_hat_{tag}k",
-                   "theta_d": f"theta_{tag}d", "f": "f_h" if mod.KIND == "operator" else "f_e"}.get(name, f"{name}_{tag}")
-            out[key] = rec[:, col:col + width].copy()
+            key = {
+                "theta_hat_d": f"theta_hat_{tag}d",
+                "theta_hat_k": f"theta_hat_{tag}k",
+                "theta_d": f"theta_{tag}d",
+                "f": "f_h" if mod.KIND == "operator" else "f_e",
+            }.get(name, f"{name}_{tag}")
+            out[key] = rec[:, col : col + width].copy()
             col += width
-    out["V"] = rec[:, col:col + 1].copy()
+    out["V"] = rec[:, col : col + 1].copy()
     return out
 
 
 #: Columns of :func:`run_batch`'s result.
-BATCH_METRICS = ("settling_time_s", "rms_position_error", "final_position_error", "max_position_error",
-                 "peak_torque", "diverged", "samples")
+BATCH_METRICS = (
+    "settling_time_s",
+    "rms_position_error",
+    "final_position_error",
+    "max_position_error",
+    "peak_torque",
+    "diverged",
+    "samples",
+)
 
 
 @dataclasses.dataclass
 class BatchJob:
     """Packed runs of :func:`prepare_batch`, ready for :meth:`run` (which advances them in place)."""
 
-    loop: object
+    loop: Any  # the compiled loop module
     bm_all: np.ndarray  # (runs, master buffer)
     bs_all: np.ndarray  # (runs, slave buffer)
     steps: int
@@ -276,10 +304,12 @@ class BatchJob:
             return metrics
         previous = numba.get_num_threads()
         if threads is not None:
-            numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+            # numba.config sets NUMBA_NUM_THREADS at run time (from the environment), so its stub lacks it
+            numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
         try:
-            self.loop.batch(self.bm_all, self.bs_all, self.steps, self.dt, self.substeps, self.seeds,
-                            self.threshold, metrics)
+            self.loop.batch(
+                self.bm_all, self.bs_all, self.steps, self.dt, self.substeps, self.seeds, self.threshold, metrics
+            )
         finally:
             numba.set_num_threads(previous)
         return metrics
@@ -297,20 +327,34 @@ def prepare_batch(scenarios, controller: str, *, duration: float | None = None) 
     loop = None
     rows_m, rows_s = [], []
     for sc in scenarios:
-        if (sc.timing, sc.robot, sc.gravity, sc.parameterization) != (first.timing, first.robot, first.gravity,
-                                                                       first.parameterization):
+        if (sc.timing, sc.robot, sc.gravity, sc.parameterization) != (
+            first.timing,
+            first.robot,
+            first.gravity,
+            first.parameterization,
+        ):
             raise ValueError(f"{sc.name}: a batch needs one timing, robot, gravity and parameterization")
         lp, _, _, _, _, bm, bs = _prepare(sc, controller)
         if loop is None:
             loop = lp
         elif lp is not loop:
-            raise ValueError(f"{sc.name}: a batch needs the same side models in every run "
-                             "(the same interaction terms and force axes)")
+            raise ValueError(
+                f"{sc.name}: a batch needs the same side models in every run "
+                "(the same interaction terms and force axes)"
+            )
         rows_m.append(bm)
         rows_s.append(bs)
     seeds = np.array([sc.sensors.seed + i for i, sc in enumerate(scenarios)], dtype=np.int64)
-    return BatchJob(loop, np.array(rows_m), np.array(rows_s), steps, first.timing.dt, first.timing.substeps, seeds,
-                    settling_threshold(ROBOTS[first.robot].task_unit, first.settling_threshold))
+    return BatchJob(
+        loop,
+        np.array(rows_m),
+        np.array(rows_s),
+        steps,
+        first.timing.dt,
+        first.timing.substeps,
+        seeds,
+        settling_threshold(ROBOTS[first.robot].task_unit, first.settling_threshold),
+    )
 
 
 def run_batch(scenarios, controller: str, *, duration: float | None = None, threads: int | None = None) -> np.ndarray:

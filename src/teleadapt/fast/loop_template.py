@@ -10,7 +10,7 @@ Streaming metrics (``METRICS``) are accumulated at every sample from the true ta
 run needs no recorded signals.
 """
 
-# ruff: noqa: F821 (SM and SS are imported by the generated module)
+# SM and SS are imported by the generated module (ruff: F821 is ignored for the templates in pyproject.toml)
 import math
 
 import numpy as np
@@ -18,8 +18,15 @@ from numba import prange
 
 # --- template ---
 #: Per-run results of :func:`run`, in this order.
-METRICS = ("settling_time_s", "rms_position_error", "final_position_error", "max_position_error",
-           "peak_torque", "diverged", "samples")
+METRICS = (
+    "settling_time_s",
+    "rms_position_error",
+    "final_position_error",
+    "max_position_error",
+    "peak_torque",
+    "diverged",
+    "samples",
+)
 #: Status codes of :func:`run`.
 OK, SINGULAR, NONFINITE = 0, 1, 2
 

@@ -14,7 +14,8 @@ encoder quantization and sensor noise) and :mod:`teleadapt.sim.friction`, in the
 operations, so that compiled and NumPy results agree to rounding.
 """
 
-# ruff: noqa: F821 (N, MT, PD, W, NP and the k_* kernels are defined by the generated module)
+# N, MT, PD, W, NP and the k_* kernels are defined by the generated module (ruff: F821 is ignored for the
+# templates in pyproject.toml)
 import math
 
 import numpy as np
@@ -46,12 +47,20 @@ PROJ_K, PK_LO, PK_HI = _slot("projection_k", 1), _slot("theta_k_low", W), _slot(
 SAT, TAU_MAX = _slot("saturate", 1), _slot("tau_max", N)
 # plant: true values, exogenous force f*(t) = F_C + F_A (1 - cos(F_OMEGA t)) in the slots F_IDX of p
 P = _slot("p", NP)
-F_IDX, F_C, F_A, F_OMEGA = _slot("force_index", MT), _slot("force_constant", MT), _slot("force_amplitude", MT), \
-    _slot("force_omega", 1)
+F_IDX, F_C, F_A, F_OMEGA = (
+    _slot("force_index", MT),
+    _slot("force_constant", MT),
+    _slot("force_amplitude", MT),
+    _slot("force_omega", 1),
+)
 B_V, F_COUL, V_C = _slot("viscous", N), _slot("coulomb", N), _slot("v_c", 1)
 IMP, OPERATOR = _slot("impedance", 3), _slot("operator", 1)  # (m, b, k); 1: master side (7), 0: slave (8)
-ENC, J_NOISE, T_NOISE, MEAS_VEL = _slot("encoder_step", 1), _slot("joint_noise_std", 1), \
-    _slot("task_noise_std", 1), _slot("measure_velocity", 1)
+ENC, J_NOISE, T_NOISE, MEAS_VEL = (
+    _slot("encoder_step", 1),
+    _slot("joint_noise_std", 1),
+    _slot("task_noise_std", 1),
+    _slot("measure_velocity", 1),
+)
 # controller state (control.sampled.SampledState)
 TH_D, TH_K = _slot("theta_hat_d", PD), _slot("theta_hat_k", W)
 Q_PREV, QD_EST = _slot("q_prev", N), _slot("qd_est", N)
@@ -87,8 +96,21 @@ TH_D_TRUE, TH_K_TRUE = _slot("theta_d_true", PD), _slot("theta_k_true", W)
 SIZE = _end[0]
 REDUNDANT = MT < N
 #: Signals :func:`record` writes per sample, in order (name, width); the sim.result names with _m / _s.
-RECORD = (("q", N), ("qd", N), ("qdd", N), ("x", MT), ("xd", MT), ("xdd", MT), ("tau", N), ("s", N), ("V", 1),
-          ("theta_hat_d", PD), ("theta_hat_k", W), ("theta_d", PD), ("f", MT))
+RECORD = (
+    ("q", N),
+    ("qd", N),
+    ("qdd", N),
+    ("x", MT),
+    ("xd", MT),
+    ("xdd", MT),
+    ("tau", N),
+    ("s", N),
+    ("V", 1),
+    ("theta_hat_d", PD),
+    ("theta_hat_k", W),
+    ("theta_d", PD),
+    ("f", MT),
+)
 RECORD_WIDTH = sum(w_ for _, w_ in RECORD)
 
 
@@ -193,7 +215,7 @@ def damping(b):
         a, c, d = b[JJT], b[JJT + 1], b[JJT + 3]
         lam_min = 0.5 * (a + d) - math.sqrt(0.25 * (a - d) * (a - d) + c * c)
     else:
-        lam_min = np.linalg.eigvalsh(b[JJT:JJT + MT * MT].copy().reshape((MT, MT)))[0]
+        lam_min = np.linalg.eigvalsh(b[JJT : JJT + MT * MT].copy().reshape((MT, MT)))[0]
     sigma_min = math.sqrt(max(lam_min, 0.0))
     eps = b[EPS]
     if sigma_min >= eps:
@@ -603,8 +625,23 @@ def record(b, t, o_xp, o_xdp, rec, row, col):
 
 
 #: Small functions Numba inlines into their callers (a call per matrix-vector product would dominate).
-INLINE = ("k_M", "k_C", "k_G", "k_h", "k_J", "mat_vec", "mat_t_vec", "p_at", "_stage", "acceleration", "solve", "_pivot",
-          "filtered_difference", "rate_projection", "task_state")
+INLINE = (
+    "k_M",
+    "k_C",
+    "k_G",
+    "k_h",
+    "k_J",
+    "mat_vec",
+    "mat_t_vec",
+    "p_at",
+    "_stage",
+    "acceleration",
+    "solve",
+    "_pivot",
+    "filtered_difference",
+    "rate_projection",
+    "task_state",
+)
 
 
 def controller_step_packed(b, y):

@@ -78,7 +78,7 @@ class BaseParameterization(DynamicParameterization):
     def describe(self) -> list[str]:
         """One line per base parameter: which physical combination it is and how many monomials it merges."""
         lines = []
-        for i, (theta, group) in enumerate(zip(self.theta, self.groups)):
+        for i, (theta, group) in enumerate(zip(self.theta, self.groups, strict=True)):
             shown = theta if not theta.atoms(sp.Float) else sp.N(theta, 6)
             line = f"theta_{i + 1} = {shown}"
             if len(group) > 1:
@@ -101,8 +101,12 @@ def _numeric(args, matrix: sp.Matrix):
 def _state_samples(s, count: int, rng: np.random.Generator):
     n = s.n
     for _ in range(count):
-        yield (rng.uniform(-np.pi, np.pi, n), rng.uniform(-2.0, 2.0, n),
-               rng.uniform(-2.0, 2.0, n), rng.uniform(-2.0, 2.0, n))
+        yield (
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(-2.0, 2.0, n),
+            rng.uniform(-2.0, 2.0, n),
+            rng.uniform(-2.0, 2.0, n),
+        )
 
 
 def _stack(Y_fn, s, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -238,8 +242,9 @@ def _check_symbolically(name, Y_mono, kept, dependent, groups, monomials) -> Non
     if sum(len(sp.Add.make_args(e)) for e in Y_mono) > _SYMBOLIC_CHECK_MAX_TERMS:
         return
     for j in dependent:
-        combo = sum((coeffs.get((i, monomials[j]), 0) * Y_mono[:, k] for i, k in enumerate(kept)),
-                    sp.zeros(Y_mono.shape[0], 1))
+        combo = sum(
+            (coeffs.get((i, monomials[j]), 0) * Y_mono[:, k] for i, k in enumerate(kept)), sp.zeros(Y_mono.shape[0], 1)
+        )
         diff = (combo - Y_mono[:, j]).applyfunc(sp.expand)
         if diff != sp.zeros(*diff.shape):
             # the same function may be written differently (cos(q1 + q2) against a product)

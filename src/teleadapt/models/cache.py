@@ -87,7 +87,11 @@ def store(key: str, entry: dict) -> Path | None:
             json.dump({"format": FORMAT, "key": key, **entry}, fh)
         os.replace(tmp, path)
     except OSError as exc:
-        warnings.warn(f"teleadapt: cannot write the kernel cache at {path.parent} ({exc}); "
-                      "models will be derived again next time", RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"teleadapt: cannot write the kernel cache at {path.parent} ({exc}); "
+            "models will be derived again next time",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         return None
     return path

@@ -10,7 +10,8 @@ Derivation: homogeneous transforms ``T_i = T_{i-1} Trans(xyz_i) Rot(rpy_i) Rot(a
 centre of mass and the angular Jacobian ``J_wi`` (world-frame joint axes), ``G = dU/dq`` with
 ``U = -sum_i m_i g^T p_i``, ``C`` from the Christoffel symbols of ``M``, ``J = dh/dq`` and ``J_dot``.
 All of it runs in a polynomial ring in ``sin q_k, cos q_k`` and the parameters (:class:`_TrigRing`),
-which keeps a 6-DOF derivation to seconds where expression trees take hours.  The task map is the tool point's position, or a subset of its coordinates.
+which keeps a 6-DOF derivation to seconds where expression trees take hours.  The task map is the tool
+point's position, or a subset of its coordinates.
 """
 
 from __future__ import annotations
@@ -23,7 +24,17 @@ from sympy.polys.rings import ring
 
 from .symbolic import ArmSymbols, SymbolicArm
 
-__all__ = ["RevoluteJoint", "RigidLink", "InertialLink", "link_values", "DHRow", "chain_arm", "from_dh", "rotation_rpy", "rotation_axis"]
+__all__ = [
+    "RevoluteJoint",
+    "RigidLink",
+    "InertialLink",
+    "link_values",
+    "DHRow",
+    "chain_arm",
+    "from_dh",
+    "rotation_rpy",
+    "rotation_axis",
+]
 
 
 @dataclass(frozen=True)
@@ -54,12 +65,13 @@ class InertialLink:
     inertia: tuple  # (ixx, ixy, ixz, iyy, iyz, izz) about the link-frame origin [kg m^2]
 
     @classmethod
-    def from_rigid(cls, link: RigidLink) -> "InertialLink":
+    def from_rigid(cls, link: RigidLink) -> InertialLink:
         m, c = sp.sympify(link.mass), sp.Matrix(link.com)
         I_o = _inertia_matrix(link.inertia) + m * ((c.T * c)[0, 0] * sp.eye(3) - c * c.T)
         I_o = I_o.applyfunc(sp.expand)
-        return cls(m, tuple(sp.expand(m * v) for v in c), (I_o[0, 0], I_o[0, 1], I_o[0, 2], I_o[1, 1], I_o[1, 2],
-                                                           I_o[2, 2]))
+        return cls(
+            m, tuple(sp.expand(m * v) for v in c), (I_o[0, 0], I_o[0, 1], I_o[0, 2], I_o[1, 1], I_o[1, 2], I_o[2, 2])
+        )
 
     @property
     def com(self) -> tuple:
@@ -71,10 +83,10 @@ class InertialLink:
         env = {sp.Symbol(k, real=True): v for k, v in values.items()}
         m = float(sp.sympify(self.mass).subs(env))
         c = [float(sp.sympify(h).subs(env)) / m for h in self.first_moment]
-        I = [float(sp.sympify(v).subs(env)) for v in self.inertia]
+        I_o = [float(sp.sympify(v).subs(env)) for v in self.inertia]
         cc = sum(x * x for x in c)
-        ixx, iyy, izz = (I[0] - m * (cc - c[0] ** 2), I[3] - m * (cc - c[1] ** 2), I[5] - m * (cc - c[2] ** 2))
-        ixy, ixz, iyz = I[1] + m * c[0] * c[1], I[2] + m * c[0] * c[2], I[4] + m * c[1] * c[2]
+        ixx, iyy, izz = (I_o[0] - m * (cc - c[0] ** 2), I_o[3] - m * (cc - c[1] ** 2), I_o[5] - m * (cc - c[2] ** 2))
+        ixy, ixz, iyz = I_o[1] + m * c[0] * c[1], I_o[2] + m * c[0] * c[2], I_o[4] + m * c[1] * c[2]
         return RigidLink(m, tuple(c), (ixx, ixy, ixz, iyy, iyz, izz))
 
 
@@ -113,8 +125,14 @@ def from_dh(rows) -> tuple[list[RevoluteJoint], list[RigidLink], tuple]:
         offset = sp.Matrix([row.a, 0, row.d])
         com = offset + Rx * sp.Matrix(row.link.com)
         ixx, ixy, ixz, iyy, iyz, izz = row.link.inertia
-        I = Rx * sp.Matrix([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) * Rx.T
-        links.append(RigidLink(row.link.mass, tuple(com), (I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2])))
+        I_rot = Rx * sp.Matrix([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) * Rx.T
+        links.append(
+            RigidLink(
+                row.link.mass,
+                tuple(com),
+                (I_rot[0, 0], I_rot[0, 1], I_rot[0, 2], I_rot[1, 1], I_rot[1, 2], I_rot[2, 2]),
+            )
+        )
         xyz, rpy = (row.a, 0, row.d), (row.alpha, 0, 0)
     return joints, links, xyz
 
@@ -153,15 +171,17 @@ class _TrigRing:
         gens = [*self.s_syms, *self.c_syms, *params, *qd]
         self.exact = exact
         self.R, *g = ring(gens, QQ if exact else RR)
-        self.s, self.c = g[:n], g[n:2 * n]
-        self.qd = g[2 * n + len(params):]
-        self.back = {**{self.s_syms[k]: sp.sin(q[k]) for k in range(n)},
-                     **{self.c_syms[k]: sp.cos(q[k]) for k in range(n)}}
+        self.s, self.c = g[:n], g[n : 2 * n]
+        self.qd = g[2 * n + len(params) :]
+        self.back = {
+            **{self.s_syms[k]: sp.sin(q[k]) for k in range(n)},
+            **{self.c_syms[k]: sp.cos(q[k]) for k in range(n)},
+        }
 
     def __call__(self, expr):
         try:
             return self.R(sp.sympify(expr))
-        except Exception as exc:  # noqa: BLE001 - SymPy raises several types here
+        except Exception as exc:  # SymPy raises several types here
             raise ValueError(f"{expr} is not a polynomial in the chain's parameters") from exc
 
     def reduce(self, p):
@@ -183,10 +203,10 @@ class _TrigRing:
             if k is None:
                 out[monom] = out.get(monom, 0) + coeff
                 continue
-            lower = monom[:k] + (monom[k] - 2,) + monom[k + 1:]
+            lower = monom[:k] + (monom[k] - 2,) + monom[k + 1 :]
             j = self.n + k
             stack.append((lower, coeff))
-            stack.append((lower[:j] + (lower[j] + 2,) + lower[j + 1:], -coeff))
+            stack.append((lower[:j] + (lower[j] + 2,) + lower[j + 1 :], -coeff))
         if not self.exact and out:
             cut = 1e-13 * max(abs(v) for v in out.values())
             out = {k: v for k, v in out.items() if abs(v) > cut}
@@ -205,13 +225,15 @@ class _TrigRing:
 
 
 def _mul(A, B, red=None):
-    out = [[sum((A[i][k] * B[k][j] for k in range(len(B))), A[0][0].ring.zero) for j in range(len(B[0]))]
-           for i in range(len(A))]
+    out = [
+        [sum((A[i][k] * B[k][j] for k in range(len(B))), A[0][0].ring.zero) for j in range(len(B[0]))]
+        for i in range(len(A))
+    ]
     return [[red(x) for x in row] for row in out] if red else out
 
 
 def _T(A):
-    return [list(col) for col in zip(*A)]
+    return [list(col) for col in zip(*A, strict=True)]
 
 
 def _numeric_constant(e):
@@ -221,8 +243,9 @@ def _numeric_constant(e):
     return sp.Float(sp.N(e, 17), 17)
 
 
-def chain_arm(name: str, joints, links, tool_xyz, parameters, kinematic_parameters, *,
-              gravity=(0, 0, 0), task_axes=(0, 1, 2)) -> SymbolicArm:
+def chain_arm(
+    name: str, joints, links, tool_xyz, parameters, kinematic_parameters, *, gravity=(0, 0, 0), task_axes=(0, 1, 2)
+) -> SymbolicArm:
     """Derive a serial chain; ``task_axes`` picks the tool coordinates that form the task space.
 
     Entries may be numbers or polynomials in ``parameters``; rotations (``rpy``, ``axis``) must be
@@ -237,8 +260,14 @@ def chain_arm(name: str, joints, links, tool_xyz, parameters, kinematic_paramete
     s = ArmSymbols.make(n)
     params = tuple(parameters)
     fixed_R = [rotation_rpy(jt.rpy).applyfunc(_numeric_constant) for jt in joints]
-    entries = [*fixed_R, *(sp.Matrix(jt.xyz) for jt in joints), *(sp.Matrix(jt.axis) for jt in joints),
-               *(sp.Matrix(link_values(ln)) for ln in links), sp.Matrix(tool_xyz), sp.Matrix(gravity)]
+    entries = [
+        *fixed_R,
+        *(sp.Matrix(jt.xyz) for jt in joints),
+        *(sp.Matrix(jt.axis) for jt in joints),
+        *(sp.Matrix(link_values(ln)) for ln in links),
+        sp.Matrix(tool_xyz),
+        sp.Matrix(gravity),
+    ]
     stray = set().union(*(m.free_symbols for m in entries)) - set(params)
     if stray:
         raise ValueError(f"{name}: the chain uses {sorted(map(str, stray))}, which are not among its parameters")
@@ -252,7 +281,7 @@ def chain_arm(name: str, joints, links, tool_xyz, parameters, kinematic_paramete
     M = [[zero] * n for _ in range(n)]
     U = zero
     axes_world = []
-    for i, (jt, ln) in enumerate(zip(joints, links)):
+    for i, (jt, ln) in enumerate(zip(joints, links, strict=True)):
         p = [[p[r][0] + x] for r, x in enumerate(_mul(R, tr.matrix(sp.Matrix(jt.xyz)))[k][0] for k in range(3))]
         R = _mul(R, tr.matrix(fixed_R[i]))
         axes_world.append([row[0] for row in _mul(R, tr.matrix(sp.Matrix(jt.axis)))])
@@ -285,24 +314,36 @@ def chain_arm(name: str, joints, links, tool_xyz, parameters, kinematic_paramete
             for b in range(a_, n):
                 M[a_][b] = M[a_][b] + mass * mass_term[a_][b] + JwT_I_Jw[a_][b] + (extra[a_][b] if extra else zero)
         U = U - sum((g[r][0] * moment[r] for r in range(3)), zero)
-    for a in range(n):
-        for b in range(a, n):
-            M[a][b] = red(M[a][b])
-            M[b][a] = M[a][b]
+    for ia in range(n):
+        for ib in range(ia, n):
+            M[ia][ib] = red(M[ia][ib])
+            M[ib][ia] = M[ia][ib]
     tool = _mul(R, tr.matrix(sp.Matrix(tool_xyz)))
     tip = [red(p[r][0] + tool[r][0]) for r in range(3)]
     h = [tip[a] for a in task_axes]
     G = [red(tr.dq(U, k)) for k in range(n)]
     dM = [[[red(tr.dq(M[a][b], k)) for b in range(n)] for a in range(n)] for k in range(n)]
-    C = [[sum(((dM[i][k][j] + dM[j][k][i] - dM[k][i][j]) * tr.qd[i] for i in range(n)), zero) / 2
-          for j in range(n)] for k in range(n)]
+    C = [
+        [sum(((dM[i][k][j] + dM[j][k][i] - dM[k][i][j]) * tr.qd[i] for i in range(n)), zero) / 2 for j in range(n)]
+        for k in range(n)
+    ]
     J = [[red(tr.dq(hr, k)) for k in range(n)] for hr in h]
-    J_dot = [[red(sum((tr.dq(J[r][k], j) * tr.qd[j] for j in range(n)), zero)) for k in range(n)]
-             for r in range(len(h))]
+    J_dot = [
+        [red(sum((tr.dq(J[r][k], j) * tr.qd[j] for j in range(n)), zero)) for k in range(n)] for r in range(len(h))
+    ]
 
     def mat(rows):
         return sp.Matrix([[tr.expr(x) for x in row] for row in rows])
 
-    return SymbolicArm(name=name, symbols=s, parameters=params, kinematic_parameters=tuple(kinematic_parameters),
-                       h=mat([[x] for x in h]), J=mat(J), J_dot=mat(J_dot), M=mat(M), C=mat(C),
-                       G=mat([[x] for x in G]))
+    return SymbolicArm(
+        name=name,
+        symbols=s,
+        parameters=params,
+        kinematic_parameters=tuple(kinematic_parameters),
+        h=mat([[x] for x in h]),
+        J=mat(J),
+        J_dot=mat(J_dot),
+        M=mat(M),
+        C=mat(C),
+        G=mat([[x] for x in G]),
+    )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -46,7 +47,7 @@ def compile_function(
         sequence of ``w`` such matrices (result shape ``(w, r, c)``).
     """
     stacked = not isinstance(outputs, sp.MatrixBase)
-    mats = list(outputs) if stacked else [outputs]
+    mats: list[sp.Matrix] = list(outputs) if stacked else [outputs]
     r, c = mats[0].shape
     vector = (not stacked) and c == 1
     shape = (len(mats), r, c) if stacked else ((r,) if vector else (r, c))
@@ -68,7 +69,7 @@ def compile_function(
     lines.append(f"    if out is None:\n        out = np.empty({shape})")
     for sym, expr in replacements:
         lines.append(f"    {sym} = {printer.doprint(expr)}")
-    for idx, expr in zip(index, reduced):
+    for idx, expr in zip(index, reduced, strict=True):
         if stacked:
             target = f"out[{idx[0]}, {idx[1]}, {idx[2]}]"
         elif vector:
@@ -83,8 +84,8 @@ def compile_function(
 
 def load_function(name: str, source: str):
     """Execute generated ``source`` (from :func:`compile_function`, possibly read from the kernel cache)."""
-    namespace = {"math": math, "np": np}
-    exec(compile(source, f"<teleadapt generated {name}>", "exec"), namespace)  # noqa: S102
+    namespace: dict[str, Any] = {"math": math, "np": np}
+    exec(compile(source, f"<teleadapt generated {name}>", "exec"), namespace)  # running generated code is the point
     fn = namespace[name]
     fn.source = source
     return fn

@@ -34,11 +34,19 @@ import numpy as np
 import sympy as sp
 
 from .chain import InertialLink, RevoluteJoint, RigidLink, chain_arm, link_values
-from .plausibility import PLAUSIBLE_RANGES, implausible  # noqa: F401  (re-exported: part of this API)
+from .plausibility import PLAUSIBLE_RANGES as PLAUSIBLE_RANGES  # re-exported: part of this API
+from .plausibility import implausible
 from .symbolic import SymbolicArm
 
-__all__ = ["Parameter", "RobotDescription", "ChainData", "DescriptionError", "chain_description",
-           "urdf_description", "module_description"]
+__all__ = [
+    "Parameter",
+    "RobotDescription",
+    "ChainData",
+    "DescriptionError",
+    "chain_description",
+    "urdf_description",
+    "module_description",
+]
 
 
 class DescriptionError(ValueError):
@@ -66,8 +74,9 @@ class Parameter:
         try:
             v = float(self.nominal)
         except (TypeError, ValueError):
-            raise DescriptionError(f"parameters.{self.name}", f"nominal value must be a number, "
-                                                              f"got {self.nominal!r}") from None
+            raise DescriptionError(
+                f"parameters.{self.name}", f"nominal value must be a number, got {self.nominal!r}"
+            ) from None
         if not math.isfinite(v):
             raise DescriptionError(f"parameters.{self.name}", f"nominal value must be finite, got {self.nominal!r}")
         object.__setattr__(self, "nominal", v)
@@ -86,9 +95,9 @@ class ChainData:
     """
 
     joints: tuple[RevoluteJoint, ...]
-    links: tuple[RigidLink, ...]
+    links: tuple[RigidLink | InertialLink, ...]
     tool_xyz: tuple
-    gravity_direction: tuple[float, float, float]
+    gravity_direction: tuple[float, ...]
     task_map: Callable[[dict], tuple[np.ndarray, np.ndarray]] = field(repr=False, compare=False)
 
 
@@ -125,8 +134,11 @@ class RobotDescription:
         if self.n < 1:
             raise DescriptionError("joints", f"{self.name}: a robot needs at least one joint, got {self.n}")
         if not 1 <= self.m <= self.n:
-            raise DescriptionError("task", f"{self.name}: the task dimension must lie in [1, n = {self.n}] "
-                                           f"(the PEB law needs J to have full row rank), got {self.m}")
+            raise DescriptionError(
+                "task",
+                f"{self.name}: the task dimension must lie in [1, n = {self.n}] "
+                f"(the PEB law needs J to have full row rank), got {self.m}",
+            )
         names = [p.name for p in self.parameters]
         dup = sorted({x for x in names if names.count(x) > 1})
         if dup:
@@ -134,8 +146,10 @@ class RobotDescription:
         known = set(names) | {d for d, _ in self.derived}
         for k in self.kinematic:
             if k not in known:
-                raise DescriptionError(f"kinematic.{k}", f"is neither a parameter nor a derived quantity of "
-                                                         f"{self.name} (known: {sorted(known)})")
+                raise DescriptionError(
+                    f"kinematic.{k}",
+                    f"is neither a parameter nor a derived quantity of {self.name} (known: {sorted(known)})",
+                )
         for d, expr in self.derived:
             missing = sorted(str(s) for s in sp.sympify(expr).free_symbols if str(s) not in names)
             if missing:
@@ -172,8 +186,9 @@ class RobotDescription:
         if given:
             unknown = sorted(set(given) - set(out))
             if unknown:
-                raise DescriptionError(f"parameters.{unknown[0]}", f"is not a parameter of {self.name}; "
-                                                                   f"known: {list(out)}")
+                raise DescriptionError(
+                    f"parameters.{unknown[0]}", f"is not a parameter of {self.name}; known: {list(out)}"
+                )
             out.update({k: float(v) for k, v in given.items()})
         env = {sp.Symbol(k, real=True): v for k, v in out.items()}
         for name, expr in self.derived:
@@ -192,8 +207,10 @@ def _check_symbols(exprs: dict[str, object], known: set[str]) -> None:
         e = sp.sympify(e)
         missing = sorted(str(s) for s in e.free_symbols if str(s) not in known)
         if missing:
-            raise DescriptionError(where, f"uncertain symbol {missing[0]!r} has no nominal value: declare "
-                                          f"Parameter({missing[0]!r}, nominal=...)")
+            raise DescriptionError(
+                where,
+                f"uncertain symbol {missing[0]!r} has no nominal value: declare Parameter({missing[0]!r}, nominal=...)",
+            )
 
 
 def _check_links(links, values: dict[str, float]) -> None:
@@ -204,34 +221,54 @@ def _check_links(links, values: dict[str, float]) -> None:
         if mass == 0.0 and not any((ixx, ixy, ixz, iyy, iyz, izz)):
             continue  # a massless link (e.g. between two joints of a wrist)
         if not mass > 0.0:
-            raise DescriptionError(f"links[{i}].mass", f"must be > 0 at the nominal values (or the link entirely "
-                                                       f"massless), got {mass:g} kg")
+            raise DescriptionError(
+                f"links[{i}].mass",
+                f"must be > 0 at the nominal values (or the link entirely massless), got {mass:g} kg",
+            )
         heavy = implausible(mass, "kg", lower=False)  # before the inertia: m c^2 would swamp it in round-off
         if heavy:
             raise DescriptionError(f"links[{i}].mass", f"{heavy} at the nominal values")
-        I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        I_com = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
         if isinstance(ln, InertialLink):  # about the centre of mass, less the parallel-axis round-off
             ixx, ixy, ixz, iyy, iyz, izz = ln.to_rigid(values).inertia
-            I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-            I[np.abs(I) < 1e-12 * max(1.0, np.abs(I).max())] = 0.0
-        if not np.any(I):
+            I_com = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            I_com[np.abs(I_com) < 1e-12 * max(1.0, np.abs(I_com).max())] = 0.0
+        if not np.any(I_com):
             continue  # a point mass
-        eig = np.linalg.eigvalsh(I)
+        eig = np.linalg.eigvalsh(I_com)
         if eig.min() <= 0.0:
-            raise DescriptionError(f"links[{i}].inertia", "must be positive definite (or all zero for a point "
-                                                          f"mass) at the nominal values; eigenvalues "
-                                                          f"{np.round(eig, 12).tolist()} kg m^2")
+            raise DescriptionError(
+                f"links[{i}].inertia",
+                "must be positive definite (or all zero for a point "
+                f"mass) at the nominal values; eigenvalues "
+                f"{np.round(eig, 12).tolist()} kg m^2",
+            )
 
 
 def _srepr(obj) -> str:
-    return sp.srepr(sp.sympify(obj)) if not isinstance(obj, (tuple, list)) else \
-        "(" + ",".join(_srepr(o) for o in obj) + ")"
+    return (
+        sp.srepr(sp.sympify(obj))
+        if not isinstance(obj, (tuple, list))
+        else "(" + ",".join(_srepr(o) for o in obj) + ")"
+    )
 
 
-def chain_description(name: str, joints: Sequence[RevoluteJoint], links: Sequence[RigidLink], tool_xyz,
-                      parameters: Sequence[Parameter], kinematic: Sequence[str], *, task_axes=(0, 1, 2),
-                      gravity_direction=(0.0, 0.0, -1.0), task_labels=None, home=(), summary: str = "",
-                      paper_theta_d=None, printed_theta_d=None) -> RobotDescription:
+def chain_description(
+    name: str,
+    joints: Sequence[RevoluteJoint],
+    links: Sequence[RigidLink | InertialLink],
+    tool_xyz,
+    parameters: Sequence[Parameter],
+    kinematic: Sequence[str],
+    *,
+    task_axes=(0, 1, 2),
+    gravity_direction=(0.0, 0.0, -1.0),
+    task_labels=None,
+    home=(),
+    summary: str = "",
+    paper_theta_d=None,
+    printed_theta_d=None,
+) -> RobotDescription:
     """A serial chain of rigid bodies whose task is (a subset of) the tool point's coordinates.
 
     Entries of ``joints``, ``links`` and ``tool_xyz`` may be numbers or SymPy symbols; every symbol must
@@ -260,8 +297,10 @@ def chain_description(name: str, joints: Sequence[RevoluteJoint], links: Sequenc
     for i, jt in enumerate(joints):
         for f in ("rpy", "axis"):
             if any(sp.sympify(v).free_symbols for v in getattr(jt, f)):
-                raise DescriptionError(f"joints[{i}].{f}", "joint rotations must be numbers: a kinematic "
-                                                           "parameter enters J linearly only as a translation")
+                raise DescriptionError(
+                    f"joints[{i}].{f}",
+                    "joint rotations must be numbers: a kinematic parameter enters J linearly only as a translation",
+                )
     _check_links(links, {p.name: p.nominal for p in parameters})
     task_axes = tuple(task_axes)
     if not task_axes or any(a not in (0, 1, 2) for a in task_axes) or len(set(task_axes)) != len(task_axes):
@@ -273,19 +312,35 @@ def chain_description(name: str, joints: Sequence[RevoluteJoint], links: Sequenc
     def fix(v):
         return sp.sympify(v).xreplace(sub)
 
-    joints_f = tuple(RevoluteJoint(tuple(map(fix, j.xyz)), tuple(map(fix, j.rpy)), tuple(map(fix, j.axis)))
-                     for j in joints)
-    links_f = tuple(type(ln)(fix(ln.mass), tuple(map(fix, link_values(ln)[1:4])), tuple(map(fix, ln.inertia)))
-                    for ln in links)
+    joints_f = tuple(
+        RevoluteJoint(tuple(map(fix, j.xyz)), tuple(map(fix, j.rpy)), tuple(map(fix, j.axis))) for j in joints
+    )
+    links_f = tuple(
+        type(ln)(fix(ln.mass), tuple(map(fix, link_values(ln)[1:4])), tuple(map(fix, ln.inertia))) for ln in links
+    )
     tool_f = tuple(map(fix, tool_xyz))
-    key = "|".join(["chain", name, _srepr([j.xyz + j.rpy + j.axis for j in joints_f]),
-                    _srepr([link_values(ln) for ln in links_f]), repr([type(ln).__name__ for ln in links_f]),
-                    _srepr(tool_f),
-                    repr([(p.name, p.nominal) for p in parameters]), repr(tuple(kinematic)), repr(task_axes),
-                    repr(g)])
-    used = set().union(*(sp.sympify(e).free_symbols for e in
-                         [v for j in joints_f for v in j.xyz] + [v for ln in links_f for v in link_values(ln)]
-                         + list(tool_f)))
+    key = "|".join(
+        [
+            "chain",
+            name,
+            _srepr([j.xyz + j.rpy + j.axis for j in joints_f]),
+            _srepr([link_values(ln) for ln in links_f]),
+            repr([type(ln).__name__ for ln in links_f]),
+            _srepr(tool_f),
+            repr([(p.name, p.nominal) for p in parameters]),
+            repr(tuple(kinematic)),
+            repr(task_axes),
+            repr(g),
+        ]
+    )
+    used = set().union(
+        *(
+            sp.sympify(e).free_symbols
+            for e in [v for j in joints_f for v in j.xyz]
+            + [v for ln in links_f for v in link_values(ln)]
+            + list(tool_f)
+        )
+    )
     order = tuple(syms[p.name] for p in parameters if syms[p.name] in used)
     kin = tuple(syms[k] for k in kinematic)
 
@@ -301,10 +356,21 @@ def chain_description(name: str, joints: Sequence[RevoluteJoint], links: Sequenc
 
     labels = task_labels or tuple("xyz"[a] for a in task_axes)
     return RobotDescription(
-        name=name, n=len(joints), m=len(task_axes), parameters=parameters, kinematic=tuple(kinematic), build=build,
-        key=key, task_labels=tuple(labels), home=tuple(home), paper_theta_d=paper_theta_d,
-        printed_theta_d=printed_theta_d, chain=ChainData(joints_f, links_f, tool_f, g, task_map),
-        gravity_direction=g, summary=summary)
+        name=name,
+        n=len(joints),
+        m=len(task_axes),
+        parameters=parameters,
+        kinematic=tuple(kinematic),
+        build=build,
+        key=key,
+        task_labels=tuple(labels),
+        home=tuple(home),
+        paper_theta_d=paper_theta_d,
+        printed_theta_d=printed_theta_d,
+        chain=ChainData(joints_f, links_f, tool_f, g, task_map),
+        gravity_direction=g,
+        summary=summary,
+    )
 
 
 def _identifier(text: str) -> str:
@@ -317,8 +383,13 @@ def _identifier(text: str) -> str:
 URDF_FIELDS = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
 
-def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *,
-                     gravity_direction=(0.0, 0.0, -1.0), task_axes: Sequence[int] | None = None) -> RobotDescription:
+def urdf_description(
+    path: str | Path,
+    uncertain: Sequence[str] | None = None,
+    *,
+    gravity_direction=(0.0, 0.0, -1.0),
+    task_axes: Sequence[int] | None = None,
+) -> RobotDescription:
     """A URDF serial chain, with chosen values made uncertain (nominal value: the URDF's).
 
     ``uncertain`` names values as ``<link>.<field>`` with a field of :data:`URDF_FIELDS` — the standard
@@ -344,7 +415,7 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
     kinematic: list[str] = []
     # every name --uncertain accepts -> the labels it may mean (the chain-order one names the parameter)
     names: dict[str, set[str]] = {}
-    for i, (lname, own) in enumerate(zip(link_names, own_names)):
+    for lname, own in zip(link_names, own_names, strict=True):
         for f in URDF_FIELDS:
             for alias in (f"{lname}.{f}", f"{own}.{f}"):
                 names.setdefault(alias, set()).add(f"{lname}.{f}")
@@ -353,8 +424,11 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
             names.setdefault(f"{jname}.{c}", set()).add(f"joint:{jname}.{c}")
     for c in "xyz":
         names.setdefault(f"tool.{c}", set()).add(f"tool:tool.{c}")
-    requested = None if uncertain is None else _uncertain_labels(uncertain, names, link_names, own_names,
-                                                                 ch.joint_names, Path(path).name)
+    requested = (
+        None
+        if uncertain is None
+        else _uncertain_labels(uncertain, names, link_names, own_names, ch.joint_names, Path(path).name)
+    )
 
     def maybe(label: str, value: float, unit: str, meaning: str, kin: bool, default: bool):
         want = default if requested is None else label in requested
@@ -367,34 +441,55 @@ def urdf_description(path: str | Path, uncertain: Sequence[str] | None = None, *
         return sp.Symbol(sym, real=True)
 
     joints, links = [], []
-    for i, (jt, ln, jname) in enumerate(zip(ch.joints, ch.links, ch.joint_names)):
-        xyz = tuple(maybe(f"joint:{jname}.{c}", v, "m", f"origin of joint {jname} along {c}", True,
-                          i > 0 and v != 0.0)
-                    for c, v in zip("xyz", jt.xyz))
+    for i, (jt, ln, jname) in enumerate(zip(ch.joints, ch.links, ch.joint_names, strict=True)):
+        xyz = tuple(
+            maybe(f"joint:{jname}.{c}", v, "m", f"origin of joint {jname} along {c}", True, i > 0 and v != 0.0)
+            for c, v in zip("xyz", jt.xyz, strict=True)
+        )
         joints.append(RevoluteJoint(xyz, jt.rpy, jt.axis))
         lname, own = link_names[i], own_names[i]
         which = lname if own == lname else f"{own} ({lname})"
         vals = link_values(InertialLink.from_rigid(ln))
         units = ("kg",) + ("kg m",) * 3 + ("kg m^2",) * 6
-        entries = [maybe(f"{lname}.{f}", float(v), u, f"{f} of link {which}", False, True)
-                   for f, v, u in zip(URDF_FIELDS, vals, units)]
+        entries = [
+            maybe(f"{lname}.{f}", float(v), u, f"{f} of link {which}", False, True)
+            for f, v, u in zip(URDF_FIELDS, vals, units, strict=True)
+        ]
         links.append(InertialLink(entries[0], tuple(entries[1:4]), tuple(entries[4:])))
-    tool = tuple(maybe(f"tool:tool.{c}", v, "m", f"tool offset along {c}", True, v != 0.0)
-                 for c, v in zip("xyz", ch.tool_xyz))
+    tool = tuple(
+        maybe(f"tool:tool.{c}", v, "m", f"tool offset along {c}", True, v != 0.0)
+        for c, v in zip("xyz", ch.tool_xyz, strict=True)
+    )
     axes = (0, 1, 2) if task_axes is None else tuple(task_axes)
     if len(axes) > len(joints):
-        raise DescriptionError("task_axes", f"{Path(path).name} has {len(joints)} joints, fewer than the "
-                                            f"{len(axes)} task axes {axes}; choose at most {len(joints)} "
-                                            f"(e.g. --task-axes {'xyz'[:min(len(joints), 2)]})")
-    return chain_description(_identifier(ch.name), joints, links, tool, params, kinematic,
-                             gravity_direction=gravity_direction, task_axes=axes,
-                             summary=f"URDF {Path(path).name}: {len(joints)} revolute joints"
-                             + (f"; massless, with no <inertial> (as URDF and Pinocchio read them): "
-                                f"{', '.join(ch.without_inertial)}" if ch.without_inertial else ""))
+        raise DescriptionError(
+            "task_axes",
+            f"{Path(path).name} has {len(joints)} joints, fewer than the "
+            f"{len(axes)} task axes {axes}; choose at most {len(joints)} "
+            f"(e.g. --task-axes {'xyz'[: min(len(joints), 2)]})",
+        )
+    return chain_description(
+        _identifier(ch.name),
+        joints,
+        links,
+        tool,
+        params,
+        kinematic,
+        gravity_direction=gravity_direction,
+        task_axes=axes,
+        summary=f"URDF {Path(path).name}: {len(joints)} revolute joints"
+        + (
+            "; massless, with no <inertial> (as URDF and Pinocchio read them): "
+            + ", ".join(str(n) for n in ch.without_inertial)
+            if ch.without_inertial
+            else ""
+        ),
+    )
 
 
-def _uncertain_labels(uncertain: Sequence[str], names: dict[str, set[str]], link_names, own_names, joint_names,
-                      file: str) -> set[str]:
+def _uncertain_labels(
+    uncertain: Sequence[str], names: dict[str, set[str]], link_names, own_names, joint_names, file: str
+) -> set[str]:
     """The labels of the ``uncertain`` names (see :func:`urdf_description`); a :class:`DescriptionError` for a
     name that is unknown or means two values, listing the valid names."""
     import difflib
@@ -405,21 +500,31 @@ def _uncertain_labels(uncertain: Sequence[str], names: dict[str, set[str]], link
         if labels is None:
             close = difflib.get_close_matches(u, list(names), n=3, cutoff=0.6)
             hint = f" (did you mean {', '.join(close)}?)" if close else ""
-            moving = ", ".join(own if own == ln else f"{own} or {ln}" for own, ln in zip(own_names, link_names))
-            raise DescriptionError(f"uncertain.{u}", f"no such value in {file}{hint}; valid names are LINK.FIELD "
-                                                     f"with LINK a moving link ({moving}) and FIELD one of "
-                                                     f"{', '.join(URDF_FIELDS)}; JOINT.x|y|z with JOINT one of "
-                                                     f"{', '.join(joint_names)}; tool.x|y|z; e.g. "
-                                                     f"{own_names[0]}.mass, {joint_names[-1]}.x, tool.x")
+            moving = ", ".join(
+                own if own == ln else f"{own} or {ln}" for own, ln in zip(own_names, link_names, strict=True)
+            )
+            raise DescriptionError(
+                f"uncertain.{u}",
+                f"no such value in {file}{hint}; valid names are LINK.FIELD "
+                f"with LINK a moving link ({moving}) and FIELD one of "
+                f"{', '.join(URDF_FIELDS)}; JOINT.x|y|z with JOINT one of "
+                f"{', '.join(joint_names)}; tool.x|y|z; e.g. "
+                f"{own_names[0]}.mass, {joint_names[-1]}.x, tool.x",
+            )
         if len(labels) > 1:
             what = []
             for label in sorted(labels):
                 other = sorted(a for a, ls in names.items() if ls == {label})
-                what.append(_label_text(label, link_names, own_names)
-                            + (f" (named unambiguously {' or '.join(other)})" if other else ""))
-            raise DescriptionError(f"uncertain.{u}", f"means two values in {file}: {' and '.join(what)}: a name of "
-                                                     f"the URDF is also a chain-order name (link1..link"
-                                                     f"{len(link_names)}, tool)")
+                what.append(
+                    _label_text(label, link_names, own_names)
+                    + (f" (named unambiguously {' or '.join(other)})" if other else "")
+                )
+            raise DescriptionError(
+                f"uncertain.{u}",
+                f"means two values in {file}: {' and '.join(what)}: a name of "
+                f"the URDF is also a chain-order name (link1..link"
+                f"{len(link_names)}, tool)",
+            )
         out |= labels
     return out
 
@@ -435,9 +540,25 @@ def _label_text(label: str, link_names, own_names) -> str:
     return f"the {value} of moving link {i + 1} (the URDF's '{own_names[i]}')"
 
 
-def module_description(module, *, n: int, m: int, parameters: Sequence[Parameter], kinematic: Sequence[str],
-                       build: Callable[[float], SymbolicArm], **kw) -> RobotDescription:
+def module_description(
+    module,
+    *,
+    n: int,
+    m: int,
+    parameters: Sequence[Parameter],
+    kinematic: Sequence[str],
+    build: Callable[[float], SymbolicArm],
+    **kw,
+) -> RobotDescription:
     """A built-in robot written as a datasheet module; the module's source text is its key."""
     source = inspect.getsource(module)
-    return RobotDescription(name=module.NAME, n=n, m=m, parameters=tuple(parameters), kinematic=tuple(kinematic),
-                            build=build, key=f"module|{module.__name__}|{source}", **kw)
+    return RobotDescription(
+        name=module.NAME,
+        n=n,
+        m=m,
+        parameters=tuple(parameters),
+        kinematic=tuple(kinematic),
+        build=build,
+        key=f"module|{module.__name__}|{source}",
+        **kw,
+    )

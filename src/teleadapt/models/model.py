@@ -10,9 +10,9 @@ simulation refreshes with ``f*(t)``).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
-from typing import Callable
+from functools import cache, lru_cache
 
 import numpy as np
 import sympy as sp
@@ -30,16 +30,41 @@ from .regressor import (
 )
 from .symbolic import CombinedModel, Interaction, SymbolicArm, combine, time_derivative
 
-__all__ = ["SideModel", "side_model", "ROBOTS", "PARAMETERIZATIONS", "resolve_robot", "default_parameterization",
-           "initial_joints", "numeric_inverse_kinematics"]
+__all__ = [
+    "SideModel",
+    "side_model",
+    "ROBOTS",
+    "PARAMETERIZATIONS",
+    "resolve_robot",
+    "default_parameterization",
+    "initial_joints",
+    "numeric_inverse_kinematics",
+]
 
 #: ``paper``: the vectors printed in the paper (Section 5; Example 1 and the rehabilitation robot only);
 #: ``grouped``: monomials whose regressor columns are proportional merged; ``base``: a base
 #: (identifiable) parameter set, every linear dependence between columns removed.
 PARAMETERIZATIONS = ("paper", "grouped", "base")
 
-_KERNELS = ("h", "J", "J_dot", "M", "C", "G", "M_q", "C_q", "G_q", "Y_d", "Y_M", "Y_k", "J_k", "J_dot_k", "h_k",
-            "theta_d", "theta_k")
+_KERNELS = (
+    "h",
+    "J",
+    "J_dot",
+    "M",
+    "C",
+    "G",
+    "M_q",
+    "C_q",
+    "G_q",
+    "Y_d",
+    "Y_M",
+    "Y_k",
+    "J_k",
+    "J_dot_k",
+    "h_k",
+    "theta_d",
+    "theta_k",
+)
 
 
 def resolve_robot(robot: str | RobotDescription) -> RobotDescription:
@@ -96,21 +121,26 @@ class SideModel:
     theta_d: Callable = field(repr=False)  # theta_d(p) -> (p_d,)
     theta_k: Callable = field(repr=False)  # theta_k(p) -> (w,)
     derived: tuple[tuple[str, str], ...] = ()  # parameters defined from others: (name, expression)
-    derivation: Callable = field(default=None, repr=False, compare=False)  # () -> (model, dyn, kin)
+    derivation: Callable | None = field(default=None, repr=False, compare=False)  # () -> (model, dyn, kin)
     from_cache: bool = False
     build_seconds: float = 0.0  # derivation + code generation, or cache load [s]
 
+    def _derivation(self) -> tuple:
+        if self.derivation is None:
+            raise TypeError("'NoneType' object is not callable")  # as calling the missing derivation would
+        return self.derivation()
+
     @property
     def symbolic(self) -> CombinedModel:
-        return self.derivation()[0]
+        return self._derivation()[0]
 
     @property
     def dynamic(self) -> DynamicParameterization:
-        return self.derivation()[1]
+        return self._derivation()[1]
 
     @property
     def kinematic(self) -> KinematicParameterization:
-        return self.derivation()[2]
+        return self._derivation()[2]
 
     @property
     def p_d(self) -> int:
@@ -142,26 +172,41 @@ class SideModel:
 
     def cache_entry(self) -> dict:
         """What the kernel cache stores: names and generated kernel sources."""
-        return {"robot": self.robot, "kind": self.kind, "n": self.n, "m": self.m,
-                "parameter_names": list(self.parameter_names), "theta_d_names": list(self.theta_d_names),
-                "theta_k_names": list(self.theta_k_names), "force_index": list(self.force_index),
-                "derived": [list(d) for d in self.derived],
-                "sources": {k: getattr(self, k).source for k in _KERNELS}}
+        return {
+            "robot": self.robot,
+            "kind": self.kind,
+            "n": self.n,
+            "m": self.m,
+            "parameter_names": list(self.parameter_names),
+            "theta_d_names": list(self.theta_d_names),
+            "theta_k_names": list(self.theta_k_names),
+            "force_index": list(self.force_index),
+            "derived": [list(d) for d in self.derived],
+            "sources": {k: getattr(self, k).source for k in _KERNELS},
+        }
 
     @classmethod
-    def from_cache_entry(cls, entry: dict, derivation: Callable, t0: float) -> "SideModel":
+    def from_cache_entry(cls, entry: dict, derivation: Callable, t0: float) -> SideModel:
         kernels = {k: load_function(k, src) for k, src in entry["sources"].items()}
-        return cls(robot=entry["robot"], kind=entry["kind"], n=entry["n"], m=entry["m"],
-                   parameter_names=tuple(entry["parameter_names"]), theta_d_names=tuple(entry["theta_d_names"]),
-                   theta_k_names=tuple(entry["theta_k_names"]), force_index=tuple(entry["force_index"]),
-                   derived=tuple(tuple(d) for d in entry["derived"]), derivation=derivation, from_cache=True,
-                   build_seconds=time.perf_counter() - t0, **kernels)
+        return cls(
+            robot=entry["robot"],
+            kind=entry["kind"],
+            n=entry["n"],
+            m=entry["m"],
+            parameter_names=tuple(entry["parameter_names"]),
+            theta_d_names=tuple(entry["theta_d_names"]),
+            theta_k_names=tuple(entry["theta_k_names"]),
+            force_index=tuple(entry["force_index"]),
+            derived=tuple(tuple(d) for d in entry["derived"]),
+            derivation=derivation,
+            from_cache=True,
+            build_seconds=time.perf_counter() - t0,
+            **kernels,
+        )
 
 
 def _interaction(kind: str, m: int, active: tuple[bool, bool, bool], force_axes: tuple[int, ...]) -> Interaction:
-    return Interaction.make(
-        kind, m, mass=active[0], damping=active[1], stiffness=active[2], force_axes=force_axes
-    )
+    return Interaction.make(kind, m, mass=active[0], damping=active[1], stiffness=active[2], force_axes=force_axes)
 
 
 def side_model(
@@ -193,17 +238,18 @@ def side_model(
     desc = resolve_robot(robot)
     if parameterization is None:
         parameterization = default_parameterization(desc)
-    return _side_model(desc, kind, float(gravity), tuple(bool(a) for a in active), tuple(force_axes),
-                       parameterization)
+    return _side_model(desc, kind, float(gravity), tuple(bool(a) for a in active), tuple(force_axes), parameterization)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force_axes, parameterization) -> SideModel:
     if parameterization not in PARAMETERIZATIONS:
         raise ValueError(f"parameterization must be one of {PARAMETERIZATIONS}, got {parameterization!r}")
     if parameterization == "paper" and desc.paper_theta_d is None:
-        raise ValueError(f"{desc.name}: the paper prints no parameter vector for this robot; "
-                         "use parameterization 'base' or 'grouped'")
+        raise ValueError(
+            f"{desc.name}: the paper prints no parameter vector for this robot; "
+            "use parameterization 'base' or 'grouped'"
+        )
     config = (kind, gravity, active, force_axes, parameterization)
     derivation = lru_cache(maxsize=1)(lambda: _derive(desc, *config)[1:])
     key = kernel_cache.entry_key(desc.key, config)
@@ -215,8 +261,7 @@ def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force
         except (KeyError, TypeError, SyntaxError, ValueError):
             pass  # a corrupt entry: derive again and overwrite it
     arm, model, dyn, kin = _derive(desc, *config)
-    side = _compile(desc.name, kind, arm, model, dyn, kin, derived=desc.derived,
-                    seconds=time.perf_counter() - t0)
+    side = _compile(desc.name, kind, arm, model, dyn, kin, derived=desc.derived, seconds=time.perf_counter() - t0)
     kernel_cache.store(key, side.cache_entry())
     return side
 
@@ -228,6 +273,7 @@ def _derive(desc: RobotDescription, kind, gravity, active, force_axes, parameter
     it = _interaction(kind, arm.m, active, force_axes)
     model = combine(arm, it)
     if parameterization == "paper":
+        assert desc.paper_theta_d is not None  # side_model checks it before deriving
         dyn = dynamic_parameterization(model, "paper", desc.paper_theta_d(arm, it))
     elif parameterization == "grouped":
         dyn = group_monomials(model)
@@ -236,8 +282,18 @@ def _derive(desc: RobotDescription, kind, gravity, active, force_axes, parameter
     return arm, model, dyn, kinematic_parameterization(arm)
 
 
-def _compile(robot, kind, arm: SymbolicArm, model: CombinedModel, dyn, kin, *, derived=(), derivation=None,
-             seconds: float | None = None) -> SideModel:
+def _compile(
+    robot,
+    kind,
+    arm: SymbolicArm,
+    model: CombinedModel,
+    dyn,
+    kin,
+    *,
+    derived=(),
+    derivation=None,
+    seconds: float | None = None,
+) -> SideModel:
     t0 = time.perf_counter()
     s = arm.symbols
     params = model.parameters
@@ -298,8 +354,9 @@ def initial_joints(robot: str | RobotDescription, x0, values: dict, branch: str 
     return numeric_inverse_kinematics(desc, x0, values, branch)
 
 
-def numeric_inverse_kinematics(desc: RobotDescription, x0, values: dict, branch: str = "positive",
-                               *, tol: float = 1e-12, iterations: int = 200) -> tuple[float, ...]:
+def numeric_inverse_kinematics(
+    desc: RobotDescription, x0, values: dict, branch: str = "positive", *, tol: float = 1e-12, iterations: int = 200
+) -> tuple[float, ...]:
     """Damped Newton iterations on ``h(q) = x0`` from ``desc.home`` (``branch="negative"`` negates it).
 
     For a redundant robot the answer is the solution nearest the start in the least-squares sense of
@@ -316,13 +373,15 @@ def numeric_inverse_kinematics(desc: RobotDescription, x0, values: dict, branch:
     q = np.array(desc.home, float) * (1.0 if branch == "positive" else -1.0)
     for _ in range(iterations):
         e = x0 - mdl.h(q, p)
-        if np.linalg.norm(e) <= tol * max(1.0, np.linalg.norm(x0)):
+        if np.linalg.norm(e) <= tol * max(1.0, float(np.linalg.norm(x0))):
             return tuple(float(v) for v in q)
         J = mdl.J(q, p)
         lam2 = 1e-6 * max(1.0, float(np.trace(J @ J.T)))
         q = q + J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(desc.m), e)
-    raise ValueError(f"x0 = {x0.tolist()} is not reachable from the home posture {list(desc.home)} of {desc.name} "
-                     f"(inverse kinematics did not converge; residual {np.linalg.norm(e):.3g})")
+    raise ValueError(
+        f"x0 = {x0.tolist()} is not reachable from the home posture {list(desc.home)} of {desc.name} "
+        f"(inverse kinematics did not converge; residual {np.linalg.norm(e):.3g})"
+    )
 
 
 def symbolic_time_derivative(expr: sp.Matrix, side: SideModel) -> sp.Matrix:

@@ -45,12 +45,14 @@ class PinocchioReference:
             if not revolute or jm.nv != 1 or jm.nq not in (1, 2) or jm.idx_v != i - 1 or model.parents[i] != i - 1:
                 raise ValueError(
                     f"joint '{model.names[i]}' ({jm.shortname()}, nq={jm.nq}, nv={jm.nv}): need a serial chain "
-                    f"of 1-DOF revolute joints (nv == n), joint i the child of joint i-1")
+                    f"of 1-DOF revolute joints (nv == n), joint i the child of joint i-1"
+                )
         self.n = len(joints)
         self._q_slots = [(jm.idx_q, jm.nq) for jm in joints]
         if not model.existFrame(tool_frame):
-            raise ValueError(f"tool_frame: no frame '{tool_frame}' in the model; frames: "
-                             f"{[f.name for f in model.frames]}")
+            raise ValueError(
+                f"tool_frame: no frame '{tool_frame}' in the model; frames: {[f.name for f in model.frames]}"
+            )
         self._tool = model.getFrameId(tool_frame)
         model.gravity.linear = np.asarray(gravity, dtype=float)
         self.data = model.createData()
@@ -80,8 +82,8 @@ class PinocchioReference:
         """Pinocchio's configuration vector for joint angles ``q`` [rad]."""
         q = self._vec(q, "q")
         out = np.empty(self.model.nq)
-        for qi, (k, nq) in zip(q, self._q_slots):
-            out[k:k + nq] = qi if nq == 1 else (np.cos(qi), np.sin(qi))
+        for qi, (k, nq) in zip(q, self._q_slots, strict=True):
+            out[k : k + nq] = qi if nq == 1 else (np.cos(qi), np.sin(qi))
         return out
 
     def M(self, q) -> np.ndarray:
@@ -105,6 +107,7 @@ class PinocchioReference:
     def tool_jacobian(self, q) -> np.ndarray:
         """Translational Jacobian of the tool point (3, n) [m/rad], world-aligned, at angles ``q`` [rad]."""
         pin = self._pin
-        J = pin.computeFrameJacobian(self.model, self.data, self._config(q), self._tool,
-                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(
+            self.model, self.data, self._config(q), self._tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
         return J[:3].copy()

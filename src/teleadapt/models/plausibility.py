@@ -10,8 +10,12 @@ __all__ = ["PLAUSIBLE_RANGES", "implausible"]
 #: can hold, with decades of margin (the heaviest industrial arms weigh about 1e4 kg, the longest reach
 #: about 1e2 m).  A value outside is a typo or a unit mistake that would otherwise surface only as an
 #: ill-conditioned loop (a 1e300 kg link makes the mass matrix's condition number 1e299).
-PLAUSIBLE_RANGES = {"m": ("length", 1e-6, 1e3), "kg": ("mass", 1e-9, 1e6),
-                    "kg m^2": ("moment of inertia", 1e-15, 1e6), "px/m": ("image scale", 1.0, 1e12)}
+PLAUSIBLE_RANGES = {
+    "m": ("length", 1e-6, 1e3),
+    "kg": ("mass", 1e-9, 1e6),
+    "kg m^2": ("moment of inertia", 1e-15, 1e6),
+    "px/m": ("image scale", 1.0, 1e12),
+}
 
 
 def implausible(value: float, unit: str, *, lower: bool = True) -> str | None:

@@ -93,7 +93,7 @@ def monomial_regressor(model: CombinedModel) -> tuple[tuple[sp.Expr, ...], sp.Ma
 
 def _random_samples(symbols, count: int, seed: int):
     rng = np.random.default_rng(seed)
-    return [dict(zip(symbols, rng.uniform(-2.0, 2.0, len(symbols)))) for _ in range(count)]
+    return [dict(zip(symbols, rng.uniform(-2.0, 2.0, len(symbols)), strict=True)) for _ in range(count)]
 
 
 def _regressor_symbols(s: ArmSymbols):
@@ -115,7 +115,7 @@ def dynamic_parameterization(model: CombinedModel, name: str, theta) -> DynamicP
     for r, expr in enumerate(theta):
         poly = sp.Poly(expr, *params)
         for powers, coeff in poly.terms():
-            mono = sp.Mul(*(p**e for p, e in zip(params, powers)))
+            mono = sp.Mul(*(p**e for p, e in zip(params, powers, strict=True)))
             if not coeff.is_number:
                 raise ParameterizationError(f"{name}: entry {r} ({expr}) has a non-constant coefficient")
             if mono not in monomials:
@@ -135,7 +135,9 @@ def dynamic_parameterization(model: CombinedModel, name: str, theta) -> DynamicP
     Y = (Y_mono * P.T * PPt.inv()).applyfunc(sp.expand)
     residual = (Y * P - Y_mono).applyfunc(sp.expand)
     if residual != sp.zeros(*residual.shape):
-        bad = [monomials[j] for j in range(len(monomials)) if any(residual[i, j] != 0 for i in range(residual.shape[0]))]
+        bad = [
+            monomials[j] for j in range(len(monomials)) if any(residual[i, j] != 0 for i in range(residual.shape[0]))
+        ]
         raise ParameterizationError(
             f"{name}: monomials {', '.join(map(str, bad))} are merged in one entry of theta but their "
             "regressor columns differ, so no regressor reproduces the model"
@@ -166,8 +168,9 @@ def group_monomials(model: CombinedModel, name: str = "grouped") -> DynamicParam
                 # the exact factor, from one entry where the first column is non-zero
                 i0 = next(i for i in range(Y_mono.shape[0]) if sp.expand(Y_mono[i, j0]) != 0)
                 c = sp.simplify(Y_mono[i0, j] / Y_mono[i0, j0])
-                if not (c.free_symbols & set(syms)) and \
-                        sp.expand(Y_mono[:, j] - c * Y_mono[:, j0]) == sp.zeros(Y_mono.shape[0], 1):
+                if not (c.free_symbols & set(syms)) and sp.expand(Y_mono[:, j] - c * Y_mono[:, j0]) == sp.zeros(
+                    Y_mono.shape[0], 1
+                ):
                     g.append((j, c))
                     placed = True
                     break

@@ -51,7 +51,7 @@ class ArmSymbols:
     qddr: tuple[sp.Symbol, ...]
 
     @classmethod
-    def make(cls, n: int) -> "ArmSymbols":
+    def make(cls, n: int) -> ArmSymbols:
         def vec(stem: str) -> tuple[sp.Symbol, ...]:
             return tuple(sp.Symbol(f"{stem}{i + 1}", real=True) for i in range(n))
 
@@ -97,15 +97,13 @@ def christoffel_coriolis(M: sp.Matrix, q, qd) -> sp.Matrix:
     C = sp.zeros(n, n)
     for k in range(n):
         for j in range(n):
-            C[k, j] = sp.expand(
-                sum((dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * qd[i] for i in range(n)) / 2
-            )
+            C[k, j] = sp.expand(sum((dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * qd[i] for i in range(n)) / 2)
     return C
 
 
 def time_derivative(expr: sp.Matrix, q, qd) -> sp.Matrix:
     """``d/dt expr(q) = sum_k d expr/dq_k * qd_k`` along a joint trajectory."""
-    return sp.expand(sum((sp.diff(expr, qk) * qdk for qk, qdk in zip(q, qd)), sp.zeros(*expr.shape)))
+    return sp.expand(sum((sp.diff(expr, qk) * qdk for qk, qdk in zip(q, qd, strict=True)), sp.zeros(*expr.shape)))
 
 
 def point_mass_arm(
@@ -212,7 +210,7 @@ class Interaction:
         damping: bool = True,
         stiffness: bool = True,
         force_axes: tuple[int, ...] = (),
-    ) -> "Interaction":
+    ) -> Interaction:
         """Symbols ``m_h, b_h, k_h, f_h1_star, ...`` (operator) or ``m_e, ...`` (environment).
 
         A term that is switched off is the constant 0, so that it does not appear as a parameter.
@@ -263,6 +261,9 @@ def combine(arm: SymbolicArm, interaction: Interaction) -> CombinedModel:
     C = arm.C + it.b * (J.T * J) + it.m * (J.T * Jd)
     G = arm.G + it.k * (J.T * h) + it.sigma * (J.T * f_star)
     numeric = any(isinstance(a, sp.Float) for a in M.atoms(sp.Number))
+
     # trigsimp keeps symbolic models readable but is very slow on floating-point entries (a URDF)
-    expand = sp.expand if numeric else (lambda e: sp.expand(sp.trigsimp(sp.expand(e))))  # noqa: E731
+    def expand(e):
+        return sp.expand(e) if numeric else sp.expand(sp.trigsimp(sp.expand(e)))
+
     return CombinedModel(arm, it, M.applyfunc(expand), C.applyfunc(expand), G.applyfunc(expand))

@@ -34,9 +34,9 @@ class UrdfChain:
     joints: tuple[RevoluteJoint, ...]
     links: tuple[RigidLink, ...]
     tool_xyz: tuple[float, float, float]  # tool point in the last moving link's frame [m]
-    joint_names: tuple[str, ...]
-    link_names: tuple[str, ...] = ()  # the URDF names of the moving links, in chain order
-    without_inertial: tuple[str, ...] = ()  # moving links with no <inertial> element (massless)
+    joint_names: tuple[str | None, ...]  # None: a <joint> without a name attribute
+    link_names: tuple[str | None, ...] = ()  # the URDF names of the moving links, in chain order
+    without_inertial: tuple[str | None, ...] = ()  # moving links with no <inertial> element (massless)
 
 
 def _floats(text: str | None, count: int, where: str, default=None) -> tuple[float, ...]:
@@ -57,11 +57,13 @@ def _origin(el, where: str):
     o = el.find("origin")
     if o is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    return (_floats(o.get("xyz"), 3, f"{where} origin xyz", (0.0, 0.0, 0.0)),
-            _floats(o.get("rpy"), 3, f"{where} origin rpy", (0.0, 0.0, 0.0)))
+    return (
+        _floats(o.get("xyz"), 3, f"{where} origin xyz", (0.0, 0.0, 0.0)),
+        _floats(o.get("rpy"), 3, f"{where} origin rpy", (0.0, 0.0, 0.0)),
+    )
 
 
-def _link(el, name: str) -> RigidLink:
+def _link(el, name: str | None) -> RigidLink:
     inertial = el.find("inertial") if el is not None else None
     if inertial is None:
         return RigidLink(0.0, (0.0, 0.0, 0.0), (0.0,) * 6)
@@ -77,14 +79,24 @@ def _link(el, name: str) -> RigidLink:
         raise URDFError(f"link '{name}' mass: {heavy}")
     keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     i = [_floats(i_el.get(k), 1, f"link '{name}' inertia {k}")[0] for k in keys]
-    I = np.array([[i[0], i[1], i[2]], [i[1], i[3], i[4]], [i[2], i[4], i[5]]])
-    if mass > 0.0 and np.linalg.eigvalsh(I).min() < -1e-12 * max(1.0, abs(I).max()):
-        raise URDFError(f"link '{name}' inertia: the tensor must be positive semi-definite, "
-                        f"eigenvalues {np.linalg.eigvalsh(I)}")
+    I_com = np.array([[i[0], i[1], i[2]], [i[1], i[3], i[4]], [i[2], i[4], i[5]]])
+    if mass > 0.0 and np.linalg.eigvalsh(I_com).min() < -1e-12 * max(1.0, abs(I_com).max()):
+        raise URDFError(
+            f"link '{name}' inertia: the tensor must be positive semi-definite, eigenvalues {np.linalg.eigvalsh(I_com)}"
+        )
     R = np.array(rotation_rpy(rpy).evalf(), dtype=float)
-    I_link = R @ I @ R.T  # about the centre of mass, in the link frame
-    return RigidLink(mass, tuple(xyz), (I_link[0, 0], I_link[0, 1], I_link[0, 2], I_link[1, 1], I_link[1, 2],
-                                        I_link[2, 2]))
+    I_link = R @ I_com @ R.T  # about the centre of mass, in the link frame
+    return RigidLink(
+        mass, tuple(xyz), (I_link[0, 0], I_link[0, 1], I_link[0, 2], I_link[1, 1], I_link[1, 2], I_link[2, 2])
+    )
+
+
+def _link_of(joint: ET.Element, tag: str) -> str | None:
+    """The ``link`` attribute of a joint's ``<parent>`` or ``<child>``; both must be there."""
+    el = joint.find(tag)
+    if el is None:
+        raise URDFError(f"joint '{joint.get('name')}': needs <parent> and <child>")
+    return el.get("link")
 
 
 def load_urdf(path: str | Path) -> UrdfChain:
@@ -95,33 +107,34 @@ def load_urdf(path: str | Path) -> UrdfChain:
         raise URDFError(f"{path}: cannot read as XML: {exc}") from None
     links = {el.get("name"): el for el in root.findall("link")}
     joints = root.findall("joint")
-    child_of: dict[str, ET.Element] = {}
+    child_of: dict[str | None, ET.Element] = {}
     for j in joints:
-        parent, child = j.find("parent"), j.find("child")
-        if parent is None or child is None:
-            raise URDFError(f"joint '{j.get('name')}': needs <parent> and <child>")
-        c = child.get("link")
+        parent_link, c = _link_of(j, "parent"), _link_of(j, "child")
         if c in child_of:
             raise URDFError(f"link '{c}' has two parent joints: the links do not form a tree")
-        for ln in (parent.get("link"), c):
+        for ln in (parent_link, c):
             if ln not in links:
                 raise URDFError(f"joint '{j.get('name')}': unknown link '{ln}'")
         child_of[c] = j
     roots = [name for name in links if name not in child_of]
     if len(roots) != 1:
         raise URDFError(f"the links do not form a tree with one root: roots {roots}")
-    by_parent: dict[str, list[ET.Element]] = {}
+    by_parent: dict[str | None, list[ET.Element]] = {}
     for j in joints:
-        by_parent.setdefault(j.find("parent").get("link"), []).append(j)
-    chain_j, chain_l, names, moving = [], [], [], []
+        by_parent.setdefault(_link_of(j, "parent"), []).append(j)
+    chain_j: list[RevoluteJoint] = []
+    chain_l: list[RigidLink] = []
+    names: list[str | None] = []
+    moving: list[str | None] = []
     tool = sp.eye(4)
-    link, seen = roots[0], set()
+    link: str | None = roots[0]
+    seen: set[str | None] = set()
     while by_parent.get(link):
         if len(by_parent[link]) > 1:
             raise URDFError(f"link '{link}' has {len(by_parent[link])} child joints: only serial chains are supported")
         j = by_parent[link][0]
         jname, jtype = j.get("name"), j.get("type")
-        child = j.find("child").get("link")
+        child = _link_of(j, "child")
         if child in seen:
             raise URDFError(f"joint '{jname}' closes a loop: the links do not form a tree")
         seen.add(child)
@@ -129,8 +142,13 @@ def load_urdf(path: str | Path) -> UrdfChain:
         if jtype in ("revolute", "continuous"):
             if tool != sp.eye(4):
                 raise URDFError(f"joint '{jname}': fixed joints are only supported at the end of the chain")
-            axis = _floats(j.find("axis").get("xyz") if j.find("axis") is not None else None, 3,
-                           f"joint '{jname}' axis", (1.0, 0.0, 0.0))
+            axis_el = j.find("axis")
+            axis = _floats(
+                axis_el.get("xyz") if axis_el is not None else None,
+                3,
+                f"joint '{jname}' axis",
+                (1.0, 0.0, 0.0),
+            )
             norm = float(np.linalg.norm(axis))
             if norm == 0.0:
                 raise URDFError(f"joint '{jname}' axis: must be non-zero")
@@ -146,15 +164,23 @@ def load_urdf(path: str | Path) -> UrdfChain:
         else:
             raise URDFError(f"joint '{jname}': type {jtype!r} is not supported (revolute, continuous, fixed)")
         link = child
-    stray = sorted(set(links) - seen - {roots[0]})
+    stray = sorted(set(links) - seen - {roots[0]}, key=str)
     if stray:
         raise URDFError(f"links {stray} are not reached from the root '{roots[0]}': the links do not form a tree")
     if not chain_j:
         raise URDFError(f"{path}: the chain has no moving joint")
     _check_moves_mass(chain_l, names, moving, links)
-    tool_xyz = tuple(float(v) for v in tool[:3, 3])
-    return UrdfChain(root.get("name", "robot"), tuple(chain_j), tuple(chain_l), tool_xyz, tuple(names),
-                     tuple(moving), tuple(n for n in moving if links[n].find("inertial") is None))
+    tx, ty, tz = (float(v) for v in tool[:3, 3])
+    tool_xyz = (tx, ty, tz)
+    return UrdfChain(
+        root.get("name", "robot"),
+        tuple(chain_j),
+        tuple(chain_l),
+        tool_xyz,
+        tuple(names),
+        tuple(moving),
+        tuple(n for n in moving if links[n].find("inertial") is None),
+    )
 
 
 def _check_moves_mass(chain_l, joint_names, link_names, elements) -> None:
@@ -162,8 +188,12 @@ def _check_moves_mass(chain_l, joint_names, link_names, elements) -> None:
     the mass matrix: report it, naming the massless links and why they are."""
     for i in range(len(chain_l)):
         if all(ln.mass == 0.0 and not any(ln.inertia) for ln in chain_l[i:]):
-            why = [f"'{n}' ({'has no <inertial>' if elements[n].find('inertial') is None else 'mass 0'})"
-                   for n in link_names[i:]]
-            raise URDFError(f"joint '{joint_names[i]}' moves only massless links ({', '.join(why)}; a link "
-                            "without <inertial> is massless, as in URDF and Pinocchio), so the mass matrix is "
-                            f"singular: give link '{link_names[-1]}' an <inertial> with a mass > 0")
+            why = [
+                f"'{n}' ({'has no <inertial>' if elements[n].find('inertial') is None else 'mass 0'})"
+                for n in link_names[i:]
+            ]
+            raise URDFError(
+                f"joint '{joint_names[i]}' moves only massless links ({', '.join(why)}; a link "
+                "without <inertial> is massless, as in URDF and Pinocchio), so the mass matrix is "
+                f"singular: give link '{link_names[-1]}' an <inertial> with a mass > 0"
+            )

@@ -40,14 +40,14 @@ def _value(entry, where: str, values: Mapping[str, float]) -> float:
             raise ValueError(f"{where}: depends on symbol{plural} {', '.join(missing)} with no value")
         expr = expr.xreplace({s: sp.Float(values[s.name], 17) for s in expr.free_symbols})
         try:
-            v = complex(expr.evalf(17))
+            z = complex(expr.evalf(17))
         except TypeError:
             raise ValueError(f"{where}: does not evaluate to a number: {expr}") from None
-        if not (math.isfinite(v.real) and math.isfinite(v.imag)):
+        if not (math.isfinite(z.real) and math.isfinite(z.imag)):
             raise ValueError(f"{where}: evaluates to {expr.evalf(17)}, not a finite number")
-        if v.imag != 0.0:
-            raise ValueError(f"{where}: evaluates to a complex number {v}")
-        v = v.real
+        if z.imag != 0.0:
+            raise ValueError(f"{where}: evaluates to a complex number {z}")
+        v = z.real
     if not math.isfinite(v):
         raise ValueError(f"{where}: evaluates to {v}, not a finite number")
     return v + 0.0  # no negative zero in the file
@@ -92,7 +92,7 @@ def numeric_chain(joints: Sequence[RevoluteJoint], links: Sequence[RigidLink], t
         return tuple(_value(e, f"{where}[{k}]", vals) for k, e in enumerate(entries))
 
     out_j, out_l = [], []
-    for i, (jt, ln) in enumerate(zip(joints, links)):
+    for i, (jt, ln) in enumerate(zip(joints, links, strict=True)):
         axis = vec(jt.axis, f"joints[{i}].axis", 3)
         if abs(math.hypot(*axis) - 1.0) > 1e-9:
             raise ValueError(f"joints[{i}].axis: must be a unit vector, got {axis}")
@@ -104,7 +104,7 @@ def numeric_chain(joints: Sequence[RevoluteJoint], links: Sequence[RigidLink], t
     return out_j, out_l, vec(tool_xyz, "tool_xyz", 3)
 
 
-def _text(v: float) -> str:
+def _text(v) -> str:
     return repr(float(v))
 
 
@@ -112,8 +112,15 @@ def _origin(parent: ET.Element, xyz, rpy=(0.0, 0.0, 0.0)) -> None:
     ET.SubElement(parent, "origin", xyz=" ".join(map(_text, xyz)), rpy=" ".join(map(_text, rpy)))
 
 
-def chain_to_urdf(name: str, joints: Sequence[RevoluteJoint], links: Sequence[RigidLink], tool_xyz,
-                  values=None, *, joint_type: str = "revolute") -> str:
+def chain_to_urdf(
+    name: str,
+    joints: Sequence[RevoluteJoint],
+    links: Sequence[RigidLink],
+    tool_xyz,
+    values=None,
+    *,
+    joint_type: str = "revolute",
+) -> str:
     """The URDF text of a serial chain.
 
     Parameters
@@ -140,7 +147,7 @@ def chain_to_urdf(name: str, joints: Sequence[RevoluteJoint], links: Sequence[Ri
         inertial = ET.SubElement(ET.SubElement(robot, "link", name=f"link{i}"), "inertial")
         _origin(inertial, ln.com)
         ET.SubElement(inertial, "mass", value=_text(ln.mass))
-        ET.SubElement(inertial, "inertia", {k: _text(v) for k, v in zip(_INERTIA_KEYS, ln.inertia)})
+        ET.SubElement(inertial, "inertia", {k: _text(v) for k, v in zip(_INERTIA_KEYS, ln.inertia, strict=True)})
     ET.SubElement(robot, "link", name="tool")
     for i, jt in enumerate(joints, start=1):
         joint = ET.SubElement(robot, "joint", name=f"joint{i}", type=joint_type)

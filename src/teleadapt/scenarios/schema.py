@@ -16,15 +16,28 @@ from typing import Any
 import numpy as np
 
 from ..control.peb import CONTROLLERS
-from ..interaction.forces import (FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce,
-                                  ZeroForce)
+from ..interaction.forces import FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce, ZeroForce
 from ..models.model import PARAMETERIZATIONS, ROBOTS, default_parameterization, initial_joints
 from ..models.regressor import ParameterizationError
 from ..sim.closed_loop import PEER_ACCELERATION
 
-__all__ = ["ScenarioError", "Scenario", "SideSpec", "InteractionSpec", "SimulationSpec", "TimingSpec",
-           "SensorSpec", "ProtectionSpec", "load_scenario", "parse_scenario", "INTEGRATORS", "TIMING_POLICIES",
-           "read_scenario_text", "whole_samples", "with_duration"]
+__all__ = [
+    "ScenarioError",
+    "Scenario",
+    "SideSpec",
+    "InteractionSpec",
+    "SimulationSpec",
+    "TimingSpec",
+    "SensorSpec",
+    "ProtectionSpec",
+    "load_scenario",
+    "parse_scenario",
+    "INTEGRATORS",
+    "TIMING_POLICIES",
+    "read_scenario_text",
+    "whole_samples",
+    "with_duration",
+]
 
 INTEGRATORS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
 _ELBOWS = ("positive", "negative")
@@ -190,8 +203,9 @@ def _no_extra(table: dict, allowed: set[str], path: str) -> None:
         raise ScenarioError(where, f"unknown field; allowed fields here are {sorted(allowed)}")
 
 
-def _number(value: Any, field: str, *, low: float | None = None, low_open: bool = False,
-            high: float | None = None) -> float:
+def _number(
+    value: Any, field: str, *, low: float | None = None, low_open: bool = False, high: float | None = None
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(field, f"must be a number, got {value!r}")
     v = float(value)
@@ -221,15 +235,19 @@ def _spd(value: Any, field: str, size: int) -> np.ndarray:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return _number(value, field, low=0.0, low_open=True) * np.eye(size)
     if isinstance(value, list) and value and all(not isinstance(v, list) for v in value):
-        return np.diag([_number(v, f"{field}[{i}]", low=0.0, low_open=True)
-                        for i, v in enumerate(_vector(value, field, size))])
+        return np.diag(
+            [_number(v, f"{field}[{i}]", low=0.0, low_open=True) for i, v in enumerate(_vector(value, field, size))]
+        )
     if isinstance(value, list) and len(value) == size:
         mat = np.array([_vector(row, f"{field}[{i}]", size) for i, row in enumerate(value)])
         if not np.allclose(mat, mat.T) or np.linalg.eigvalsh(mat).min() <= 0.0:
             raise ScenarioError(field, "must be symmetric positive definite")
         return mat
-    raise ScenarioError(field, f"must be a positive number, a list of {size} positive numbers, "
-                               f"or a {size}x{size} symmetric positive definite matrix; got {value!r}")
+    raise ScenarioError(
+        field,
+        f"must be a positive number, a list of {size} positive numbers, "
+        f"or a {size}x{size} symmetric positive definite matrix; got {value!r}",
+    )
 
 
 def _force(value: Any, field: str, dim: int) -> ForceProfile:
@@ -243,8 +261,10 @@ def _force(value: Any, field: str, dim: int) -> ForceProfile:
         _no_extra(value, {"kind", "value"}, field)
         return ConstantForce(_vector(_take(value, "value", field), f"{field}.value", dim))
     _no_extra(value, {"kind", "amplitude", "omega"}, field)
-    return RaisedCosineForce(_vector(_take(value, "amplitude", field), f"{field}.amplitude", dim),
-                             _number(_take(value, "omega", field), f"{field}.omega", low=0.0))
+    return RaisedCosineForce(
+        _vector(_take(value, "amplitude", field), f"{field}.amplitude", dim),
+        _number(_take(value, "omega", field), f"{field}.omega", low=0.0),
+    )
 
 
 def _interaction(table: Any, field: str, dim: int) -> InteractionSpec:
@@ -339,15 +359,21 @@ def _check_start_jacobians(desc, tag: str, x0, q0, params: dict, theta_hat_k0) -
     bound = START_JACOBIAN_CONDITION
     c_true = condition_number(mdl.J(q, p))
     if not c_true <= bound:
-        raise ScenarioError(f"{tag}.x0", f"x0 = {list(x0)} is a singular pose of {desc.name} (q0 = "
-                                         f"{np.round(q, 4).tolist()} rad): the Jacobian there has condition number "
-                                         f"{c_true:.3g}, and a start pose needs <= {bound:g}; a stretched or folded "
-                                         "arm: move x0 inside the workspace, away from its boundary and from the base")
+        raise ScenarioError(
+            f"{tag}.x0",
+            f"x0 = {list(x0)} is a singular pose of {desc.name} (q0 = "
+            f"{np.round(q, 4).tolist()} rad): the Jacobian there has condition number "
+            f"{c_true:.3g}, and a start pose needs <= {bound:g}; a stretched or folded "
+            "arm: move x0 inside the workspace, away from its boundary and from the base",
+        )
     c_hat = condition_number(mdl.J_k(q, np.asarray(theta_hat_k0, dtype=float)))
     if not c_hat <= bound:
-        raise ScenarioError(f"{tag}.theta_hat_k0", f"makes the estimated Jacobian J(q0, theta_hat_k0) singular at the "
-                                                   f"start pose (condition number {c_hat:.3g}, must be <= {bound:g}; "
-                                                   f"the true one's is {c_true:.3g}): the controller inverts it")
+        raise ScenarioError(
+            f"{tag}.theta_hat_k0",
+            f"makes the estimated Jacobian J(q0, theta_hat_k0) singular at the "
+            f"start pose (condition number {c_hat:.3g}, must be <= {bound:g}; "
+            f"the true one's is {c_true:.3g}): the controller inverts it",
+        )
 
 
 def parse_scenario(data: dict) -> Scenario:
@@ -370,9 +396,24 @@ def parse_scenario(data: dict) -> Scenario:
         A field is missing, unknown, of the wrong type or out of range; ``exc.field`` is its dotted path
         (``master.parameters.m1``).
     """
-    top = {"name", "title", "duration", "controllers", "robot", "gravity", "parameterization",
-           "master", "slave", "gains", "simulation", "timing", "sensors", "protection", "claims",
-           "settling_threshold"}
+    top = {
+        "name",
+        "title",
+        "duration",
+        "controllers",
+        "robot",
+        "gravity",
+        "parameterization",
+        "master",
+        "slave",
+        "gains",
+        "simulation",
+        "timing",
+        "sensors",
+        "protection",
+        "claims",
+        "settling_threshold",
+    }
     _no_extra(data, top, "")
     name = _take(data, "name", "")
     if not isinstance(name, str) or not name.isidentifier():
@@ -385,12 +426,14 @@ def parse_scenario(data: dict) -> Scenario:
     for i, c in enumerate(controllers):
         if c in controllers[:i]:
             first = controllers.index(c)
-            raise ScenarioError(f"controllers[{i}]", f"{c!r} is listed twice (also controllers[{first}]); list each "
-                                                     "controller once")
+            raise ScenarioError(
+                f"controllers[{i}]", f"{c!r} is listed twice (also controllers[{first}]); list each controller once"
+            )
     robot = _choice(_take(data, "robot", ""), "robot", sorted(ROBOTS))
     gravity = _number(_take(data, "gravity", "", 0.0), "gravity", low=0.0)
-    parameterization = _choice(_take(data, "parameterization", "", default_parameterization(robot)),
-                               "parameterization", PARAMETERIZATIONS)
+    parameterization = _choice(
+        _take(data, "parameterization", "", default_parameterization(robot)), "parameterization", PARAMETERIZATIONS
+    )
     master = _side(_take(data, "master", ""), "master", robot)
     slave = _side(_take(data, "slave", ""), "slave", robot)
 
@@ -400,8 +443,11 @@ def parse_scenario(data: dict) -> Scenario:
     s = data.get("simulation", {})
     if not isinstance(s, dict):
         raise ScenarioError("simulation", "must be a table")
-    _no_extra(s, {"method", "rtol", "atol", "output_dt", "peer_acceleration", "filter_time_constant", "max_steps"},
-              "simulation")
+    _no_extra(
+        s,
+        {"method", "rtol", "atol", "output_dt", "peer_acceleration", "filter_time_constant", "max_steps"},
+        "simulation",
+    )
     max_steps = s.get("max_steps", SimulationSpec.max_steps)
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise ScenarioError("simulation.max_steps", f"must be an integer >= 1 (integrator steps), got {max_steps!r}")
@@ -409,38 +455,59 @@ def parse_scenario(data: dict) -> Scenario:
         method=_choice(s.get("method", "DOP853"), "simulation.method", INTEGRATORS),
         rtol=_number(s.get("rtol", 1e-8), "simulation.rtol", low=0.0, low_open=True, high=0.1),
         atol=_number(s.get("atol", 1e-10), "simulation.atol", low=0.0, low_open=True),
-        output_dt=_number(s.get("output_dt", 0.01), "simulation.output_dt", low=0.0, low_open=True,
-                          high=duration),
-        peer_acceleration=_choice(s.get("peer_acceleration", "exact"), "simulation.peer_acceleration",
-                                  PEER_ACCELERATION),
-        filter_time_constant=_number(s.get("filter_time_constant", 0.01), "simulation.filter_time_constant",
-                                     low=0.0, low_open=True),
+        output_dt=_number(s.get("output_dt", 0.01), "simulation.output_dt", low=0.0, low_open=True, high=duration),
+        peer_acceleration=_choice(
+            s.get("peer_acceleration", "exact"), "simulation.peer_acceleration", PEER_ACCELERATION
+        ),
+        filter_time_constant=_number(
+            s.get("filter_time_constant", 0.01), "simulation.filter_time_constant", low=0.0, low_open=True
+        ),
         max_steps=max_steps,
     )
     timing = _timing(data.get("timing", {}), duration)
     if timing.policy == "sampled":
         every = sim.output_dt / timing.dt
         if abs(every - round(every)) > 1e-9 * every:
-            raise ScenarioError("simulation.output_dt", f"must be a whole number of samples timing.dt = {timing.dt:g} s "
-                                                        f"in sampled timing, got {sim.output_dt:g} s")
+            raise ScenarioError(
+                "simulation.output_dt",
+                f"must be a whole number of samples timing.dt = {timing.dt:g} s "
+                f"in sampled timing, got {sim.output_dt:g} s",
+            )
     if timing.policy == "sampled" and sim.peer_acceleration == "exact":
-        raise ScenarioError("simulation.peer_acceleration", "a sampled controller has no exact peer acceleration: "
-                                                            "use 'filtered' or 'zero'")
+        raise ScenarioError(
+            "simulation.peer_acceleration",
+            "a sampled controller has no exact peer acceleration: use 'filtered' or 'zero'",
+        )
     claims = data.get("claims", {})
     if not isinstance(claims, dict) or not all(isinstance(v, str) for v in claims.values()):
         raise ScenarioError("claims", "must be a table of strings")
     scenario = Scenario(
-        name=name, title=str(data.get("title", name)), duration=duration, controllers=controllers,
-        robot=robot, gravity=gravity, parameterization=parameterization, master=master, slave=slave,
-        gains=gains, simulation=sim, timing=timing, sensors=_sensors(data.get("sensors", {})),
-        protection=_protection(data.get("protection", {}), master, slave), claims=dict(claims),
-        settling_threshold=None if "settling_threshold" not in data else _number(
-            data["settling_threshold"], "settling_threshold", low=0.0, low_open=True),
+        name=name,
+        title=str(data.get("title", name)),
+        duration=duration,
+        controllers=controllers,
+        robot=robot,
+        gravity=gravity,
+        parameterization=parameterization,
+        master=master,
+        slave=slave,
+        gains=gains,
+        simulation=sim,
+        timing=timing,
+        sensors=_sensors(data.get("sensors", {})),
+        protection=_protection(data.get("protection", {}), master, slave),
+        claims=dict(claims),
+        settling_threshold=None
+        if "settling_threshold" not in data
+        else _number(data["settling_threshold"], "settling_threshold", low=0.0, low_open=True),
     )
     for tag in ("m", "s"):
         if getattr(scenario.protection, f"tau_max_{tag}") is not None and timing.policy != "sampled":
-            raise ScenarioError(f"protection.tau_max_{tag}", "torque saturation needs timing.policy = 'sampled' "
-                                                             "(the exact continuous loop is affine in the torques)")
+            raise ScenarioError(
+                f"protection.tau_max_{tag}",
+                "torque saturation needs timing.policy = 'sampled' "
+                "(the exact continuous loop is affine in the torques)",
+            )
     _check_parameter_counts(scenario)
     return scenario
 
@@ -466,8 +533,9 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec, m: int, w: int, n: int) ->
             K_p = _spd(_take(g, f"K_{tag}p", "gains"), f"gains.K_{tag}p", m)
             ratio = K_p[0, 0] / K_v[0, 0]
             if not np.allclose(K_p, ratio * K_v, rtol=1e-12, atol=0.0):
-                raise ScenarioError(f"gains.K_{tag}p", f"must be a scalar multiple of gains.K_{tag}v "
-                                                       "(alpha = K_p / K_v per side)")
+                raise ScenarioError(
+                    f"gains.K_{tag}p", f"must be a scalar multiple of gains.K_{tag}v (alpha = K_p / K_v per side)"
+                )
             out[f"alpha_{tag}"] = float(ratio)
             out[f"K_{tag}"] = K_v
     else:
@@ -480,7 +548,9 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec, m: int, w: int, n: int) ->
         out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", w)
     out["null_space_gain"] = _number(g.get("null_space_gain", 0.0), "gains.null_space_gain", low=0.0)
     if out["null_space_gain"] > 0.0 and m == n:
-        raise ScenarioError("gains.null_space_gain", f"needs a redundant robot (task dimension m < n); here m = n = {n}")
+        raise ScenarioError(
+            "gains.null_space_gain", f"needs a redundant robot (task dimension m < n); here m = n = {n}"
+        )
     out["q_null"] = _vector(g.get("q_null", [0.0] * n), "gains.q_null", n)
     out["joint_damping"] = _number(g.get("joint_damping", 0.0), "gains.joint_damping", low=0.0)
     for key, side in (("L_md", master), ("L_sd", slave)):
@@ -501,8 +571,9 @@ def _timing(t: Any, duration: float) -> TimingSpec:
     for key, default in (("velocity_cutoff_hz", 50.0), ("acceleration_cutoff_hz", 20.0)):
         v = _number(t.get(key, default), f"timing.{key}", low=0.0, low_open=True)
         if policy == "sampled" and v >= nyquist:
-            raise ScenarioError(f"timing.{key}", f"must be below the Nyquist frequency 1/(2 dt) = {nyquist:g} Hz, "
-                                                 f"got {v:g} Hz")
+            raise ScenarioError(
+                f"timing.{key}", f"must be below the Nyquist frequency 1/(2 dt) = {nyquist:g} Hz, got {v:g} Hz"
+            )
         cut[key] = v
     substeps = t.get("substeps", 2)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -523,10 +594,13 @@ def _sensors(t: Any) -> SensorSpec:
     seed = t.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError("sensors.seed", f"must be an integer >= 0, got {seed!r}")
-    return SensorSpec(encoder_counts=counts,
-                      joint_noise_std=_number(t.get("joint_noise_std", 0.0), "sensors.joint_noise_std", low=0.0),
-                      task_noise_std=_number(t.get("task_noise_std", 0.0), "sensors.task_noise_std", low=0.0),
-                      measure_velocity=mv, seed=seed)
+    return SensorSpec(
+        encoder_counts=counts,
+        joint_noise_std=_number(t.get("joint_noise_std", 0.0), "sensors.joint_noise_std", low=0.0),
+        task_noise_std=_number(t.get("task_noise_std", 0.0), "sensors.task_noise_std", low=0.0),
+        measure_velocity=mv,
+        seed=seed,
+    )
 
 
 def _bounds(value: Any, field: str, initial: tuple[float, ...]):
@@ -546,30 +620,48 @@ def _bounds(value: Any, field: str, initial: tuple[float, ...]):
 def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
     if not isinstance(t, dict):
         raise ScenarioError("protection", "must be a table")
-    keys = {"theta_hat_md_bounds", "theta_hat_mk_bounds", "theta_hat_sd_bounds", "theta_hat_sk_bounds",
-            "damped_inverse", "tau_max_m", "tau_max_s"}
+    keys = {
+        "theta_hat_md_bounds",
+        "theta_hat_mk_bounds",
+        "theta_hat_sd_bounds",
+        "theta_hat_sk_bounds",
+        "damped_inverse",
+        "tau_max_m",
+        "tau_max_s",
+    }
     _no_extra(t, keys, "protection")
     bounds = {}
     for tag, side in (("m", master), ("s", slave)):
-        bounds[f"{tag}d"] = _bounds(t.get(f"theta_hat_{tag}d_bounds"), f"protection.theta_hat_{tag}d_bounds",
-                                    side.theta_hat_d0)
-        bounds[f"{tag}k"] = _bounds(t.get(f"theta_hat_{tag}k_bounds"), f"protection.theta_hat_{tag}k_bounds",
-                                    side.theta_hat_k0)
+        bounds[f"{tag}d"] = _bounds(
+            t.get(f"theta_hat_{tag}d_bounds"), f"protection.theta_hat_{tag}d_bounds", side.theta_hat_d0
+        )
+        bounds[f"{tag}k"] = _bounds(
+            t.get(f"theta_hat_{tag}k_bounds"), f"protection.theta_hat_{tag}k_bounds", side.theta_hat_k0
+        )
     dls = t.get("damped_inverse")
     if dls is not None:
         if not isinstance(dls, dict):
             raise ScenarioError("protection.damped_inverse", "must be a table with epsilon and lambda_max")
         _no_extra(dls, {"epsilon", "lambda_max"}, "protection.damped_inverse")
-        dls = (_number(_take(dls, "epsilon", "protection.damped_inverse"), "protection.damped_inverse.epsilon",
-                       low=0.0, low_open=True),
-               _number(_take(dls, "lambda_max", "protection.damped_inverse"),
-                       "protection.damped_inverse.lambda_max", low=0.0))
+        dls = (
+            _number(
+                _take(dls, "epsilon", "protection.damped_inverse"),
+                "protection.damped_inverse.epsilon",
+                low=0.0,
+                low_open=True,
+            ),
+            _number(
+                _take(dls, "lambda_max", "protection.damped_inverse"), "protection.damped_inverse.lambda_max", low=0.0
+            ),
+        )
     tau = {}
     for tag in ("m", "s"):
         v = t.get(f"tau_max_{tag}")
         if v is not None:
-            v = tuple(_number(x, f"protection.tau_max_{tag}[{j}]", low=0.0, low_open=True)
-                      for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", len(master.friction[0]))))
+            v = tuple(
+                _number(x, f"protection.tau_max_{tag}[{j}]", low=0.0, low_open=True)
+                for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", len(master.friction[0])))
+            )
         tau[tag] = v
     return ProtectionSpec(bounds=bounds, damped_inverse=dls, tau_max_m=tau["m"], tau_max_s=tau["s"])
 
@@ -580,10 +672,14 @@ def _friction(t: Any, field: str, n: int) -> tuple[tuple[float, ...], tuple[floa
     if not isinstance(t, dict):
         raise ScenarioError(field, "must be a table with viscous and coulomb")
     _no_extra(t, {"viscous", "coulomb"}, field)
-    vis = tuple(_number(v, f"{field}.viscous[{j}]", low=0.0)
-                for j, v in enumerate(_vector(t.get("viscous", [0.0] * n), f"{field}.viscous", n)))
-    cou = tuple(_number(v, f"{field}.coulomb[{j}]", low=0.0)
-                for j, v in enumerate(_vector(t.get("coulomb", [0.0] * n), f"{field}.coulomb", n)))
+    vis = tuple(
+        _number(v, f"{field}.viscous[{j}]", low=0.0)
+        for j, v in enumerate(_vector(t.get("viscous", [0.0] * n), f"{field}.viscous", n))
+    )
+    cou = tuple(
+        _number(v, f"{field}.coulomb[{j}]", low=0.0)
+        for j, v in enumerate(_vector(t.get("coulomb", [0.0] * n), f"{field}.coulomb", n))
+    )
     return vis, cou
 
 
@@ -595,13 +691,14 @@ def _check_parameter_counts(sc: Scenario) -> None:
         models = side_models(sc)
     except ParameterizationError as exc:
         raise ScenarioError("parameterization", f"{exc}; 'grouped' derives a vector that fits") from None
-    for tag, model in zip(("master", "slave"), models):
+    for tag, model in zip(("master", "slave"), models, strict=True):
         side = getattr(sc, tag)
         if len(side.theta_hat_d0) != model.p_d:
             raise ScenarioError(
                 f"{tag}.theta_hat_d0",
                 f"must have {model.p_d} entries, one per parameter {list(model.theta_d_names)}, "
-                f"got {len(side.theta_hat_d0)}")
+                f"got {len(side.theta_hat_d0)}",
+            )
 
 
 def whole_samples(duration: float, dt: float) -> bool:
@@ -624,11 +721,17 @@ def with_duration(sc: Scenario, duration: Any, field: str = "duration") -> Scena
     if not whole_samples(T, dt):
         ratio = T / dt
         near = f"; e.g. {max(1, round(ratio)) * dt:g} s" if math.isfinite(ratio) else ""
-        raise ScenarioError(field, f"must be a whole number of samples timing.dt = {dt:g} s of {sc.name}, got "
-                                   f"{T:g} s ({ratio:.6g} samples{near})")
+        raise ScenarioError(
+            field,
+            f"must be a whole number of samples timing.dt = {dt:g} s of {sc.name}, got "
+            f"{T:g} s ({ratio:.6g} samples{near})",
+        )
     if sc.simulation.output_dt > T:
-        raise ScenarioError(field, f"must be at least the recording interval simulation.output_dt = "
-                                   f"{sc.simulation.output_dt:g} s of {sc.name}, got {T:g} s")
+        raise ScenarioError(
+            field,
+            f"must be at least the recording interval simulation.output_dt = "
+            f"{sc.simulation.output_dt:g} s of {sc.name}, got {T:g} s",
+        )
     return dataclasses.replace(sc, duration=T)
 
 
@@ -652,15 +755,20 @@ def read_scenario_text(path: str | Path) -> str:
     except OSError as exc:
         raise ScenarioError("scenario", f"cannot read {path}: {exc.strerror or exc}") from None
     if len(raw) > MAX_SCENARIO_BYTES:
-        raise ScenarioError("scenario", f"{path} is larger than {MAX_SCENARIO_BYTES // 2**20} MiB: not a scenario "
-                                        "file (a TOML text file)")
+        raise ScenarioError(
+            "scenario",
+            f"{path} is larger than {MAX_SCENARIO_BYTES // 2**20} MiB: not a scenario file (a TOML text file)",
+        )
     if b"\x00" in raw:
         raise ScenarioError("scenario", f"{path} is a binary file, not a scenario (a TOML text file)")
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError("scenario", f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
-                                        f"{exc.start}); a scenario is a TOML file in UTF-8") from None
+        raise ScenarioError(
+            "scenario",
+            f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}); a scenario is a TOML file in UTF-8",
+        ) from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -20,8 +20,16 @@ def side_models(sc) -> tuple[SideModel, SideModel]:
     """Compiled master/operator and slave/environment models for a scenario."""
     out = []
     for spec, kind in ((sc.master, "operator"), (sc.slave, "environment")):
-        out.append(side_model(sc.robot, kind, gravity=sc.gravity, active=spec.interaction.active,
-                              force_axes=spec.force.axes, parameterization=sc.parameterization))
+        out.append(
+            side_model(
+                sc.robot,
+                kind,
+                gravity=sc.gravity,
+                active=spec.interaction.active,
+                force_axes=spec.force.axes,
+                parameterization=sc.parameterization,
+            )
+        )
     return out[0], out[1]
 
 
@@ -34,21 +42,34 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
     g, prot = sc.gains, sc.protection
     inverse = None if prot.damped_inverse is None else DampedInverse(*prot.damped_inverse)
     sides = []
-    for spec, model, tag in zip((sc.master, sc.slave), side_models(sc), ("m", "s")):
+    for spec, model, tag in zip((sc.master, sc.slave), side_models(sc), ("m", "s"), strict=True):
         it = spec.interaction
         values = dict(spec.parameters)
         # terms that are zero in the scenario are not parameters of the model at all
-        values.update({k: v for k, v in zip(_IMPEDANCE_NAMES[model.kind], (it.m, it.b, it.k)) if v != 0.0})
+        values.update({k: v for k, v in zip(_IMPEDANCE_NAMES[model.kind], (it.m, it.b, it.k), strict=True) if v != 0.0})
         gains = PEBGains(alpha=g[f"alpha_{tag}"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
         null = {"joint_damping": g["joint_damping"]}
         if model.m < model.n:
             null.update(null_space_gain=g["null_space_gain"], q_null=np.array(g["q_null"]))
-        law = make_controller(controller, model, gains, inverse=inverse,
-                              projection_d=_box(prot.bounds[f"{tag}d"]), projection_k=_box(prot.bounds[f"{tag}k"]),
-                              **null)
-        sides.append(Side(model=model, p=model.parameter_vector(values), force=spec.force,
-                          impedance=(it.m, it.b, it.k), controller=law,
-                          friction=Friction(viscous=spec.friction[0], coulomb=spec.friction[1])))
+        law = make_controller(
+            controller,
+            model,
+            gains,
+            inverse=inverse,
+            projection_d=_box(prot.bounds[f"{tag}d"]),
+            projection_k=_box(prot.bounds[f"{tag}k"]),
+            **null,
+        )
+        sides.append(
+            Side(
+                model=model,
+                p=model.parameter_vector(values),
+                force=spec.force,
+                impedance=(it.m, it.b, it.k),
+                controller=law,
+                friction=Friction(viscous=spec.friction[0], coulomb=spec.friction[1]),
+            )
+        )
     return sides[0], sides[1]
 
 
@@ -66,8 +87,9 @@ def initial_state(sc) -> dict[str, np.ndarray]:
 def build_loop(sc, controller: str) -> tuple[ClosedLoop, np.ndarray]:
     """The continuous closed loop of ``sc`` under ``controller`` and ``X(0)`` (joint velocities zero)."""
     master, slave = build_sides(sc, controller)
-    loop = ClosedLoop(master, slave, peer_acceleration=sc.simulation.peer_acceleration,
-                      tau_f=sc.simulation.filter_time_constant)
+    loop = ClosedLoop(
+        master, slave, peer_acceleration=sc.simulation.peer_acceleration, tau_f=sc.simulation.filter_time_constant
+    )
     return loop, loop.pack(**initial_state(sc))
 
 
@@ -75,9 +97,15 @@ def build_sampled(sc, controller: str) -> tuple[Side, Side, SampledPEB, SampledP
     """Plants and the real-time-shaped controllers of a sampled-time scenario."""
     master, slave = build_sides(sc, controller)
     tm = sc.timing
-    ctrls = [SampledPEB(side.controller, tm.dt, velocity_cutoff_hz=tm.velocity_cutoff_hz,
-                        acceleration_cutoff_hz=tm.acceleration_cutoff_hz,
-                        tau_max=None if lim is None else np.array(lim),
-                        peer_acceleration=sc.simulation.peer_acceleration)
-             for side, lim in ((master, sc.protection.tau_max_m), (slave, sc.protection.tau_max_s))]
+    ctrls = [
+        SampledPEB(
+            side.controller,
+            tm.dt,
+            velocity_cutoff_hz=tm.velocity_cutoff_hz,
+            acceleration_cutoff_hz=tm.acceleration_cutoff_hz,
+            tau_max=None if lim is None else np.array(lim),
+            peer_acceleration=sc.simulation.peer_acceleration,
+        )
+        for side, lim in ((master, sc.protection.tau_max_m), (slave, sc.protection.tau_max_s))
+    ]
     return master, slave, ctrls[0], ctrls[1]

@@ -88,8 +88,14 @@ class Side:
 class ClosedLoop:
     """Right-hand side and recorded signals of the master-slave system."""
 
-    def __init__(self, master: Side, slave: Side, peer_acceleration: str = "exact", tau_f: float = 0.01,
-                 max_loop_condition: float = 1e10):
+    def __init__(
+        self,
+        master: Side,
+        slave: Side,
+        peer_acceleration: str = "exact",
+        tau_f: float = 0.01,
+        max_loop_condition: float = 1e10,
+    ):
         if peer_acceleration not in PEER_ACCELERATION:
             raise ValueError(f"peer_acceleration must be one of {PEER_ACCELERATION}, got {peer_acceleration!r}")
         if master.model.n != slave.model.n or master.model.m != slave.model.m:
@@ -100,9 +106,14 @@ class ClosedLoop:
         self.max_loop_condition = max_loop_condition
         n, m = master.model.n, master.model.m
         sizes = [
-            ("q_m", n), ("qd_m", n), ("q_s", n), ("qd_s", n),
-            ("theta_hat_md", master.model.p_d), ("theta_hat_mk", master.model.w),
-            ("theta_hat_sd", slave.model.p_d), ("theta_hat_sk", slave.model.w),
+            ("q_m", n),
+            ("qd_m", n),
+            ("q_s", n),
+            ("qd_s", n),
+            ("theta_hat_md", master.model.p_d),
+            ("theta_hat_mk", master.model.w),
+            ("theta_hat_sd", slave.model.p_d),
+            ("theta_hat_sk", slave.model.w),
         ]
         if peer_acceleration == "filtered":
             sizes += [("z_m", m), ("z_s", m)]
@@ -132,17 +143,31 @@ class ClosedLoop:
             p = side.p_at(t)
             q, qd = u[f"q_{tag}"], u[f"qd_{tag}"]
             J = mdl.J(q, p)
-            sides.append(dict(side=side, tag=tag, p=p, q=q, qd=qd, x=mdl.h(q, p), J=J, xd=J @ qd,
-                              J_dot=mdl.J_dot(q, qd, p), M=mdl.M(q, p),
-                              bias=mdl.C(q, qd, p) @ qd + mdl.G(q, p) - side.friction.torque(qd)))
+            sides.append(
+                dict(
+                    side=side,
+                    tag=tag,
+                    p=p,
+                    q=q,
+                    qd=qd,
+                    x=mdl.h(q, p),
+                    J=J,
+                    xd=J @ qd,
+                    J_dot=mdl.J_dot(q, qd, p),
+                    M=mdl.M(q, p),
+                    bias=mdl.C(q, qd, p) @ qd + mdl.G(q, p) - side.friction.torque(qd),
+                )
+            )
         for s_ in sides:  # what each controller believes its task position is (sensor or nominal)
             s_["x_c"], s_["xd_c"] = s_["side"].controller.task_state(
-                s_["q"], s_["qd"], s_["x"], s_["xd"], u[f"theta_hat_{s_['tag']}k"])
+                s_["q"], s_["qd"], s_["x"], s_["xd"], u[f"theta_hat_{s_['tag']}k"]
+            )
         for own, peer in ((sides[0], sides[1]), (sides[1], sides[0])):
             th_d, th_k = u[f"theta_hat_{own['tag']}d"], u[f"theta_hat_{own['tag']}k"]
             try:
                 own["prep"] = own["side"].controller.prepare(
-                    own["q"], own["qd"], own["x_c"], own["xd_c"], peer["x_c"], peer["xd_c"], th_d, th_k)
+                    own["q"], own["qd"], own["x_c"], own["xd_c"], peer["x_c"], peer["xd_c"], th_d, th_k
+                )
             except np.linalg.LinAlgError as exc:
                 raise SimulationError(f"t = {t:.6g} s: {diagnose_jacobian(own, u)}") from exc
         for s_ in sides:  # Jacobian relating q_dot to the task velocity the controller communicates
@@ -159,16 +184,19 @@ class ClosedLoop:
         if self.peer_acceleration == "exact":
             Am, As = mm["prep"].A, ss["prep"].A
             L = np.block([[mm["M"], -Am @ ss["J_c"]], [-As @ mm["J_c"], ss["M"]]])
-            rhs = np.concatenate([
-                mm["prep"].tau_0 + Am @ (ss["J_dot_c"] @ ss["qd"]) - mm["bias"],
-                ss["prep"].tau_0 + As @ (mm["J_dot_c"] @ mm["qd"]) - ss["bias"],
-            ])
+            rhs = np.concatenate(
+                [
+                    mm["prep"].tau_0 + Am @ (ss["J_dot_c"] @ ss["qd"]) - mm["bias"],
+                    ss["prep"].tau_0 + As @ (mm["J_dot_c"] @ mm["qd"]) - ss["bias"],
+                ]
+            )
             loop_cond = condition_number(L)
             if not loop_cond <= self.max_loop_condition:
                 raise SimulationError(
                     f"t = {t:.6g} s: the master-slave algebraic loop is singular (condition number "
                     f"{loop_cond:.3g} > max_loop_condition = {self.max_loop_condition:.3g}): "
-                    f"{diagnose_loop(mm, ss, u, self.max_loop_condition)}")
+                    f"{diagnose_loop(mm, ss, u, self.max_loop_condition)}"
+                )
             qdd = np.linalg.solve(L, rhs)
             mm["qdd"], ss["qdd"] = qdd[:n], qdd[n:]
             for own, peer in ((mm, ss), (ss, mm)):
@@ -184,7 +212,8 @@ class ClosedLoop:
         for s_ in sides:
             th_d = u[f"theta_hat_{s_['tag']}d"]
             s_["tau"], s_["theta_hat_d_dot"], s_["qdd_r"] = s_["side"].controller.finish(
-                s_["prep"], s_["q"], s_["qd"], s_["xdd_peer"], th_d)
+                s_["prep"], s_["q"], s_["qd"], s_["xdd_peer"], th_d
+            )
             if self.peer_acceleration != "exact":
                 s_["qdd"] = np.linalg.solve(s_["M"], s_["tau"] - s_["bias"])
         return sides, loop_cond
@@ -224,12 +253,21 @@ class ClosedLoop:
             th_k = X[self.slices[f"theta_hat_{tag}k"]]
             Vi = side.controller.lyapunov(prep, s_["M"], mdl.theta_d(s_["p"]), mdl.theta_k(s_["p"]), th_d, th_k)
             V += Vi
-            out.update({
-                f"q_{tag}": s_["q"], f"qd_{tag}": s_["qd"], f"qdd_{tag}": s_["qdd"],
-                f"x_{tag}": s_["x"], f"xd_{tag}": s_["xd"], f"xdd_{tag}": xdd,
-                f"tau_{tag}": s_["tau"], f"s_{tag}": prep.s, f"V_{tag}": np.array([Vi]),
-                f"theta_hat_{tag}d": th_d.copy(), f"theta_hat_{tag}k": th_k.copy(),
-                f"theta_{tag}d": mdl.theta_d(s_["p"]),
-            })
+            out.update(
+                {
+                    f"q_{tag}": s_["q"],
+                    f"qd_{tag}": s_["qd"],
+                    f"qdd_{tag}": s_["qdd"],
+                    f"x_{tag}": s_["x"],
+                    f"xd_{tag}": s_["xd"],
+                    f"xdd_{tag}": xdd,
+                    f"tau_{tag}": s_["tau"],
+                    f"s_{tag}": prep.s,
+                    f"V_{tag}": np.array([Vi]),
+                    f"theta_hat_{tag}d": th_d.copy(),
+                    f"theta_hat_{tag}k": th_k.copy(),
+                    f"theta_{tag}d": mdl.theta_d(s_["p"]),
+                }
+            )
         out["V"] = np.array([V])
         return out

@@ -14,8 +14,16 @@ import math
 import os
 from dataclasses import dataclass
 
-__all__ = ["Cost", "CostError", "available_memory", "estimate_cost", "check_cost", "record_times",
-           "DEFAULT_MAX_HOURS", "ENGINES"]
+__all__ = [
+    "Cost",
+    "CostError",
+    "available_memory",
+    "estimate_cost",
+    "check_cost",
+    "record_times",
+    "DEFAULT_MAX_HOURS",
+    "ENGINES",
+]
 
 ENGINES = ("numpy", "compiled")
 #: Refuse work estimated to need more than this many hours (``--max-hours`` overrides it).
@@ -50,8 +58,11 @@ class Cost:
 
     def describe(self) -> str:
         what = f"{self.steps:,} closed-loop steps" if self.steps else "continuous time"
-        recorded = (f", {self.records:,} recorded samples each ({_bytes(self.record_bytes)} per run)"
-                    if self.records else ", metrics only")
+        recorded = (
+            f", {self.records:,} recorded samples each ({_bytes(self.record_bytes)} per run)"
+            if self.records
+            else ", metrics only"
+        )
         return f"{self.runs:,} run(s) of {what}{recorded}, at least {_duration(self.seconds)} of compute"
 
 
@@ -91,8 +102,9 @@ def record_times(duration: float, every: float) -> int:
     return n + 1 + int(duration - n * every > 1e-9 * max(1.0, duration))
 
 
-def estimate_cost(sc, duration: float | None = None, *, engine: str = "numpy", runs: int = 1,
-                  record: bool = True) -> Cost:
+def estimate_cost(
+    sc, duration: float | None = None, *, engine: str = "numpy", runs: int = 1, record: bool = True
+) -> Cost:
     """Steps, recorded memory and a lower bound of the time of ``runs`` runs of scenario ``sc``.
 
     ``duration`` [s] overrides the scenario's; ``record = False`` for runs that keep metrics only (the
@@ -117,8 +129,9 @@ def estimate_cost(sc, duration: float | None = None, *, engine: str = "numpy", r
         seconds = runs * steps * _STEP_SECONDS[engine] * scale
     else:
         seconds = runs * records * _ROW_SECONDS * scale
-    return Cost(steps=steps, records=records, record_bytes=records * row_bytes, seconds=seconds, runs=runs,
-                engine=engine)
+    return Cost(
+        steps=steps, records=records, record_bytes=records * row_bytes, seconds=seconds, runs=runs, engine=engine
+    )
 
 
 def check_cost(costs, *, max_hours: float = DEFAULT_MAX_HOURS, memory: float | None = None) -> float:
@@ -133,13 +146,17 @@ def check_cost(costs, *, max_hours: float = DEFAULT_MAX_HOURS, memory: float | N
     memory = available_memory() if memory is None else memory
     for label, c in costs:
         if c.record_bytes > 0.8 * memory:
-            raise CostError(f"{label}: the recorded signals need {_bytes(c.record_bytes)} but "
-                            f"{_bytes(memory)} of memory is available ({c.describe()}); shorten the duration or "
-                            f"record less often (simulation.output_dt)")
+            raise CostError(
+                f"{label}: the recorded signals need {_bytes(c.record_bytes)} but "
+                f"{_bytes(memory)} of memory is available ({c.describe()}); shorten the duration or "
+                f"record less often (simulation.output_dt)"
+            )
     total = sum(c.seconds for _, c in costs)
     if total > max_hours * 3600.0:
         worst = max(costs, key=lambda lc: lc[1].seconds)
-        raise CostError(f"this needs at least {_duration(total)} of compute, over the limit of {max_hours:g} h "
-                        f"(largest: {worst[0]}, {worst[1].describe()}); shorten the duration, or raise the limit "
-                        f"with --max-hours")
+        raise CostError(
+            f"this needs at least {_duration(total)} of compute, over the limit of {max_hours:g} h "
+            f"(largest: {worst[0]}, {worst[1].describe()}); shorten the duration, or raise the limit "
+            f"with --max-hours"
+        )
     return total

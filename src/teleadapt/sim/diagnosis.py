@@ -11,8 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["condition_number", "diagnose_loop", "diagnose_jacobian", "JACOBIAN_CONDITION", "EXACT_LOOP_GAIN",
-           "FAST_ADAPTATION"]
+__all__ = [
+    "condition_number",
+    "diagnose_loop",
+    "diagnose_jacobian",
+    "JACOBIAN_CONDITION",
+    "EXACT_LOOP_GAIN",
+    "FAST_ADAPTATION",
+]
 
 #: Condition number above which a Jacobian (true ``J`` or estimated ``J_hat``) is named as the cause of a
 #: failure: ten times that of the built-in scenarios' start poses (at most 2.8).  The two-link runs that
@@ -55,15 +61,31 @@ def _facts(s_: dict, u: dict) -> dict:
     side, tag = s_["side"], s_["tag"]
     mdl = side.model
     th_d, th_k = u[f"theta_hat_{tag}d"], u[f"theta_hat_{tag}k"]
-    f = dict(tag=tag, name=_SIDE_NAMES[tag], side=side, q=s_["q"], th_k=th_k, th_d=th_d,
-             finite=all(np.all(np.isfinite(v)) for v in (s_["q"], s_["qd"], th_d, th_k)))
+    f = dict(
+        tag=tag,
+        name=_SIDE_NAMES[tag],
+        side=side,
+        q=s_["q"],
+        th_k=th_k,
+        th_d=th_d,
+        finite=all(np.all(np.isfinite(v)) for v in (s_["q"], s_["qd"], th_d, th_k)),
+    )
     if not f["finite"]:
         return f
     J_hat = mdl.J_k(s_["q"], th_k)
     M_hat = (mdl.Y_M(s_["q"]) @ th_d).T
-    f.update(x=s_["x"], M=s_["M"], cond_J=condition_number(s_["J"]), cond_J_hat=condition_number(J_hat),
-             theta_k=mdl.theta_k(s_["p"]), err_M=_rel(M_hat, s_["M"]), err_J=_rel(J_hat, s_["J"]),
-             P=None, gain_error=np.inf, prep=s_.get("prep"))
+    f.update(
+        x=s_["x"],
+        M=s_["M"],
+        cond_J=condition_number(s_["J"]),
+        cond_J_hat=condition_number(J_hat),
+        theta_k=mdl.theta_k(s_["p"]),
+        err_M=_rel(M_hat, s_["M"]),
+        err_J=_rel(J_hat, s_["J"]),
+        P=None,
+        gain_error=np.inf,
+        prep=s_.get("prep"),
+    )
     if f["prep"] is not None:  # the loop gain P = J_c M^-1 A, A = M_hat J_hat^-1
         try:
             f["P"] = s_["J_c"] @ np.linalg.solve(s_["M"], f["prep"].A)
@@ -84,8 +106,10 @@ def _gains(sides) -> str:
     parts = []
     for f in sides:
         g, t = f["side"].controller.gains, f["tag"]
-        parts.append(f"alpha_{t} = {g.alpha:.3g} 1/s, |K_{t}| = {np.linalg.norm(g.K, 2):.3g}, "
-                     f"|L_{t}d| = {np.linalg.norm(g.L_d, 2):.3g}, |L_{t}k| = {np.linalg.norm(g.L_k, 2):.3g}")
+        parts.append(
+            f"alpha_{t} = {g.alpha:.3g} 1/s, |K_{t}| = {np.linalg.norm(g.K, 2):.3g}, "
+            f"|L_{t}d| = {np.linalg.norm(g.L_d, 2):.3g}, |L_{t}k| = {np.linalg.norm(g.L_k, 2):.3g}"
+        )
     return "; ".join(parts)
 
 
@@ -93,9 +117,11 @@ def _diverged(sides) -> str | None:
     bad = [f["name"] for f in sides if not f["finite"]]
     if not bad:
         return None
-    return (f"the state of the {' and '.join(bad)} is not finite (joint angles, velocities or estimates "
-            f"overflowed): the loop diverged, most likely because the gains are too large ({_gains(sides)}); "
-            "reduce alpha, K or L")
+    return (
+        f"the state of the {' and '.join(bad)} is not finite (joint angles, velocities or estimates "
+        f"overflowed): the loop diverged, most likely because the gains are too large ({_gains(sides)}); "
+        "reduce alpha, K or L"
+    )
 
 
 def _jacobian_cause(f: dict) -> str | None:
@@ -103,16 +129,20 @@ def _jacobian_cause(f: dict) -> str | None:
     t = f["tag"]
     where = f"q_{t} = {_vec(f['q'])} rad, x_{t} = {_vec(f['x'])}"
     if f["cond_J"] > JACOBIAN_CONDITION:
-        return (f"the true Jacobian J_{t} of the {f['name']} is ill-conditioned at this pose (condition number "
-                f"{f['cond_J']:.3g} > {JACOBIAN_CONDITION:g} at {where}): a singular or nearly singular "
-                f"configuration (the arm stretched to the workspace boundary or folded onto its base); keep it "
-                f"away from there: move {f['name']}.x0 away from the workspace boundary and the base")
+        return (
+            f"the true Jacobian J_{t} of the {f['name']} is ill-conditioned at this pose (condition number "
+            f"{f['cond_J']:.3g} > {JACOBIAN_CONDITION:g} at {where}): a singular or nearly singular "
+            f"configuration (the arm stretched to the workspace boundary or folded onto its base); keep it "
+            f"away from there: move {f['name']}.x0 away from the workspace boundary and the base"
+        )
     if f["cond_J_hat"] > JACOBIAN_CONDITION:
-        return (f"the estimated Jacobian J_hat_{t} = J(q_{t}, theta_hat_{t}k = {_vec(f['th_k'])}) of the "
-                f"{f['name']} is ill-conditioned (condition number {f['cond_J_hat']:.3g} > {JACOBIAN_CONDITION:g} "
-                f"at {where}) though the true one is not ({f['cond_J']:.3g}, theta_{t}k = {_vec(f['theta_k'])}): "
-                f"the kinematic estimate is singular at this pose; start from another {f['name']}.theta_hat_k0, "
-                f"bound it (protection.theta_hat_{t}k_bounds) or use protection.damped_inverse")
+        return (
+            f"the estimated Jacobian J_hat_{t} = J(q_{t}, theta_hat_{t}k = {_vec(f['th_k'])}) of the "
+            f"{f['name']} is ill-conditioned (condition number {f['cond_J_hat']:.3g} > {JACOBIAN_CONDITION:g} "
+            f"at {where}) though the true one is not ({f['cond_J']:.3g}, theta_{t}k = {_vec(f['theta_k'])}): "
+            f"the kinematic estimate is singular at this pose; start from another {f['name']}.theta_hat_k0, "
+            f"bound it (protection.theta_hat_{t}k_bounds) or use protection.damped_inverse"
+        )
     return None
 
 
@@ -122,19 +152,24 @@ def _inertia_cause(sides, max_loop_condition: float) -> str | None:
     cond_D, limit = _inertia_condition(sides), np.sqrt(max_loop_condition)
     if not cond_D >= limit:
         return None
-    name, value, owner = max(((nm, v, f["name"]) for f in sides
-                              for nm, v in _robot_parameters(f["side"])), key=lambda e: abs(e[1]))
-    return (f"the true inertia is ill-conditioned or ill-scaled: cond(diag(M_m, M_s)) = {cond_D:.3g} >= "
-            f"sqrt(max_loop_condition) = {limit:.3g}, half or more of the limit's decades "
-            f"(|M_m| = {np.linalg.norm(fm['M'], 2):.3g}, |M_s| = {np.linalg.norm(fs['M'], 2):.3g}); the largest "
-            f"parameter is {owner}.parameters.{name} = {value:.3g}: check the parameters' values and units")
+    name, value, owner = max(
+        ((nm, v, f["name"]) for f in sides for nm, v in _robot_parameters(f["side"])), key=lambda e: abs(e[1])
+    )
+    return (
+        f"the true inertia is ill-conditioned or ill-scaled: cond(diag(M_m, M_s)) = {cond_D:.3g} >= "
+        f"sqrt(max_loop_condition) = {limit:.3g}, half or more of the limit's decades "
+        f"(|M_m| = {np.linalg.norm(fm['M'], 2):.3g}, |M_s| = {np.linalg.norm(fs['M'], 2):.3g}); the largest "
+        f"parameter is {owner}.parameters.{name} = {value:.3g}: check the parameters' values and units"
+    )
 
 
 def _robot_parameters(side):
     """``(name, value)`` of a side's true parameters, the exogenous-force slots left out."""
     mdl = side.model
     forces = set(i for i in mdl.force_index if i >= 0)
-    return [(nm, float(v)) for i, (nm, v) in enumerate(zip(mdl.parameter_names, side.p)) if i not in forces]
+    return [
+        (nm, float(v)) for i, (nm, v) in enumerate(zip(mdl.parameter_names, side.p, strict=True)) if i not in forces
+    ]
 
 
 def _exact_cause(sides) -> str | None:
@@ -142,11 +177,13 @@ def _exact_cause(sides) -> str | None:
     fm, fs = sides
     if not max(fm["gain_error"], fs["gain_error"]) < EXACT_LOOP_GAIN:
         return None
-    return (f"each side's loop gain J M^-1 M_hat J_hat^-1 is the identity (|P - I| = {fm['gain_error']:.2g} "
-            f"master, {fs['gain_error']:.2g} slave < {EXACT_LOOP_GAIN:g}; |M_hat - M|/|M| = {fm['err_M']:.2g}, "
-            f"{fs['err_M']:.2g}; |J_hat - J|/|J| = {fm['err_J']:.2g}, {fs['err_J']:.2g}): the estimates are close "
-            "to exact on both sides, which leaves the common acceleration undetermined. "
-            "Use peer_acceleration = 'filtered'")
+    return (
+        f"each side's loop gain J M^-1 M_hat J_hat^-1 is the identity (|P - I| = {fm['gain_error']:.2g} "
+        f"master, {fs['gain_error']:.2g} slave < {EXACT_LOOP_GAIN:g}; |M_hat - M|/|M| = {fm['err_M']:.2g}, "
+        f"{fs['err_M']:.2g}; |J_hat - J|/|J| = {fm['err_J']:.2g}, {fs['err_J']:.2g}): the estimates are close "
+        "to exact on both sides, which leaves the common acceleration undetermined. "
+        "Use peer_acceleration = 'filtered'"
+    )
 
 
 def _adaptation_time(f: dict, u: dict) -> float:
@@ -155,10 +192,12 @@ def _adaptation_time(f: dict, u: dict) -> float:
     prep, side = f["prep"], f["side"]
     q, qd = f["q"], u[f"qd_{f['tag']}"]
     th_d_dot = side.controller.finish(prep, q, qd, np.zeros(side.model.m), f["th_d"])[1]
-    times = [np.linalg.norm(th) / np.linalg.norm(rate)
-             for th, rate in ((f["th_d"], th_d_dot), (f["th_k"], prep.theta_hat_k_dot))
-             if np.linalg.norm(rate) > 0.0]
-    return min(times, default=np.inf)
+    times = [
+        np.linalg.norm(th) / np.linalg.norm(rate)
+        for th, rate in ((f["th_d"], th_d_dot), (f["th_k"], prep.theta_hat_k_dot))
+        if np.linalg.norm(rate) > 0.0
+    ]
+    return float(min(times, default=np.inf))
 
 
 def _moving_estimates_cause(sides, u: dict) -> str:
@@ -169,17 +208,23 @@ def _moving_estimates_cause(sides, u: dict) -> str:
     cond_J = max(max(f["cond_J"], f["cond_J_hat"]) for f in sides)
     tau = min(_adaptation_time(f, u) for f in sides)
     if tau < FAST_ADAPTATION:
-        remedy = (f"shorter than a 1 kHz controller's period ({FAST_ADAPTATION:g} s): the gains are too large for "
-                  f"the exact loop ({_gains(sides)}): reduce alpha, K or L, or use peer_acceleration = 'filtered'")
+        remedy = (
+            f"shorter than a 1 kHz controller's period ({FAST_ADAPTATION:g} s): the gains are too large for "
+            f"the exact loop ({_gains(sides)}): reduce alpha, K or L, or use peer_acceleration = 'filtered'"
+        )
     else:
-        remedy = (f"with gains {_gains(sides)}: adapt more slowly (smaller L) or use peer_acceleration = "
-                  "'filtered', which has no algebraic loop")
-    return (f"neither the Jacobians (condition numbers <= {cond_J:.3g}) nor the inertia (cond(diag(M_m, M_s)) = "
-            f"{_inertia_condition(sides):.3g}) is ill-conditioned, and the estimates are far from exact (|P - I| = "
-            f"{fm['gain_error']:.2g} master, {fs['gain_error']:.2g} slave, P = J M^-1 M_hat J_hat^-1; "
-            f"|M_hat - M|/|M| = {fm['err_M']:.2g}, {fs['err_M']:.2g}): the loop gain P_m P_s has reached an "
-            f"eigenvalue 1 (|1 - lambda| = {np.min(np.abs(1.0 - lam)):.2g}) as the estimates moved; they change "
-            f"on a time scale |theta_hat| / |d theta_hat/dt| of {tau:.2g} s, {remedy}")
+        remedy = (
+            f"with gains {_gains(sides)}: adapt more slowly (smaller L) or use peer_acceleration = "
+            "'filtered', which has no algebraic loop"
+        )
+    return (
+        f"neither the Jacobians (condition numbers <= {cond_J:.3g}) nor the inertia (cond(diag(M_m, M_s)) = "
+        f"{_inertia_condition(sides):.3g}) is ill-conditioned, and the estimates are far from exact (|P - I| = "
+        f"{fm['gain_error']:.2g} master, {fs['gain_error']:.2g} slave, P = J M^-1 M_hat J_hat^-1; "
+        f"|M_hat - M|/|M| = {fm['err_M']:.2g}, {fs['err_M']:.2g}): the loop gain P_m P_s has reached an "
+        f"eigenvalue 1 (|1 - lambda| = {np.min(np.abs(1.0 - lam)):.2g}) as the estimates moved; they change "
+        f"on a time scale |theta_hat| / |d theta_hat/dt| of {tau:.2g} s, {remedy}"
+    )
 
 
 def diagnose_loop(mm: dict, ss: dict, u: dict, max_loop_condition: float) -> str:
@@ -209,8 +254,10 @@ def diagnose_jacobian(own: dict, u: dict) -> str:
     """Why one side's ``J_hat`` could not be inverted: a diverged state, a singular pose (the true
     Jacobian ill-conditioned too) or a kinematic estimate singular at a regular pose."""
     f = _facts(own, u)
-    if not f["finite"]:
-        return _diverged([f])
-    cause = _jacobian_cause(f) or (f"its condition number is {f['cond_J_hat']:.3g} at q_{f['tag']} = "
-                                   f"{_vec(f['q'])} rad")
+    diverged = _diverged([f])  # None while the state is finite
+    if diverged is not None:
+        return diverged
+    cause = _jacobian_cause(f) or (
+        f"its condition number is {f['cond_J_hat']:.3g} at q_{f['tag']} = {_vec(f['q'])} rad"
+    )
     return f"the estimated Jacobian J_hat_{f['tag']} of the {f['name']} cannot be inverted: {cause}"

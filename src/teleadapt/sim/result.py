@@ -11,8 +11,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "SIGNAL_UNITS", "CSV_SIGNALS", "FORMATS", "force_unit", "signal_units", "jsonable",
-           "check_mat_name"]
+__all__ = [
+    "Result",
+    "SIGNAL_UNITS",
+    "CSV_SIGNALS",
+    "FORMATS",
+    "force_unit",
+    "signal_units",
+    "jsonable",
+    "check_mat_name",
+]
 
 
 def force_unit(task_unit: str) -> str:
@@ -26,16 +34,33 @@ def signal_units(task_unit: str = "m") -> dict[str, str]:
     (``Result.meta["task_unit"]``: m, or px in image space)."""
     u, f = task_unit, force_unit(task_unit)
     return {
-        "x_m": u, "x_s": u, "xd_m": f"{u}/s", "xd_s": f"{u}/s", "xdd_m": f"{u}/s^2", "xdd_s": f"{u}/s^2",
-        "q_m": "rad", "q_s": "rad", "qd_m": "rad/s", "qd_s": "rad/s", "qdd_m": "rad/s^2", "qdd_s": "rad/s^2",
-        "tau_m": "N m", "tau_s": "N m",
+        "x_m": u,
+        "x_s": u,
+        "xd_m": f"{u}/s",
+        "xd_s": f"{u}/s",
+        "xdd_m": f"{u}/s^2",
+        "xdd_s": f"{u}/s^2",
+        "q_m": "rad",
+        "q_s": "rad",
+        "qd_m": "rad/s",
+        "qd_s": "rad/s",
+        "qdd_m": "rad/s^2",
+        "qdd_s": "rad/s^2",
+        "tau_m": "N m",
+        "tau_s": "N m",
         "f_h": f"{f} (force of the operator on the master, (1), (7))",
         "f_e": f"{f} (force of the slave on the environment, (2), (8); the environment applies -f_e to the slave)",
-        "s_m": "rad/s", "s_s": "rad/s",
-        "theta_hat_md": "see theta_d_names", "theta_hat_sd": "see theta_d_names",
-        "theta_md": "true value", "theta_sd": "true value",
-        "theta_hat_mk": u, "theta_hat_sk": u,
-        "V": "J (Lyapunov function (32))", "V_m": "J (33)", "V_s": "J (34)",
+        "s_m": "rad/s",
+        "s_s": "rad/s",
+        "theta_hat_md": "see theta_d_names",
+        "theta_hat_sd": "see theta_d_names",
+        "theta_md": "true value",
+        "theta_sd": "true value",
+        "theta_hat_mk": u,
+        "theta_hat_sk": u,
+        "V": "J (Lyapunov function (32))",
+        "V_m": "J (33)",
+        "V_s": "J (34)",
         "loop_cond": "condition number of the q_ddot algebraic loop (nan: not solved)",
     }
 
@@ -44,8 +69,28 @@ def signal_units(task_unit: str = "m") -> dict[str, str]:
 SIGNAL_UNITS = signal_units("m")
 
 #: Columns written to CSV, in order.
-CSV_SIGNALS = ("x_m", "x_s", "f_h", "f_e", "xd_m", "xd_s", "q_m", "q_s", "qd_m", "qd_s", "tau_m", "tau_s",
-               "theta_hat_md", "theta_hat_mk", "theta_hat_sd", "theta_hat_sk", "V", "V_m", "V_s", "loop_cond")
+CSV_SIGNALS = (
+    "x_m",
+    "x_s",
+    "f_h",
+    "f_e",
+    "xd_m",
+    "xd_s",
+    "q_m",
+    "q_s",
+    "qd_m",
+    "qd_s",
+    "tau_m",
+    "tau_s",
+    "theta_hat_md",
+    "theta_hat_mk",
+    "theta_hat_sd",
+    "theta_hat_sk",
+    "V",
+    "V_m",
+    "V_s",
+    "loop_cond",
+)
 
 
 #: File formats of :meth:`Result.save` / :meth:`Result.load`, by extension.
@@ -100,8 +145,10 @@ def _mat_value(value, where: str):
     """``value`` (already :func:`jsonable`) as MATLAB sees it: dicts structs (field names checked), lists
     of strings or mixed lists cell arrays, lists of numbers column vectors, None an empty matrix."""
     if isinstance(value, dict):
-        return {check_mat_name(k, f"field {where}.{k}" if where else "field"): _mat_value(v, f"{where}.{k}")
-                for k, v in value.items()}
+        return {
+            check_mat_name(k, f"field {where}.{k}" if where else "field"): _mat_value(v, f"{where}.{k}")
+            for k, v in value.items()
+        }
     if value is None:
         return np.zeros((0, 0))
     if isinstance(value, list):
@@ -218,8 +265,13 @@ class Result:
             block = self.signals[key]
             data.update({c: block[:, i] for i, c in enumerate(cols)})
         df = pd.DataFrame(data)
-        df.attrs.update(units=desc["column_units"], signal_units=desc["units"], parameters=desc["parameters"],
-                        signals={key: cols for key, cols in self.layout()}, meta=desc["meta"])
+        df.attrs.update(
+            units=desc["column_units"],
+            signal_units=desc["units"],
+            parameters=desc["parameters"],
+            signals={key: cols for key, cols in self.layout()},
+            meta=desc["meta"],
+        )
         return df
 
     def save(self, path: str | Path, name: str | None = None) -> Path:
@@ -299,9 +351,10 @@ class Result:
             t = table.column("time").to_numpy()
             signals, i = {}, 1
             for key, k in desc["signals"].items():
-                cols = table.column_names[i:i + k]
-                signals[key] = (np.column_stack([table.column(c).to_numpy() for c in cols]) if k
-                                else np.zeros((t.size, 0)))
+                cols = table.column_names[i : i + k]
+                signals[key] = (
+                    np.column_stack([table.column(c).to_numpy() for c in cols]) if k else np.zeros((t.size, 0))
+                )
                 i += k
             return cls(t, signals, desc["meta"])
         import scipy.io
@@ -336,6 +389,8 @@ class Result:
 def _format_of(path: Path) -> str:
     fmt = path.suffix.lower().lstrip(".")
     if fmt not in FORMATS:
-        raise ValueError(f"{path}: unknown format {path.suffix or '(no extension)'!r}; use one of "
-                         + ", ".join(f".{f}" for f in FORMATS))
+        raise ValueError(
+            f"{path}: unknown format {path.suffix or '(no extension)'!r}; use one of "
+            + ", ".join(f".{f}" for f in FORMATS)
+        )
     return fmt

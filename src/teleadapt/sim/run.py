@@ -30,8 +30,9 @@ def output_times(duration: float, every: float) -> np.ndarray:
     return t
 
 
-def simulate(sc, controller: str, *, duration: float | None = None,
-             progress: Callable[[float], None] | None = None) -> Result:
+def simulate(
+    sc, controller: str, *, duration: float | None = None, progress: Callable[[float], None] | None = None
+) -> Result:
     """Integrate the closed loop of scenario ``sc`` under ``controller``.
 
     The integrator is the ``scipy.integrate`` solver named by the scenario's ``simulation.method``
@@ -86,21 +87,33 @@ def simulate(sc, controller: str, *, duration: float | None = None,
     wall = time.perf_counter() - wall
     m, s = loop.master.model, loop.slave.model
     meta = {
-        "scenario": sc.name, "title": sc.title, "controller": controller, "duration": T,
-        "method": sim.method, "rtol": sim.rtol, "atol": sim.atol, "output_dt": sim.output_dt,
-        "peer_acceleration": sim.peer_acceleration, "nfev": nfev, "steps": steps, "wall_s": wall,
-        "theta_md_names": list(m.theta_d_names), "theta_sd_names": list(s.theta_d_names),
-        "theta_k_names": list(m.theta_k_names), **_task_meta(sc),
-        "adapt_kinematics": loop.master.controller.adapt_kinematics, "timing": "continuous",
+        "scenario": sc.name,
+        "title": sc.title,
+        "controller": controller,
+        "duration": T,
+        "method": sim.method,
+        "rtol": sim.rtol,
+        "atol": sim.atol,
+        "output_dt": sim.output_dt,
+        "peer_acceleration": sim.peer_acceleration,
+        "nfev": nfev,
+        "steps": steps,
+        "wall_s": wall,
+        "theta_md_names": list(m.theta_d_names),
+        "theta_sd_names": list(s.theta_d_names),
+        "theta_k_names": list(m.theta_k_names),
+        **_task_meta(sc),
+        "adapt_kinematics": loop.master.controller.adapt_kinematics,
+        "timing": "continuous",
     }
     records = []
-    for t, X in zip(t_eval, Y):
+    for t, X in zip(t_eval, Y, strict=False):
         try:
             records.append(loop.signals(t, X))
         except SimulationError as exc:  # a sample the integrator reached but the loop cannot evaluate
             failure = failure or (float(t), str(exc))
             break
-    result = Result(t=t_eval[:len(records)].copy(), signals=_stack(records, loop), meta=meta)
+    result = Result(t=t_eval[: len(records)].copy(), signals=_stack(records, loop), meta=meta)
     if failure is not None:
         _fail(sc, controller, result, *failure)
     return result
@@ -169,18 +182,24 @@ def _stiffness_message(loop, solver, steps: int, projected: float, max_steps: in
         stiff = f"its fastest mode is {fastest:.3g} 1/s (largest |eigenvalue| of the closed loop's Jacobian here)"
     except (SimulationError, np.linalg.LinAlgError, ValueError):
         stiff = "its Jacobian could not be evaluated here"
-    return (f"t = {t:.6g} s: the integrator's steps average {t / steps:.3g} s, so reaching {T:g} s would take "
-            f"about {projected:.3g} steps, over simulation.max_steps = {max_steps}; the loop is stiff: {stiff}. "
-            "Lower the gains, use an implicit method (simulation.method = 'Radau' or 'BDF'), or run it sampled "
-            "(timing.policy = 'sampled')")
+    return (
+        f"t = {t:.6g} s: the integrator's steps average {t / steps:.3g} s, so reaching {T:g} s would take "
+        f"about {projected:.3g} steps, over simulation.max_steps = {max_steps}; the loop is stiff: {stiff}. "
+        "Lower the gains, use an implicit method (simulation.method = 'Radau' or 'BDF'), or run it sampled "
+        "(timing.policy = 'sampled')"
+    )
 
 
 def _task_meta(sc) -> dict:
     desc = ROBOTS[sc.robot]
-    return {"robot": sc.robot, "task_labels": list(desc.task_labels), "task_unit": desc.task_unit,
-            "settling_threshold": sc.settling_threshold,
-            "theta_k_true_m": [float(v) for v in desc.theta_k_values(sc.master.parameters)],
-            "theta_k_true_s": [float(v) for v in desc.theta_k_values(sc.slave.parameters)]}
+    return {
+        "robot": sc.robot,
+        "task_labels": list(desc.task_labels),
+        "task_unit": desc.task_unit,
+        "settling_threshold": sc.settling_threshold,
+        "theta_k_true_m": [float(v) for v in desc.theta_k_values(sc.master.parameters)],
+        "theta_k_true_s": [float(v) for v in desc.theta_k_values(sc.slave.parameters)],
+    }
 
 
 def output_every(sc) -> int:
@@ -192,14 +211,27 @@ def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "nu
     """``Result.meta`` of a sampled-time run of ``sc`` (``master``, ``slave``: its :class:`Side` objects)."""
     tm = sc.timing
     return {
-        "scenario": sc.name, "title": sc.title, "controller": controller, "duration": T,
-        "method": f"RK4 x{tm.substeps} per sample, ZOH", "rtol": None, "atol": None,
+        "scenario": sc.name,
+        "title": sc.title,
+        "controller": controller,
+        "duration": T,
+        "method": f"RK4 x{tm.substeps} per sample, ZOH",
+        "rtol": None,
+        "atol": None,
         "output_dt": output_every(sc) * tm.dt,
-        "peer_acceleration": (f"filtered difference {tm.acceleration_cutoff_hz:g} Hz"
-                              if sc.simulation.peer_acceleration == "filtered" else "left out (zero)"),
-        "nfev": 4 * tm.substeps * round(T / tm.dt), "timing": "sampled", "dt": tm.dt, "engine": engine,
-        "theta_md_names": list(master.model.theta_d_names), "theta_sd_names": list(slave.model.theta_d_names),
-        "theta_k_names": list(master.model.theta_k_names), **_task_meta(sc),
+        "peer_acceleration": (
+            f"filtered difference {tm.acceleration_cutoff_hz:g} Hz"
+            if sc.simulation.peer_acceleration == "filtered"
+            else "left out (zero)"
+        ),
+        "nfev": 4 * tm.substeps * round(T / tm.dt),
+        "timing": "sampled",
+        "dt": tm.dt,
+        "engine": engine,
+        "theta_md_names": list(master.model.theta_d_names),
+        "theta_sd_names": list(slave.model.theta_d_names),
+        "theta_k_names": list(master.model.theta_k_names),
+        **_task_meta(sc),
         "adapt_kinematics": master.controller.adapt_kinematics,
     }
 
@@ -209,15 +241,33 @@ def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     x0 = initial_state(sc)
     tm, se = sc.timing, sc.sensors
-    sensors = SensorModel(encoder_counts=se.encoder_counts, joint_noise_std=se.joint_noise_std,
-                          task_noise_std=se.task_noise_std, measure_velocity=se.measure_velocity, seed=se.seed)
+    sensors = SensorModel(
+        encoder_counts=se.encoder_counts,
+        joint_noise_std=se.joint_noise_std,
+        task_noise_std=se.task_noise_std,
+        measure_velocity=se.measure_velocity,
+        seed=se.seed,
+    )
     every = output_every(sc)
     wall = time.perf_counter()
     meta = sampled_meta(sc, controller, T, master, slave)
     try:
-        r = simulate_sampled(master, slave, ctrl_m, ctrl_s, x0["q_m"], x0["q_s"], x0, T, tm.dt,
-                             substeps=tm.substeps, sensors=sensors, output_every=every, progress=progress,
-                             meta=meta)
+        r = simulate_sampled(
+            master,
+            slave,
+            ctrl_m,
+            ctrl_s,
+            x0["q_m"],
+            x0["q_s"],
+            x0,
+            T,
+            tm.dt,
+            substeps=tm.substeps,
+            sensors=sensors,
+            output_every=every,
+            progress=progress,
+            meta=meta,
+        )
     except SimulationError as exc:
         if exc.result is not None:
             exc.result.meta["wall_s"] = time.perf_counter() - wall

@@ -62,13 +62,26 @@ def _rk4(side, friction, t, q, qd, tau, h):
     k2q, k2v = _plant_rhs(side, friction, t + h / 2, q + h / 2 * k1q, qd + h / 2 * k1v, tau)
     k3q, k3v = _plant_rhs(side, friction, t + h / 2, q + h / 2 * k2q, qd + h / 2 * k2v, tau)
     k4q, k4v = _plant_rhs(side, friction, t + h, q + h * k3q, qd + h * k3v, tau)
-    return (q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
-            qd + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+    return (q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), qd + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
 
 
-def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: SampledPEB, q0_m, q0_s,
-                     theta0: dict, duration: float, dt: float, *, substeps: int = 2,
-                     sensors: SensorModel = SensorModel(), output_every: int = 1, progress=None, meta: dict | None = None) -> Result:
+def simulate_sampled(
+    master: Side,
+    slave: Side,
+    ctrl_m: SampledPEB,
+    ctrl_s: SampledPEB,
+    q0_m,
+    q0_s,
+    theta0: dict,
+    duration: float,
+    dt: float,
+    *,
+    substeps: int = 2,
+    sensors: SensorModel = SensorModel(),
+    output_every: int = 1,
+    progress=None,
+    meta: dict | None = None,
+) -> Result:
     """Run the sampled loop for ``duration`` [s]; ``duration / dt`` must be an integer."""
     steps = round(duration / dt)
     if not dt > 0.0 or abs(steps * dt - duration) > 1e-9 * max(1.0, duration):
@@ -82,8 +95,9 @@ def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: Samp
     state = {}
     for side, ctrl, _, tag in sides:
         p = side.p_at(0.0)
-        state[tag] = ctrl.init(q[tag], side.model.h(q[tag], p), theta0[f"theta_hat_{tag}d"],
-                               theta0[f"theta_hat_{tag}k"])
+        state[tag] = ctrl.init(
+            q[tag], side.model.h(q[tag], p), theta0[f"theta_hat_{tag}d"], theta0[f"theta_hat_{tag}k"]
+        )
     msg = {tag: tuple(a.copy() for a in SampledPEB.message(state[tag])) for tag in ("m", "s")}
     records: list[dict] = []
     times: list[float] = []
@@ -99,13 +113,17 @@ def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: Samp
                     times.append(t)
                     records.append(record)
         except (SimulationError, np.linalg.LinAlgError) as exc:
-            failure = (t, f"t = {t:.6g} s: the estimated Jacobian is singular ({exc})"
-                       if isinstance(exc, np.linalg.LinAlgError) else str(exc))
+            failure = (
+                t,
+                f"t = {t:.6g} s: the estimated Jacobian is singular ({exc})"
+                if isinstance(exc, np.linalg.LinAlgError)
+                else str(exc),
+            )
             break
         msg = new_msg
         if k == steps:
             break
-        for side, ctrl, fr, tag in sides:
+        for side, _ctrl, fr, tag in sides:
             try:
                 with np.errstate(all="ignore"):  # finiteness is checked explicitly below
                     for i in range(substeps):
@@ -129,12 +147,12 @@ def simulate_sampled(master: Side, slave: Side, ctrl_m: SampledPEB, ctrl_s: Samp
 def _sample(sides, sensors, rng, q, qd, msg, state, t, dt):
     """Step 2 of the timing above: every controller reads its sensors and the peer's last message."""
     true = {}
-    for side, ctrl, fr, tag in sides:
+    for side, _ctrl, _fr, tag in sides:
         p = side.p_at(t)
         J = side.model.J(q[tag], p)
         true[tag] = (p, side.model.h(q[tag], p), J @ qd[tag], J)
     taus, new_msg = {}, {}
-    for side, ctrl, fr, tag in sides:
+    for _side, ctrl, _fr, tag in sides:
         peer = "s" if tag == "m" else "m"
         qm, xm, qdm, xdm = sensors.read(rng, q[tag], qd[tag], true[tag][1], true[tag][2])
         meas = Measurement(q=qm, x=xm, x_peer=msg[peer][0], xd_peer=msg[peer][1], qd=qdm, xd=xdm)
@@ -165,11 +183,21 @@ def _record(sides, q, qd, true, taus, state, msg, t) -> dict:
         prep = law.prepare(q[tag], qd[tag], x, xd, x_peer, xd_peer, st.theta_hat_d, st.theta_hat_k)
         Vi = law.lyapunov(prep, mdl.M(q[tag], p), mdl.theta_d(p), mdl.theta_k(p), st.theta_hat_d, st.theta_hat_k)
         V += Vi
-        out.update({
-            f"q_{tag}": q[tag].copy(), f"qd_{tag}": qd[tag].copy(), f"qdd_{tag}": qdd,
-            f"x_{tag}": x, f"xd_{tag}": xd, f"xdd_{tag}": xdd, f"tau_{tag}": taus[tag], f"s_{tag}": prep.s,
-            f"V_{tag}": np.array([Vi]), f"theta_hat_{tag}d": st.theta_hat_d.copy(),
-            f"theta_hat_{tag}k": st.theta_hat_k.copy(), f"theta_{tag}d": mdl.theta_d(p),
-        })
+        out.update(
+            {
+                f"q_{tag}": q[tag].copy(),
+                f"qd_{tag}": qd[tag].copy(),
+                f"qdd_{tag}": qdd,
+                f"x_{tag}": x,
+                f"xd_{tag}": xd,
+                f"xdd_{tag}": xdd,
+                f"tau_{tag}": taus[tag],
+                f"s_{tag}": prep.s,
+                f"V_{tag}": np.array([Vi]),
+                f"theta_hat_{tag}d": st.theta_hat_d.copy(),
+                f"theta_hat_{tag}k": st.theta_hat_k.copy(),
+                f"theta_{tag}d": mdl.theta_d(p),
+            }
+        )
     out["V"] = np.array([V])
     return out

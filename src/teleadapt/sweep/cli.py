@@ -36,30 +36,63 @@ SPEC is uniform(a,b), loguniform(a,b), normal(mu,sigma) (random: --runs draws pe
 
 def add_parser(subparsers) -> None:
     """Register the ``sweep`` sub-command on an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("sweep", help="a Monte Carlo / grid study of a scenario on a Dask cluster",
-                              description=__doc__.split("\n\n")[1], epilog=_EPILOG,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "sweep",
+        help="a Monte Carlo / grid study of a scenario on a Dask cluster",
+        description=__doc__.split("\n\n")[1],
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a scenario TOML file")
-    p.add_argument("--vary", action="append", required=True, metavar="NAME=SPEC",
-                   help="a scenario value and how to vary it; repeatable")
-    p.add_argument("--runs", type=int, default=None, metavar="N",
-                   help="random draws per grid point (default: 1 with only grid/list specs, else 100)")
+    p.add_argument(
+        "--vary",
+        action="append",
+        required=True,
+        metavar="NAME=SPEC",
+        help="a scenario value and how to vary it; repeatable",
+    )
+    p.add_argument(
+        "--runs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="random draws per grid point (default: 1 with only grid/list specs, else 100)",
+    )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the random draws (default 0)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="an existing Dask scheduler, e.g. tcp://host:8786 (default: an embedded local cluster)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="an existing Dask scheduler, e.g. tcp://host:8786 (default: an embedded local cluster)",
+    )
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: sweeps/<scenario name>)")
-    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
-                   help="controllers to compare (default: the scenario's)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="override every run's duration [s] (for quick looks)")
-    p.add_argument("--chunk-size", type=int, default=None, metavar="K",
-                   help=f"runs per task and per part file (default {DEFAULT_CHUNK_SIZE}; "
-                        "a resumed sweep keeps its own)")
+    p.add_argument(
+        "--controllers",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="controllers to compare (default: the scenario's)",
+    )
+    p.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="override every run's duration [s] (for quick looks)"
+    )
+    p.add_argument(
+        "--chunk-size",
+        type=int,
+        default=None,
+        metavar="K",
+        help=f"runs per task and per part file (default {DEFAULT_CHUNK_SIZE}; a resumed sweep keeps its own)",
+    )
     from ..sim.cost import DEFAULT_MAX_HOURS  # a small module: the CLI stays cheap to build
 
-    p.add_argument("--max-hours", type=float, default=None, metavar="H",
-                   help="refuse a sweep whose estimated compute time (all runs and controllers, summed over the "
-                        f"workers) exceeds H hours (default {DEFAULT_MAX_HOURS:g})")
+    p.add_argument(
+        "--max-hours",
+        type=float,
+        default=None,
+        metavar="H",
+        help="refuse a sweep whose estimated compute time (all runs and controllers, summed over the "
+        f"workers) exceeds H hours (default {DEFAULT_MAX_HOURS:g})",
+    )
     p.add_argument("--overwrite", action="store_true", help="discard a different sweep found in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=handle)
@@ -104,8 +137,8 @@ def _sweep(args) -> int:
     except ScenarioError as exc:
         hint = f"; give a scenario file or one of {list(BUILTIN_SCENARIOS)}" if not path.exists() else ""
         raise SweepError(f"cannot read the scenario {args.scenario!r}: {str(exc).split(': ', 1)[-1]}{hint}") from None
-    controllers = None if args.controllers is None else [c for a in args.controllers for c in a.split(",") if c]
-    base = base_document(text, controllers=controllers, duration=args.duration)
+    requested = None if args.controllers is None else [c for a in args.controllers for c in a.split(",") if c]
+    base = base_document(text, controllers=requested, duration=args.duration)
     plan = make_plan(args.vary, base, runs=args.runs, seed=args.seed)
     if args.duration is not None and "duration" in plan.names:
         raise SweepError("--duration and --vary duration=... contradict each other; give one of them")
@@ -118,15 +151,25 @@ def _sweep(args) -> int:
     if not args.quiet:
         print(f"teleadapt sweep: {estimate}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("sweeps") / sc.name
-    identity = identity_of(text, [(v.name, v.spec) for v in plan.varies], plan.runs, plan.seed, list(controllers),
-                           args.duration)
+    identity = identity_of(
+        text, [(v.name, v.spec) for v in plan.varies], plan.runs, plan.seed, list(controllers), args.duration
+    )
     store = Store(out, identity, plan.names, METRICS, controllers)
     state = store.check(overwrite=args.overwrite)
     unit = ROBOTS[sc.robot].task_unit
-    info = {"scenario": sc.name, "scenario_file": str(path), "n_runs": plan.n_runs, "runs": plan.runs,
-            "seed": plan.seed, "vary": [[v.name, v.spec] for v in plan.varies], "controllers": list(controllers),
-            "duration": args.duration, "task_unit": unit, "threshold": settling_threshold(unit),
-            "columns": ["run_id", "controller", *plan.names, *METRICS]}
+    info = {
+        "scenario": sc.name,
+        "scenario_file": str(path),
+        "n_runs": plan.n_runs,
+        "runs": plan.runs,
+        "seed": plan.seed,
+        "vary": [[v.name, v.spec] for v in plan.varies],
+        "controllers": list(controllers),
+        "duration": args.duration,
+        "task_unit": unit,
+        "threshold": settling_threshold(unit),
+        "columns": ["run_id", "controller", *plan.names, *METRICS],
+    }
     rebuild = False
     if state == "complete":
         problem = store.results_problem(plan.n_runs)
@@ -134,10 +177,14 @@ def _sweep(args) -> int:
             return _report(store, info, args, already=True)
         chunks = chunk_ranges(plan.n_runs, store.chunk_size(DEFAULT_CHUNK_SIZE))
         if store.finished_chunks(chunks) != set(range(len(chunks))):
-            raise SweepError(f"{store.results_path} is corrupt ({problem}) and the parts in {out / PARTS} are "
-                             "incomplete; pass --overwrite to discard this sweep and compute it again")
-        print(f"teleadapt sweep: {store.results_path} is corrupt ({problem}); rebuilding it from {out / PARTS}",
-              file=sys.stderr)
+            raise SweepError(
+                f"{store.results_path} is corrupt ({problem}) and the parts in {out / PARTS} are "
+                "incomplete; pass --overwrite to discard this sweep and compute it again"
+            )
+        print(
+            f"teleadapt sweep: {store.results_path} is corrupt ({problem}); rebuilding it from {out / PARTS}",
+            file=sys.stderr,
+        )
         state, rebuild = "resume", True
     store.check_writable()  # before any run: an output folder that cannot be written is bad input
 
@@ -158,15 +205,20 @@ def _sweep(args) -> int:
         try:
             _compute(store, info, args, base, plan, remaining, controllers, done_runs)
         except KeyboardInterrupt:
-            print(f"\nteleadapt sweep: interrupted; the finished runs are kept in {out}; rerun the same command "
-                  "to compute the rest", file=sys.stderr)
+            print(
+                f"\nteleadapt sweep: interrupted; the finished runs are kept in {out}; rerun the same command "
+                "to compute the rest",
+                file=sys.stderr,
+            )
             return 130
         except SweepError:
             raise
         except Exception as exc:  # a run, the cluster or the disk failed
             print(f"\nteleadapt sweep: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-            print(f"teleadapt sweep: the finished runs are kept in {out}; rerun the same command to resume",
-                  file=sys.stderr)
+            print(
+                f"teleadapt sweep: the finished runs are kept in {out}; rerun the same command to resume",
+                file=sys.stderr,
+            )
             return 1
     else:
         store.create(info)
@@ -193,17 +245,23 @@ def _check_cost(sc, plan, controllers, max_hours: float) -> str:
     else:
         durations = Counter({float(sc.duration): plan.n_runs})
     sampled = as_sampled(sc)
-    costs = [estimate_cost(sampled, T, engine="compiled", runs=count * len(controllers), record=False)
-             for T, count in durations.items()]
+    costs = [
+        estimate_cost(sampled, T, engine="compiled", runs=count * len(controllers), record=False)
+        for T, count in durations.items()
+    ]
     steps = sum(c.steps * c.runs for c in costs)
     hours = sum(c.seconds for c in costs) / 3600.0
     span = f"{min(durations):g} s" if len(durations) == 1 else f"{min(durations):g} to {max(durations):g} s"
     count = f"{steps:,}" if steps < 10**15 else f"{float(steps):.3g}"
-    what = (f"{plan.n_runs:,} run(s) x {len(controllers)} controller(s) of {span} at {sampled.timing.dt:g} s "
-            f"samples: {count} closed-loop steps, at least {_hours(hours)} of compute")
+    what = (
+        f"{plan.n_runs:,} run(s) x {len(controllers)} controller(s) of {span} at {sampled.timing.dt:g} s "
+        f"samples: {count} closed-loop steps, at least {_hours(hours)} of compute"
+    )
     if hours > max_hours:
-        raise SweepError(f"this sweep is {what}, over the limit of --max-hours {max_hours:g}; shorten the "
-                         "duration, make fewer runs, or raise --max-hours")
+        raise SweepError(
+            f"this sweep is {what}, over the limit of --max-hours {max_hours:g}; shorten the "
+            "duration, make fewer runs, or raise --max-hours"
+        )
     return what
 
 
@@ -227,8 +285,14 @@ def _compute(store, info, args, base, plan, remaining, controllers, done_runs) -
         if not args.quiet:
             print("teleadapt sweep: loading the compiled loop (compiled on first use only)", file=sys.stderr)
         warm_up(parse_scenario(base), controllers)  # workers on this machine then load it from the cache
-        with tqdm(total=plan.n_runs, initial=done_runs, unit="run", desc=f"sweep {info['scenario']}",
-                  disable=args.quiet, mininterval=0.5 if sys.stderr.isatty() else 5.0) as bar:
+        with tqdm(
+            total=plan.n_runs,
+            initial=done_runs,
+            unit="run",
+            desc=f"sweep {info['scenario']}",
+            disable=args.quiet,
+            mininterval=0.5 if sys.stderr.isatty() else 5.0,
+        ) as bar:
 
             def on_chunk(k, rows):
                 store.write_part(k, rows)
@@ -251,8 +315,10 @@ def _report(store, info, args, already: bool) -> int:
     if text is None:
         text = write_summary(store.root, table, info)
     print(text)
-    print(f"\n{'already complete: ' if already else ''}{store.results_path} ({table.num_rows} rows), "
-          f"{store.root / 'summary.png'}")
+    print(
+        f"\n{'already complete: ' if already else ''}{store.results_path} ({table.num_rows} rows), "
+        f"{store.root / 'summary.png'}"
+    )
     return 0
 
 

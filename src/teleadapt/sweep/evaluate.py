@@ -22,14 +22,29 @@ __all__ = ["METRICS", "evaluate", "warm_up"]
 #: below 1 mm (1 px); ``rms_position_error``, ``final_position_error`` and ``max_position_error`` of
 #: ``||x_m - x_s||``; ``peak_torque`` [N m], the largest joint torque of either robot; ``diverged``,
 #: 1.0 when the simulation failed (singular Jacobian estimate, non-finite state) and 0.0 otherwise.
-METRICS = ("settling_time_s", "rms_position_error", "final_position_error", "max_position_error",
-           "peak_torque", "diverged")
+METRICS = (
+    "settling_time_s",
+    "rms_position_error",
+    "final_position_error",
+    "max_position_error",
+    "peak_torque",
+    "diverged",
+)
 
 
 def _structure(sc: Scenario) -> tuple:
     """What must be equal for runs to share one compiled batch."""
-    return (sc.robot, sc.gravity, sc.parameterization, sc.timing, sc.duration,
-            sc.master.interaction.active, sc.slave.interaction.active, sc.master.force.axes, sc.slave.force.axes)
+    return (
+        sc.robot,
+        sc.gravity,
+        sc.parameterization,
+        sc.timing,
+        sc.duration,
+        sc.master.interaction.active,
+        sc.slave.interaction.active,
+        sc.master.force.axes,
+        sc.slave.force.axes,
+    )
 
 
 def evaluate(scenarios: list[Scenario], controller: str) -> list[dict[str, float]]:
@@ -44,15 +59,16 @@ def evaluate(scenarios: list[Scenario], controller: str) -> list[dict[str, float
     groups: dict[tuple, list[int]] = {}
     for i, sc in enumerate(sampled):
         groups.setdefault(_structure(sc), []).append(i)
-    out: list[dict[str, float] | None] = [None] * len(sampled)
+    out: dict[int, dict[str, float]] = {}
     column = {name: BATCH_METRICS.index(name) for name in METRICS}
     for members in groups.values():
         rows = run_batch([sampled[i] for i in members], controller, threads=1)
-        for i, row in zip(members, rows):
-            out[i] = {name: float(row[column[name]]) for name in METRICS}
-            if out[i]["diverged"]:
-                out[i] = {**dict.fromkeys(METRICS, math.nan), "diverged": 1.0}
-    return out
+        for i, row in zip(members, rows, strict=True):
+            metrics = {name: float(row[column[name]]) for name in METRICS}
+            if metrics["diverged"]:
+                metrics = {**dict.fromkeys(METRICS, math.nan), "diverged": 1.0}
+            out[i] = metrics
+    return [out[i] for i in range(len(sampled))]  # every run is in one group
 
 
 def warm_up(scenario: Scenario, controllers) -> None:

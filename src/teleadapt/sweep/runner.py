@@ -55,14 +55,17 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None) -> I
             with dask.config.set({"distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT_S}s"}):
                 client = _connect(Client, scheduler)
         except OSError as exc:  # a timeout
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler} within {CONNECT_TIMEOUT_S} s: "
-                             f"{exc}") from None
+            raise SweepError(
+                f"cannot reach the Dask scheduler at {scheduler} within {CONNECT_TIMEOUT_S} s: {exc}"
+            ) from None
         except (ValueError, TypeError) as exc:  # e.g. tls:// without a TLS configuration, ucx:// without UCX
             raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
         try:
             if not client.scheduler_info().get("workers"):
-                print(f"teleadapt sweep: the scheduler at {scheduler} has no workers yet; the runs wait for some",
-                      file=sys.stderr)
+                print(
+                    f"teleadapt sweep: the scheduler at {scheduler} has no workers yet; the runs wait for some",
+                    file=sys.stderr,
+                )
             yield client
         finally:
             client.close()
@@ -72,8 +75,9 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None) -> I
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
     try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.CRITICAL)
+        cluster = LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
+        )
     finally:
         if main_thread and previous is not None:
             signal.signal(signal.SIGINT, previous)
@@ -100,15 +104,16 @@ def _connect(Client, scheduler: str):
                 try:
                     self.status = "closed"  # nothing to close: the connection was never made
                     self._loop_runner.stop()
-                except Exception:  # noqa: S110 -- the original error is the one to report
+                except Exception:  # the original error is the one to report
                     pass
                 raise
 
     return _Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
 
 
-def evaluate_chunk(base: dict, varies: tuple[Vary, ...], run_ids: list[int], values: np.ndarray,
-                   controllers: tuple[str, ...]) -> list[dict]:
+def evaluate_chunk(
+    base: dict, varies: tuple[Vary, ...], run_ids: list[int], values: np.ndarray, controllers: tuple[str, ...]
+) -> list[dict]:
     """The rows of one chunk (runs ``run_ids``, varied ``values[i]``): one per (run, controller)."""
     from ..scenarios.schema import parse_scenario
 
@@ -118,22 +123,35 @@ def evaluate_chunk(base: dict, varies: tuple[Vary, ...], run_ids: list[int], val
     for controller in controllers:
         out = evaluate(scenarios, controller)
         if len(out) != len(scenarios) or any(set(m) != set(METRICS) for m in out):
-            raise RuntimeError(f"evaluate returned {len(out)} results for {len(scenarios)} scenarios, or keys "
-                               f"other than {METRICS}")
+            raise RuntimeError(
+                f"evaluate returned {len(out)} results for {len(scenarios)} scenarios, or keys other than {METRICS}"
+            )
         results[controller] = out
     for i, run_id in enumerate(run_ids):
         for controller in controllers:
-            rows.append({"run_id": int(run_id), "controller": controller,
-                         **{v.name: float(x) for v, x in zip(varies, values[i])},
-                         **{k: float(results[controller][i][k]) for k in METRICS}})
+            rows.append(
+                {
+                    "run_id": int(run_id),
+                    "controller": controller,
+                    **{v.name: float(x) for v, x in zip(varies, values[i], strict=True)},
+                    **{k: float(results[controller][i][k]) for k in METRICS},
+                }
+            )
     delay = float(os.environ.get(TEST_DELAY_ENV, "0") or 0)
     if delay > 0:
         time.sleep(delay)
     return rows
 
 
-def run_chunks(client, base: dict, varies: tuple[Vary, ...], values: np.ndarray, chunks: dict[int, range],
-               controllers: tuple[str, ...], on_chunk: Callable[[int, list[dict]], None]) -> None:
+def run_chunks(
+    client,
+    base: dict,
+    varies: tuple[Vary, ...],
+    values: np.ndarray,
+    chunks: dict[int, range],
+    controllers: tuple[str, ...],
+    on_chunk: Callable[[int, list[dict]], None],
+) -> None:
     """Submit one task per chunk ``{index: runs}`` and call ``on_chunk(index, rows)`` as each finishes
     (in completion order).  On any failure the remaining tasks are cancelled and the error is raised."""
     from distributed import as_completed
@@ -141,8 +159,16 @@ def run_chunks(client, base: dict, varies: tuple[Vary, ...], values: np.ndarray,
     token = uuid.uuid4().hex
     futures = {}
     for k, runs in chunks.items():
-        fut = client.submit(evaluate_chunk, base, varies, list(runs), values[runs.start:runs.stop], controllers,
-                            pure=False, key=f"teleadapt-sweep-{token}-chunk-{k}")
+        fut = client.submit(
+            evaluate_chunk,
+            base,
+            varies,
+            list(runs),
+            values[runs.start : runs.stop],
+            controllers,
+            pure=False,
+            key=f"teleadapt-sweep-{token}-chunk-{k}",
+        )
         futures[fut] = k
     try:
         for fut in as_completed(futures, loop=client.loop):
@@ -151,4 +177,3 @@ def run_chunks(client, base: dict, varies: tuple[Vary, ...], values: np.ndarray,
         pending = [f for f in futures if not f.done()]
         if pending:
             client.cancel(pending)
-

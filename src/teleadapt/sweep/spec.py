@@ -31,6 +31,7 @@ import difflib
 import itertools
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -62,9 +63,13 @@ DEFAULT_RANDOM_RUNS = 100
 _SEGMENT = r"[A-Za-z_][A-Za-z0-9_]*(?:\[\d+\])*"
 _NAME_RE = re.compile(rf"^{_SEGMENT}(?:\.{_SEGMENT})*$")
 _SPEC_RE = re.compile(r"^\s*([A-Za-z_]+)\s*\((.*)\)\s*$", re.DOTALL)
-_FORMS = {"uniform": "uniform(a,b) with a < b", "loguniform": "loguniform(a,b) with 0 < a < b",
-          "normal": "normal(mu,sigma) with sigma > 0", "grid": "grid(a,b,n) with a != b and an integer n >= 2",
-          "list": "list(v1,v2,...) with at least one value"}
+_FORMS = {
+    "uniform": "uniform(a,b) with a < b",
+    "loguniform": "loguniform(a,b) with 0 < a < b",
+    "normal": "normal(mu,sigma) with sigma > 0",
+    "grid": "grid(a,b,n) with a != b and an integer n >= 2",
+    "list": "list(v1,v2,...) with at least one value",
+}
 
 
 class SweepError(ValueError):
@@ -191,11 +196,13 @@ def _lookup(doc: dict, keys: tuple[Key, ...]) -> Any:
 def _resolve_name(name: str, doc: dict) -> tuple[tuple[Key, ...], ...]:
     """The document paths a NAME sets; a :class:`SweepError` with close matches if it has none."""
     if not _NAME_RE.match(name):
-        raise SweepError(f"--vary {name!r}: not a scenario path; expected a dotted name with optional "
-                         "list indices such as gains.alpha, master.parameters.m1 or master.theta_hat_k0[1]")
+        raise SweepError(
+            f"--vary {name!r}: not a scenario path; expected a dotted name with optional "
+            "list indices such as gains.alpha, master.parameters.m1 or master.theta_hat_k0[1]"
+        )
     leaves = leaf_paths(doc)
     if name.startswith("both."):
-        rest = name[len("both."):]
+        rest = name[len("both.") :]
         paths = [f"master.{rest}", f"slave.{rest}"]
     else:
         paths = [name]
@@ -216,8 +223,10 @@ def _resolve_name(name: str, doc: dict) -> tuple[tuple[Key, ...], ...]:
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             what = "is not a number in the scenario" if node is not ... else "is not in the scenario"
             both = " (both. sets master. and slave.)" if name.startswith("both.") else ""
-            raise SweepError(f"--vary {name!r}: {path} {what}{both}{hint} "
-                             f"(names are paths of numbers in the scenario's TOML document)")
+            raise SweepError(
+                f"--vary {name!r}: {path} {what}{both}{hint} "
+                f"(names are paths of numbers in the scenario's TOML document)"
+            )
         targets.append(keys)
     return tuple(targets)
 
@@ -237,15 +246,18 @@ def _parse_spec(name: str, text: str) -> tuple[str, tuple[float, ...]]:
         raise SweepError(f"--vary {name}={text}: the arguments must be finite numbers")
     need = {"uniform": 2, "loguniform": 2, "normal": 2, "grid": 3}.get(kind)
     if (need is not None and len(args) != need) or (kind == "list" and not args):
-        raise SweepError(f"--vary {name}={text}: {'empty list' if kind == 'list' else 'wrong number of arguments'}; "
-                         f"expected {_FORMS[kind]}")
-    bad = {
+        raise SweepError(
+            f"--vary {name}={text}: {'empty list' if kind == 'list' else 'wrong number of arguments'}; "
+            f"expected {_FORMS[kind]}"
+        )
+    checks: dict[str, Callable[..., bool]] = {
         "uniform": lambda a, b: not a < b,
         "loguniform": lambda a, b: not 0.0 < a < b,
         "normal": lambda mu, sigma: not sigma > 0.0,
         "grid": lambda a, b, n: a == b or n != int(n) or n < 2,
         "list": lambda *v: False,
-    }[kind]
+    }
+    bad = checks[kind]
     if bad(*args):
         raise SweepError(f"--vary {name}={text}: empty or degenerate range; expected {_FORMS[kind]}")
     return kind, args
@@ -305,7 +317,7 @@ def set_value(doc: dict, keys: tuple[Key, ...], value: float) -> None:
 def apply_values(base: dict, varies: tuple[Vary, ...], values) -> dict:
     """A deep copy of ``base`` with each vary's targets set to its value."""
     doc = copy.deepcopy(base)
-    for v, value in zip(varies, values):
+    for v, value in zip(varies, values, strict=True):
         for target in v.targets:
             set_value(doc, target, float(value))
     return doc
@@ -353,8 +365,11 @@ def _check_sweep_samples(sc, field: str = "duration") -> None:
 
     dt = as_sampled(sc).timing.dt
     if not whole_samples(sc.duration, dt):
-        raise ScenarioError(field, f"a sweep runs a continuous-time scenario with {dt:g} s samples, so the "
-                                   f"duration must be a whole number of them, got {sc.duration:g} s")
+        raise ScenarioError(
+            field,
+            f"a sweep runs a continuous-time scenario with {dt:g} s samples, so the "
+            f"duration must be a whole number of them, got {sc.duration:g} s",
+        )
 
 
 def check_runs(plan: Plan, base: dict) -> None:
@@ -365,9 +380,10 @@ def check_runs(plan: Plan, base: dict) -> None:
         try:
             _check_sweep_samples(parse_scenario(plan.document(base, run_id)))
         except ScenarioError as exc:
-            values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(plan.names, plan.values[run_id]))
-            raise SweepError(f"run {run_id} ({values}) is not a valid scenario: {exc.field}: "
-                             f"{str(exc).split(': ', 1)[-1]}") from None
+            values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(plan.names, plan.values[run_id], strict=True))
+            raise SweepError(
+                f"run {run_id} ({values}) is not a valid scenario: {exc.field}: {str(exc).split(': ', 1)[-1]}"
+            ) from None
 
 
 # -- the scheduler address -----------------------------------------------------------------------
@@ -380,8 +396,7 @@ def check_scheduler_address(address: str) -> str:
     """``address`` if it has the form of a Dask scheduler address, ``SCHEME://HOST:PORT`` (SCHEME one of
     :data:`SCHEDULER_SCHEMES`, default ``tcp``; an IPv6 HOST in brackets; PORT 1..65535) or
     ``inproc://...``; a :class:`SweepError` saying what is wrong otherwise.  Nothing is contacted."""
-    form = "expected SCHEME://HOST:PORT such as tcp://10.0.0.5:8786, with SCHEME one of " + \
-           ", ".join(SCHEDULER_SCHEMES)
+    form = "expected SCHEME://HOST:PORT such as tcp://10.0.0.5:8786, with SCHEME one of " + ", ".join(SCHEDULER_SCHEMES)
     text = address.strip() if isinstance(address, str) else ""
     if not text:
         raise SweepError(f"--scheduler: empty address; {form}")
@@ -398,8 +413,10 @@ def check_scheduler_address(address: str) -> str:
     if not colon or not port:
         raise SweepError(f"--scheduler {address!r}: no port; {form}")
     if not host or not _HOST_RE.match(host) or (":" in host and not host.startswith("[")):
-        raise SweepError(f"--scheduler {address!r}: {host!r} is not a host name or IP address "
-                         f"(an IPv6 address goes in brackets, [::1]); {form}")
+        raise SweepError(
+            f"--scheduler {address!r}: {host!r} is not a host name or IP address "
+            f"(an IPv6 address goes in brackets, [::1]); {form}"
+        )
     if not port.isdigit() or not 1 <= int(port) <= 65535:
         raise SweepError(f"--scheduler {address!r}: the port must be an integer from 1 to 65535, got {port!r}")
     return text

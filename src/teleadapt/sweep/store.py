@@ -40,13 +40,25 @@ _OWNED = (MANIFEST, RESULTS, "summary.png", "summary.md")  # what --overwrite ma
 _FORMAT = 1
 
 
-def identity_of(scenario_text: str, varies: list[tuple[str, str]], runs: int, seed: int,
-                controllers: list[str], duration: float | None) -> dict:
+def identity_of(
+    scenario_text: str,
+    varies: list[tuple[str, str]],
+    runs: int,
+    seed: int,
+    controllers: list[str],
+    duration: float | None,
+) -> dict:
     """What makes two sweeps the same: the scenario file's content, the specs, runs, seed, controllers
     and the ``--duration`` override [s]."""
-    return {"format": _FORMAT, "scenario_sha256": hashlib.sha256(scenario_text.encode("utf-8")).hexdigest(),
-            "vary": [list(v) for v in varies], "runs": runs, "seed": seed, "controllers": list(controllers),
-            "duration": duration}
+    return {
+        "format": _FORMAT,
+        "scenario_sha256": hashlib.sha256(scenario_text.encode("utf-8")).hexdigest(),
+        "vary": [list(v) for v in varies],
+        "runs": runs,
+        "seed": seed,
+        "controllers": list(controllers),
+        "duration": duration,
+    }
 
 
 def _digest(identity: dict) -> str:
@@ -73,16 +85,24 @@ class Store:
     ``columns`` are the varied names; ``metrics`` the metric names; ``controllers`` in table order.
     """
 
-    def __init__(self, root: str | Path, identity: dict, columns: tuple[str, ...], metrics: tuple[str, ...],
-                 controllers: tuple[str, ...]):
+    def __init__(
+        self,
+        root: str | Path,
+        identity: dict,
+        columns: tuple[str, ...],
+        metrics: tuple[str, ...],
+        controllers: tuple[str, ...],
+    ):
         self.root = Path(root)
         self.identity = identity
         self.sweep_id = _digest(identity)
         self.columns = tuple(columns)
         self.metrics = tuple(metrics)
         self.controllers = tuple(controllers)
-        self.schema = pa.schema([("run_id", pa.int64()), ("controller", pa.string())]
-                                + [(c, pa.float64()) for c in self.columns + self.metrics])
+        self.schema = pa.schema(
+            [("run_id", pa.int64()), ("controller", pa.string())]
+            + [(c, pa.float64()) for c in self.columns + self.metrics]
+        )
 
     # -- paths -----------------------------------------------------------------------------------
     @property
@@ -103,8 +123,9 @@ class Store:
         except FileNotFoundError:
             return None
         except (OSError, ValueError) as exc:
-            raise SweepError(f"{self.manifest_path} is unreadable ({exc}); choose another --out or pass "
-                             "--overwrite") from None
+            raise SweepError(
+                f"{self.manifest_path} is unreadable ({exc}); choose another --out or pass --overwrite"
+            ) from None
 
     def check(self, overwrite: bool = False) -> str:
         """Without touching anything: ``"new"``, ``"resume"`` or ``"complete"``; a :class:`SweepError`
@@ -118,16 +139,19 @@ class Store:
         manifest = self.read_manifest()
         if manifest is None:
             if any(self.root.iterdir()):
-                raise SweepError(f"--out {self.root} holds files but no sweep ({MANIFEST}); choose another "
-                                 "--out or pass --overwrite")
+                raise SweepError(
+                    f"--out {self.root} holds files but no sweep ({MANIFEST}); choose another --out or pass --overwrite"
+                )
             return "new"
         if manifest.get("sweep_id") != self.sweep_id:
             old = manifest.get("identity", {})
             differ = sorted(k for k in set(old) | set(self.identity) if old.get(k) != self.identity.get(k))
             differ_text = ", ".join(differ) or "identity"
-            raise SweepError(f"--out {self.root} holds another sweep (it differs in {differ_text}); "
-                             "rerun with its arguments to resume it, choose another --out, or pass --overwrite "
-                             "to discard it")
+            raise SweepError(
+                f"--out {self.root} holds another sweep (it differs in {differ_text}); "
+                "rerun with its arguments to resume it, choose another --out, or pass --overwrite "
+                "to discard it"
+            )
         if manifest.get("status") == "complete" and self.results_path.exists():
             return "complete"
         return "resume"
@@ -145,8 +169,9 @@ class Store:
         try:
             os.rmdir(tempfile.mkdtemp(prefix=".teleadapt-probe-", dir=where))
         except OSError as exc:
-            raise SweepError(f"--out {self.root}: cannot write in {where} ({exc.strerror or exc}); choose another "
-                             "--out") from None
+            raise SweepError(
+                f"--out {self.root}: cannot write in {where} ({exc.strerror or exc}); choose another --out"
+            ) from None
 
     def results_problem(self, n_runs: int) -> str | None:
         """What is wrong with ``results.parquet`` for a sweep of ``n_runs`` runs (unreadable, other columns,
@@ -158,11 +183,13 @@ class Store:
             return f"unreadable: {text.split(chr(39) + ': ', 1)[-1]}"  # without "Could not open ... '<path>': "
         if table.schema.names != self.schema.names:
             return f"its columns are {table.schema.names}, not {self.schema.names}"
-        have = Counter(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist()))
+        have = Counter(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist(), strict=True))
         want = Counter((r, c) for r in range(n_runs) for c in self.controllers)
         if have != want:
-            return f"its {table.num_rows} rows are not the {n_runs * len(self.controllers)} (run, controller) rows " \
-                   "of this sweep"
+            return (
+                f"its {table.num_rows} rows are not the {n_runs * len(self.controllers)} (run, controller) rows "
+                "of this sweep"
+            )
         return None
 
     def chunk_size(self, requested: int) -> int:
@@ -205,7 +232,7 @@ class Store:
             except (OSError, pa.ArrowException):
                 continue  # unreadable: computed again and replaced
             want = Counter((r, c) for r in runs for c in self.controllers)
-            have = Counter(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist()))
+            have = Counter(zip(table.column("run_id").to_pylist(), table.column("controller").to_pylist(), strict=True))
             if have == want:
                 done.add(k)
         return done

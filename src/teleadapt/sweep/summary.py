@@ -39,8 +39,11 @@ def controller_stats(table) -> dict[str, dict[str, float]]:
         settle = cols["settling_time_s"][sel].astype(float)
         rms = cols["rms_position_error"][sel].astype(float)
         diverged = cols["diverged"][sel].astype(float) > 0.5
-        stats = {"runs": int(sel.sum()), "settled": float(np.mean(np.isfinite(settle))),
-                 "diverged": float(np.mean(diverged))}
+        stats = {
+            "runs": int(sel.sum()),
+            "settled": float(np.mean(np.isfinite(settle))),
+            "diverged": float(np.mean(diverged)),
+        }
         for key, values in (("settling_time_s", settle[np.isfinite(settle)]), ("rms_position_error", rms[~diverged])):
             values = values[np.isfinite(values)]
             q = np.percentile(values, [50, 5, 95]) if values.size else [np.nan] * 3
@@ -61,17 +64,28 @@ def summary_text(table, info: dict) -> str:
     of ``[name, spec]``), ``duration`` [s] (None: the scenario's), ``task_unit``, ``threshold``."""
     unit = info.get("task_unit", "m")
     duration = "as in the scenario" if info.get("duration") is None else f"{info['duration']:g} s"
-    lines = [f"# Sweep of {info['scenario']}", "",
-             f"{info['n_runs']} runs ({info['runs']} per grid point, seed {info['seed']}), duration {duration}; "
-             "varied:", ""]
+    lines = [
+        f"# Sweep of {info['scenario']}",
+        "",
+        f"{info['n_runs']} runs ({info['runs']} per grid point, seed {info['seed']}), duration {duration}; varied:",
+        "",
+    ]
     lines += [f"- `{name}` = `{spec}`" for name, spec in info["vary"]]
-    lines += ["", f"Settled: the master-slave error stays below {info.get('threshold', 1e-3):g} {unit} before the "
-                  "end of the run.", ""]
+    lines += [
+        "",
+        f"Settled: the master-slave error stays below {info.get('threshold', 1e-3):g} {unit} before the "
+        "end of the run.",
+        "",
+    ]
     for ctrl, s in controller_stats(table).items():
-        lines += [f"## {ctrl}", "",
-                  f"- settled {100 * s['settled']:.1f} %, diverged {100 * s['diverged']:.1f} % of {s['runs']} runs",
-                  f"- settling time: {_range(s, 'settling_time_s', 's')}",
-                  f"- RMS position error: {_range(s, 'rms_position_error', unit)}", ""]
+        lines += [
+            f"## {ctrl}",
+            "",
+            f"- settled {100 * s['settled']:.1f} %, diverged {100 * s['diverged']:.1f} % of {s['runs']} runs",
+            f"- settling time: {_range(s, 'settling_time_s', 's')}",
+            f"- RMS position error: {_range(s, 'rms_position_error', unit)}",
+            "",
+        ]
     return "\n".join(lines)
 
 
@@ -83,8 +97,10 @@ def summary_figure(table, info: dict):
     unit = info.get("task_unit", "m")
     ctrls = list(dict.fromkeys(cols["controller"].tolist()))
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
-    for ax, key, label in ((axes[0], "settling_time_s", "settling time [s]"),
-                           (axes[1], "rms_position_error", f"RMS position error [{unit}]")):
+    for ax, key, label in (
+        (axes[0], "settling_time_s", "settling time [s]"),
+        (axes[1], "rms_position_error", f"RMS position error [{unit}]"),
+    ):
         data = {c: cols[key][cols["controller"] == c].astype(float) for c in ctrls}
         data = {c: v[np.isfinite(v)] for c, v in data.items()}
         pooled = np.concatenate(list(data.values())) if data else np.array([])

@@ -43,9 +43,17 @@ DESCRIPTION = chain_description(
     joints=[RevoluteJoint((0, 0, 0)), RevoluteJoint((_l1, 0, 0)), RevoluteJoint((_l2, 0, 0))],
     links=[rod(_m1, _l1), rod(_m2, _l2), rod(_m3, _l3)],
     tool_xyz=(_l3, 0, 0),
-    parameters=(Parameter("l1", 0.4, "m", "length of link 1"), Parameter("l2", 0.35, "m", "length of link 2"),
-                Parameter("l3", 0.25, "m", "length of link 3 (joint 3 to the tip)"),
-                Parameter("m1", 3.0, "kg", "mass of link 1"), Parameter("m2", 2.0, "kg", "mass of link 2"),
-                Parameter("m3", 1.0, "kg", "mass of link 3")),
-    kinematic=("l1", "l2", "l3"), task_axes=(0, 1), gravity_direction=(0.0, -1.0, 0.0), home=(0.4, 0.8, 0.6),
-    summary="planar three-link arm of uniform rods, 2-D tip position task (redundant)")
+    parameters=(
+        Parameter("l1", 0.4, "m", "length of link 1"),
+        Parameter("l2", 0.35, "m", "length of link 2"),
+        Parameter("l3", 0.25, "m", "length of link 3 (joint 3 to the tip)"),
+        Parameter("m1", 3.0, "kg", "mass of link 1"),
+        Parameter("m2", 2.0, "kg", "mass of link 2"),
+        Parameter("m3", 1.0, "kg", "mass of link 3"),
+    ),
+    kinematic=("l1", "l2", "l3"),
+    task_axes=(0, 1),
+    gravity_direction=(0.0, -1.0, 0.0),
+    home=(0.4, 0.8, 0.6),
+    summary="planar three-link arm of uniform rods, 2-D tip position task (redundant)",
+)

@@ -29,8 +29,17 @@ import sympy as sp
 from ..description import Parameter, module_description
 from ..symbolic import ArmSymbols, Interaction, SymbolicArm, inertia_arm
 
-__all__ = ["NAME", "DESCRIPTION", "TABLE_3", "PARAMETER_NAMES", "PRINTED_THETA_D", "symbolic_arm", "paper_theta_d", "inverse_kinematics",
-           "initial_joints"]
+__all__ = [
+    "NAME",
+    "DESCRIPTION",
+    "TABLE_3",
+    "PARAMETER_NAMES",
+    "PRINTED_THETA_D",
+    "symbolic_arm",
+    "paper_theta_d",
+    "inverse_kinematics",
+    "initial_joints",
+]
 
 NAME = "rehab_quanser"
 
@@ -73,8 +82,10 @@ def inverse_kinematics(x: float, y: float, params: dict, branch: str = "positive
     r = math.hypot(x, y)
     k = (x * x + y * y + l1 * l1 - l2 * l2) / (2.0 * l1)
     if r == 0.0 or abs(k) > r:
-        raise ValueError(f"x0 = [{x}, {y}] is out of reach: its distance from the base must lie in "
-                         f"[{abs(l1 - l2)}, {l1 + l2}] m, got {r:.6g} m")
+        raise ValueError(
+            f"x0 = [{x}, {y}] is out of reach: its distance from the base must lie in "
+            f"[{abs(l1 - l2)}, {l1 + l2}] m, got {r:.6g} m"
+        )
     q1 = math.atan2(y, x) + (1.0 if branch == "positive" else -1.0) * math.acos(k / r)
     q2 = math.atan2(x - l1 * math.cos(q1), -(y - l1 * math.sin(q1)))
     return q1, q2
@@ -86,13 +97,22 @@ def initial_joints(x0, params: dict, branch: str = "positive") -> tuple[float, f
 
 
 DESCRIPTION = module_description(
-    sys.modules[__name__], n=2, m=2,
-    parameters=(Parameter("l1", TABLE_3["l1"], "m", "length of link 1"),
-                Parameter("l2", TABLE_3["l2"], "m", "length of link 2 (driven from the base)"),
-                Parameter("alpha1", TABLE_3["alpha1"], "kg m^2", "identified inertia constant M_q[0, 0]"),
-                Parameter("alpha2", TABLE_3["alpha2"], "kg m^2", "identified coupling constant of M_q[0, 1]"),
-                Parameter("alpha3", TABLE_3["alpha3"], "kg m^2", "identified inertia constant M_q[1, 1]")),
-    kinematic=("l1", "l2"), build=symbolic_arm, task_labels=("x", "y"), home=(1.0, 0.5),
+    sys.modules[__name__],
+    n=2,
+    m=2,
+    parameters=(
+        Parameter("l1", TABLE_3["l1"], "m", "length of link 1"),
+        Parameter("l2", TABLE_3["l2"], "m", "length of link 2 (driven from the base)"),
+        Parameter("alpha1", TABLE_3["alpha1"], "kg m^2", "identified inertia constant M_q[0, 0]"),
+        Parameter("alpha2", TABLE_3["alpha2"], "kg m^2", "identified coupling constant of M_q[0, 1]"),
+        Parameter("alpha3", TABLE_3["alpha3"], "kg m^2", "identified inertia constant M_q[1, 1]"),
+    ),
+    kinematic=("l1", "l2"),
+    build=symbolic_arm,
+    task_labels=("x", "y"),
+    home=(1.0, 0.5),
     ik=lambda x0, values, branch: inverse_kinematics(x0[0], x0[1], values, branch),
-    paper_theta_d=paper_theta_d, printed_theta_d=PRINTED_THETA_D,
-    summary="Quanser rehabilitation robot (Section 5.2): custom kinematics, identified inertia, no serial chain")
+    paper_theta_d=paper_theta_d,
+    printed_theta_d=PRINTED_THETA_D,
+    summary="Quanser rehabilitation robot (Section 5.2): custom kinematics, identified inertia, no serial chain",
+)

@@ -30,6 +30,8 @@ from ..description import Parameter, chain_description
 __all__ = ["NAME", "DESCRIPTION"]
 
 NAME = "spatial_three_dof"
+
+
 def _rod(m, length, axis: int, radius) -> RigidLink:
     ia, it = m * radius**2 / 2, m * (3 * radius**2 + length**2) / 12
     com, diag = [0, 0, 0], [it, it, it]
@@ -41,14 +43,28 @@ _d0, _a1, _a2, _m1, _m2, _m3 = sp.symbols("d0 a1 a2 m1 m2 m3", real=True)
 
 DESCRIPTION = chain_description(
     NAME,
-    joints=[RevoluteJoint((0, 0, 0), axis=(0, 0, 1)), RevoluteJoint((0, 0, _d0), axis=(0, 1, 0)),
-            RevoluteJoint((_a1, 0, 0), axis=(0, 1, 0))],
-    links=[_rod(_m1, _d0, 2, sp.Rational(1, 25)), _rod(_m2, _a1, 0, sp.Rational(1, 100)),
-           _rod(_m3, _a2, 0, sp.Rational(1, 100))],
+    joints=[
+        RevoluteJoint((0, 0, 0), axis=(0, 0, 1)),
+        RevoluteJoint((0, 0, _d0), axis=(0, 1, 0)),
+        RevoluteJoint((_a1, 0, 0), axis=(0, 1, 0)),
+    ],
+    links=[
+        _rod(_m1, _d0, 2, sp.Rational(1, 25)),
+        _rod(_m2, _a1, 0, sp.Rational(1, 100)),
+        _rod(_m3, _a2, 0, sp.Rational(1, 100)),
+    ],
     tool_xyz=(_a2, 0, 0),
-    parameters=(Parameter("d0", 0.10, "m", "shoulder height above the yaw joint"),
-                Parameter("a1", 0.21, "m", "upper-arm length"), Parameter("a2", 0.21, "m", "forearm length"),
-                Parameter("m1", 0.30, "kg", "turret mass"), Parameter("m2", 0.15, "kg", "upper-arm mass"),
-                Parameter("m3", 0.10, "kg", "forearm mass")),
-    kinematic=("d0", "a1", "a2"), task_axes=(0, 1, 2), gravity_direction=(0.0, 0.0, -1.0), home=(0.2, -0.5, 1.2),
-    summary="spatial 3-DOF arm (yaw, pitch, pitch) of haptic-master geometry, 3-D tip position task")
+    parameters=(
+        Parameter("d0", 0.10, "m", "shoulder height above the yaw joint"),
+        Parameter("a1", 0.21, "m", "upper-arm length"),
+        Parameter("a2", 0.21, "m", "forearm length"),
+        Parameter("m1", 0.30, "kg", "turret mass"),
+        Parameter("m2", 0.15, "kg", "upper-arm mass"),
+        Parameter("m3", 0.10, "kg", "forearm mass"),
+    ),
+    kinematic=("d0", "a1", "a2"),
+    task_axes=(0, 1, 2),
+    gravity_direction=(0.0, 0.0, -1.0),
+    home=(0.2, -0.5, 1.2),
+    summary="spatial 3-DOF arm (yaw, pitch, pitch) of haptic-master geometry, 3-D tip position task",
+)

@@ -30,7 +30,17 @@ from ..chain import RevoluteJoint, RigidLink
 from ..description import ChainData, Parameter, module_description
 from ..symbolic import ArmSymbols, Interaction, SymbolicArm, point_mass_arm
 
-__all__ = ["NAME", "DESCRIPTION", "TABLE_1", "PARAMETER_NAMES", "PRINTED_THETA_D", "initial_joints", "symbolic_arm", "paper_theta_d", "inverse_kinematics"]
+__all__ = [
+    "NAME",
+    "DESCRIPTION",
+    "TABLE_1",
+    "PARAMETER_NAMES",
+    "PRINTED_THETA_D",
+    "initial_joints",
+    "symbolic_arm",
+    "paper_theta_d",
+    "inverse_kinematics",
+]
 
 NAME = "two_link_planar"
 
@@ -42,8 +52,18 @@ PARAMETER_NAMES = tuple(TABLE_1)
 #: vary with time are given as (coefficient, "(1 − cos 0.1t)").  Compare with :func:`paper_theta_d`
 #: evaluated at Table 1: see docs/paper-errata.md.
 PRINTED_THETA_D = {
-    ("operator", "contact"): (0.625, 0.575, 0.05, 12.5, 12.5, 250.0, 1.775, 12.5,
-                              (17.5, "(1 − cos 0.1t)"), (17.5, "(1 − cos 0.1t)")),
+    ("operator", "contact"): (
+        0.625,
+        0.575,
+        0.05,
+        12.5,
+        12.5,
+        250.0,
+        1.775,
+        12.5,
+        (17.5, "(1 − cos 0.1t)"),
+        (17.5, "(1 − cos 0.1t)"),
+    ),
     ("environment", "contact"): (0.6, 0.575, 0.025, 5.0, 5.0, 250.0, 1.75, 5.0),
     ("operator", "free"): (0.575, 0.575, 1.725),
     ("environment", "free"): (0.575, 0.575, 1.725),
@@ -132,19 +152,33 @@ def _point_mass_chain() -> ChainData:
     """The same robot as a chain of rigid bodies (point masses, no rotational inertia), for Pinocchio."""
     l1, l2, m1, m2 = sp.symbols("l1 l2 m1 m2", real=True)
     zero = (0, 0, 0, 0, 0, 0)
-    return ChainData(joints=(RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0))),
-                     links=(RigidLink(m1, (l1, 0, 0), zero), RigidLink(m2, (l2, 0, 0), zero)),
-                     tool_xyz=(l2, 0, 0), gravity_direction=(0.0, -1.0, 0.0),
-                     task_map=lambda values: (np.eye(2, 3), np.zeros(2)))
+    return ChainData(
+        joints=(RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0))),
+        links=(RigidLink(m1, (l1, 0, 0), zero), RigidLink(m2, (l2, 0, 0), zero)),
+        tool_xyz=(l2, 0, 0),
+        gravity_direction=(0.0, -1.0, 0.0),
+        task_map=lambda values: (np.eye(2, 3), np.zeros(2)),
+    )
 
 
 DESCRIPTION = module_description(
-    sys.modules[__name__], n=2, m=2,
-    parameters=(Parameter("l1", TABLE_1["l1"], "m", "length of link 1 (joint 1 to joint 2)"),
-                Parameter("l2", TABLE_1["l2"], "m", "length of link 2 (joint 2 to the tip)"),
-                Parameter("m1", TABLE_1["m1"], "kg", "point mass at the distal end of link 1"),
-                Parameter("m2", TABLE_1["m2"], "kg", "point mass at the distal end of link 2")),
-    kinematic=("l1", "l2"), build=symbolic_arm, task_labels=("x", "y"), home=(0.3, 1.2),
+    sys.modules[__name__],
+    n=2,
+    m=2,
+    parameters=(
+        Parameter("l1", TABLE_1["l1"], "m", "length of link 1 (joint 1 to joint 2)"),
+        Parameter("l2", TABLE_1["l2"], "m", "length of link 2 (joint 2 to the tip)"),
+        Parameter("m1", TABLE_1["m1"], "kg", "point mass at the distal end of link 1"),
+        Parameter("m2", TABLE_1["m2"], "kg", "point mass at the distal end of link 2"),
+    ),
+    kinematic=("l1", "l2"),
+    build=symbolic_arm,
+    task_labels=("x", "y"),
+    home=(0.3, 1.2),
     ik=lambda x0, values, branch: inverse_kinematics(x0[0], x0[1], values["l1"], values["l2"], branch),
-    paper_theta_d=paper_theta_d, printed_theta_d=PRINTED_THETA_D, chain=_point_mass_chain(),
-    gravity_direction=(0.0, -1.0), summary="Example 1: two-link planar arm, point masses, Cartesian tip sensor")
+    paper_theta_d=paper_theta_d,
+    printed_theta_d=PRINTED_THETA_D,
+    chain=_point_mass_chain(),
+    gravity_direction=(0.0, -1.0),
+    summary="Example 1: two-link planar arm, point masses, Cartesian tip sensor",
+)

@@ -47,9 +47,15 @@ def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
     l1, l2, m1, m2, k11, k12, k21, k22 = sp.symbols("l1 l2 m1 m2 k11 k12 k21 k22", real=True)
     elbow, tip = link_ends(q1, q2, l1, l2)
     image = sp.Matrix([k11 * sp.cos(q1) + k12 * sp.cos(q1 + q2), k21 * sp.sin(q1) + k22 * sp.sin(q1 + q2)])
-    return point_mass_arm(NAME, s, parameters=(l1, l2, m1, m2, k11, k12, k21, k22),
-                          kinematic_parameters=(k11, k12, k21, k22), masses=[(m1, elbow), (m2, tip)], h=image,
-                          gravity=sp.Matrix([0, -sp.nsimplify(gravity)]))
+    return point_mass_arm(
+        NAME,
+        s,
+        parameters=(l1, l2, m1, m2, k11, k12, k21, k22),
+        kinematic_parameters=(k11, k12, k21, k22),
+        masses=[(m1, elbow), (m2, tip)],
+        h=image,
+        gravity=sp.Matrix([0, -sp.nsimplify(gravity)]),
+    )
 
 
 def _image_map(values: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -66,17 +72,26 @@ _l1, _l2, _f, _z, _b1, _b2 = sp.symbols("l1 l2 f z beta1 beta2", real=True)
 _c = _f / (_z - _f)
 
 DESCRIPTION = module_description(
-    sys.modules[__name__], n=2, m=2,
-    parameters=(Parameter("l1", NOMINAL["l1"], "m", "length of link 1"),
-                Parameter("l2", NOMINAL["l2"], "m", "length of link 2"),
-                Parameter("m1", NOMINAL["m1"], "kg", "point mass at the distal end of link 1"),
-                Parameter("m2", NOMINAL["m2"], "kg", "point mass at the distal end of link 2"),
-                Parameter("f", NOMINAL["f"], "m", "focal length"),
-                Parameter("z", NOMINAL["z"], "m", "distance from the robot's plane to the camera"),
-                Parameter("beta1", NOMINAL["beta1"], "px/m", "horizontal scale of the image sensor"),
-                Parameter("beta2", NOMINAL["beta2"], "px/m", "vertical scale of the image sensor")),
+    sys.modules[__name__],
+    n=2,
+    m=2,
+    parameters=(
+        Parameter("l1", NOMINAL["l1"], "m", "length of link 1"),
+        Parameter("l2", NOMINAL["l2"], "m", "length of link 2"),
+        Parameter("m1", NOMINAL["m1"], "kg", "point mass at the distal end of link 1"),
+        Parameter("m2", NOMINAL["m2"], "kg", "point mass at the distal end of link 2"),
+        Parameter("f", NOMINAL["f"], "m", "focal length"),
+        Parameter("z", NOMINAL["z"], "m", "distance from the robot's plane to the camera"),
+        Parameter("beta1", NOMINAL["beta1"], "px/m", "horizontal scale of the image sensor"),
+        Parameter("beta2", NOMINAL["beta2"], "px/m", "vertical scale of the image sensor"),
+    ),
     kinematic=("k11", "k12", "k21", "k22"),
     derived=(("k11", _c * _b1 * _l1), ("k12", _c * _b1 * _l2), ("k21", _c * _b2 * _l1), ("k22", _c * _b2 * _l2)),
-    build=symbolic_arm, task_labels=("u", "v"), task_unit="px", home=(0.3, 1.2), chain=_chain(),
+    build=symbolic_arm,
+    task_labels=("u", "v"),
+    task_unit="px",
+    home=(0.3, 1.2),
+    chain=_chain(),
     gravity_direction=(0.0, -1.0),
-    summary="Example 3: two-link arm seen by a camera; task space in pixels, f, z, beta1, beta2 uncertain")
+    summary="Example 3: two-link arm seen by a camera; task space in pixels, f, z, beta1, beta2 uncertain",
+)

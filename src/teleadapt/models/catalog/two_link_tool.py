@@ -48,9 +48,15 @@ def symbolic_arm(gravity: float = 0.0) -> SymbolicArm:
     elbow, wrist = link_ends(q1, q2, l1, l2)  # Example 1's arm; the object is held at its tip
     c12, s12 = sp.cos(q1 + q2), sp.sin(q1 + q2)
     tip = wrist + sp.Matrix([l0c * c12 - l0s * s12, l0c * s12 + l0s * c12])  # l0 [c120, s120]
-    return point_mass_arm(NAME, s, parameters=(l1, l2, m1, m2, m0, l0c, l0s), kinematic_parameters=(l1, l2, l0c, l0s),
-                          masses=[(m1, elbow), (m2, wrist), (m0, tip)], h=tip,
-                          gravity=sp.Matrix([0, -sp.nsimplify(gravity)]))
+    return point_mass_arm(
+        NAME,
+        s,
+        parameters=(l1, l2, m1, m2, m0, l0c, l0s),
+        kinematic_parameters=(l1, l2, l0c, l0s),
+        masses=[(m1, elbow), (m2, wrist), (m0, tip)],
+        h=tip,
+        gravity=sp.Matrix([0, -sp.nsimplify(gravity)]),
+    )
 
 
 def _chain() -> ChainData:
@@ -64,23 +70,36 @@ def _chain() -> ChainData:
     ixy = -sum(m * x * y for m, x, y in pts)
     izz = ixx + iyy
     zero = (0, 0, 0, 0, 0, 0)
-    return ChainData(joints=(RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0))),
-                     links=(RigidLink(m1, (l1, 0, 0), zero), RigidLink(mass, (cx, cy, 0), (ixx, ixy, 0, iyy, 0, izz))),
-                     tool_xyz=(l2 + l0c, l0s, 0), gravity_direction=(0.0, -1.0, 0.0),
-                     task_map=lambda values: (np.eye(2, 3), np.zeros(2)))
+    return ChainData(
+        joints=(RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0))),
+        links=(RigidLink(m1, (l1, 0, 0), zero), RigidLink(mass, (cx, cy, 0), (ixx, ixy, 0, iyy, 0, izz))),
+        tool_xyz=(l2 + l0c, l0s, 0),
+        gravity_direction=(0.0, -1.0, 0.0),
+        task_map=lambda values: (np.eye(2, 3), np.zeros(2)),
+    )
 
 
 _l0, _q0 = sp.symbols("l0 q0", real=True)
 
 DESCRIPTION = module_description(
-    sys.modules[__name__], n=2, m=2,
-    parameters=(Parameter("l1", NOMINAL["l1"], "m", "length of link 1"),
-                Parameter("l2", NOMINAL["l2"], "m", "length of link 2 (joint 2 to the grasp point)"),
-                Parameter("m1", NOMINAL["m1"], "kg", "point mass at the distal end of link 1"),
-                Parameter("m2", NOMINAL["m2"], "kg", "point mass at the distal end of link 2"),
-                Parameter("m0", NOMINAL["m0"], "kg", "point mass at the tip of the held object"),
-                Parameter("l0", NOMINAL["l0"], "m", "length of the held object"),
-                Parameter("q0", NOMINAL["q0"], "rad", "grasp angle of the object relative to link 2")),
-    kinematic=("l1", "l2", "l0c", "l0s"), derived=(("l0c", _l0 * sp.cos(_q0)), ("l0s", _l0 * sp.sin(_q0))),
-    build=symbolic_arm, task_labels=("x", "y"), home=(0.3, 1.2), chain=_chain(), gravity_direction=(0.0, -1.0),
-    summary="Example 2: two-link arm holding an object of uncertain length l0 and grasp angle q0")
+    sys.modules[__name__],
+    n=2,
+    m=2,
+    parameters=(
+        Parameter("l1", NOMINAL["l1"], "m", "length of link 1"),
+        Parameter("l2", NOMINAL["l2"], "m", "length of link 2 (joint 2 to the grasp point)"),
+        Parameter("m1", NOMINAL["m1"], "kg", "point mass at the distal end of link 1"),
+        Parameter("m2", NOMINAL["m2"], "kg", "point mass at the distal end of link 2"),
+        Parameter("m0", NOMINAL["m0"], "kg", "point mass at the tip of the held object"),
+        Parameter("l0", NOMINAL["l0"], "m", "length of the held object"),
+        Parameter("q0", NOMINAL["q0"], "rad", "grasp angle of the object relative to link 2"),
+    ),
+    kinematic=("l1", "l2", "l0c", "l0s"),
+    derived=(("l0c", _l0 * sp.cos(_q0)), ("l0s", _l0 * sp.sin(_q0))),
+    build=symbolic_arm,
+    task_labels=("x", "y"),
+    home=(0.3, 1.2),
+    chain=_chain(),
+    gravity_direction=(0.0, -1.0),
+    summary="Example 2: two-link arm holding an object of uncertain length l0 and grasp angle q0",
+)
