@@ -20,10 +20,13 @@ from teleadapt.sim.cost import CostError, check_cost, estimate_cost, record_time
 from teleadapt.sim.run import output_times, simulate
 
 
+def _cli(*args) -> list[str]:
+    """The command line of ``teleadapt ARGS`` in this interpreter."""
+    return [sys.executable, "-m", "teleadapt.cli", *args]
+
+
 def _run(*args, cwd=None, timeout=600):
-    return subprocess.run(
-        [sys.executable, "-m", "teleadapt.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=timeout
-    )
+    return subprocess.run(_cli(*args), capture_output=True, text=True, cwd=cwd, timeout=timeout)
 
 
 def _toml(doc: dict) -> str:
@@ -166,17 +169,7 @@ def test_a_second_reproduce_into_a_locked_folder_stops_at_once(tmp_path, scenari
 
 def test_two_concurrent_reproduce_runs_never_crash_each_other(tmp_path, scenarios):
     out = tmp_path / "out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "teleadapt.cli",
-        "reproduce",
-        "--quiet",
-        "--out",
-        str(out),
-        "--scenario",
-        str(scenarios["good"]),
-    ]
+    cmd = _cli("reproduce", "--quiet", "--out", str(out), "--scenario", str(scenarios["good"]))
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(3)]
     results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
     codes = sorted(rc for rc, _ in results)
@@ -193,19 +186,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(tmp_path, scenarios):
     out = tmp_path / "out"
     slow = _scenario_file(tmp_path, "slow", duration=60.0)
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "teleadapt.cli",
-            "reproduce",
-            "--quiet",
-            "--out",
-            str(out),
-            "--scenario",
-            str(scenarios["good"]),
-            "--scenario",
-            str(slow),
-        ],
+        _cli("reproduce", "--quiet", "--out", str(out), "--scenario", str(scenarios["good"]), "--scenario", str(slow)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
