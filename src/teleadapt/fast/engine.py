@@ -38,6 +38,7 @@ from ..models.model import SideModel
 from ..scenarios.schema import TimingSpec
 from ..sim.closed_loop import Side, SimulationError
 from ..sim.result import Result
+from . import loop_template
 from .codegen import load_module, loop_module_source, side_module_source
 
 __all__ = [
@@ -270,16 +271,8 @@ def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
     return out
 
 
-#: Columns of :func:`run_batch`'s result.
-BATCH_METRICS = (
-    "settling_time_s",
-    "rms_position_error",
-    "final_position_error",
-    "max_position_error",
-    "peak_torque",
-    "diverged",
-    "samples",
-)
+#: Columns of :func:`run_batch`'s result: the compiled loop's own list.
+BATCH_METRICS = loop_template.METRICS
 
 
 @dataclasses.dataclass

@@ -13,7 +13,7 @@ from .build import build_loop, build_sampled, initial_state
 from .closed_loop import SimulationError
 from .cost import record_times
 from .result import Result
-from .sampled import SensorModel, simulate_sampled
+from .sampled import SensorModel, simulate_sampled, stack_records
 
 __all__ = ["simulate", "output_times"]
 
@@ -113,16 +113,10 @@ def simulate(
         except SimulationError as exc:  # a sample the integrator reached but the loop cannot evaluate
             failure = failure or (float(t), str(exc))
             break
-    result = Result(t=t_eval[: len(records)].copy(), signals=_stack(records, loop), meta=meta)
+    result = Result(t=t_eval[: len(records)].copy(), signals=stack_records(records), meta=meta)
     if failure is not None:
         _fail(sc, controller, result, *failure)
     return result
-
-
-def _stack(records: list[dict], loop) -> dict[str, np.ndarray]:
-    if records:
-        return {k: np.array([r[k] for r in records]) for k in records[0]}
-    return {}
 
 
 def _fail(sc, controller: str, result: Result, t: float, reason: str):

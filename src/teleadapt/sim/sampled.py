@@ -136,12 +136,16 @@ def simulate_sampled(
             break
         if progress is not None:
             progress(t + dt)
-    signals = {key: np.array([r[key] for r in records]) for key in records[0]} if records else {}
-    result = Result(t=np.array(times), signals=signals, meta=dict(meta or {}))
+    result = Result(t=np.array(times), signals=stack_records(records), meta=dict(meta or {}))
     if failure is not None:
         result.meta.update(status="failed", failure={"time_s": float(failure[0]), "reason": failure[1]})
         raise SimulationError(failure[1], time=float(failure[0]), result=result if records else None)
     return result
+
+
+def stack_records(records: list[dict]) -> dict[str, np.ndarray]:
+    """Per-sample dicts of signals stacked into ``(T, k)`` arrays (empty when nothing was recorded)."""
+    return {key: np.array([r[key] for r in records]) for key in records[0]} if records else {}
 
 
 def _sample(sides, sensors, rng, q, qd, msg, state, t, dt):

@@ -22,14 +22,7 @@ __all__ = ["METRICS", "evaluate", "warm_up"]
 #: below 1 mm (1 px); ``rms_position_error``, ``final_position_error`` and ``max_position_error`` of
 #: ``||x_m - x_s||``; ``peak_torque`` [N m], the largest joint torque of either robot; ``diverged``,
 #: 1.0 when the simulation failed (singular Jacobian estimate, non-finite state) and 0.0 otherwise.
-METRICS = (
-    "settling_time_s",
-    "rms_position_error",
-    "final_position_error",
-    "max_position_error",
-    "peak_torque",
-    "diverged",
-)
+METRICS = tuple(name for name in BATCH_METRICS if name != "samples")
 
 
 def _structure(sc: Scenario) -> tuple:
