@@ -37,9 +37,13 @@ def raw_scenario(name: str) -> dict:
 
 
 def expect_scenario_error(data: dict, field: str, fragment: str) -> None:
-    """``parse_scenario(data)`` fails on ``field`` with a message containing ``fragment``."""
+    """The scenario ``data`` is refused on ``field`` with a message containing ``fragment``: by validation
+    (``parse_scenario``) or by the checks that need the derived model (``resolve_scenario``), both before
+    anything runs."""
+    from teleadapt.sim.build import resolve_scenario
+
     with pytest.raises(ScenarioError) as info:
-        parse_scenario(data)
+        resolve_scenario(parse_scenario(data))
     assert info.value.field == field, str(info.value)
     assert fragment in str(info.value)
 

@@ -56,8 +56,16 @@ def _run_failure(sc, duration: float = 0.05) -> str:
 
 
 def _bypass(sc, tag: str, **fields):
-    """``sc`` with fields of one side replaced after validation (what a caller of ClosedLoop may build)."""
-    return dataclasses.replace(sc, **{tag: dataclasses.replace(getattr(sc, tag), **fields)})
+    """``sc`` with fields of one side replaced after validation and resolution (what a caller of ClosedLoop
+    may build); a new ``x0`` comes with its inverse kinematics ``q0``."""
+    from teleadapt.models.model import initial_joints
+    from teleadapt.sim.build import resolve_scenario
+
+    sc = resolve_scenario(sc)
+    side = getattr(sc, tag)
+    if "x0" in fields:
+        fields["q0"] = initial_joints(side.robot, fields["x0"], side.parameters, side.elbow)
+    return dataclasses.replace(sc, **{tag: dataclasses.replace(side, **fields)})
 
 
 # -- validation ------------------------------------------------------------------------------------------

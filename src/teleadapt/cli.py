@@ -1,4 +1,4 @@
-"""``teleadapt`` command line: ``reproduce``, ``check-model``, ``sweep`` and ``bench``."""
+"""``teleadapt`` command line: ``reproduce``, ``check-model``, ``init-scenario``, ``sweep`` and ``bench``."""
 
 from __future__ import annotations
 
@@ -89,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--show-parameters", action="store_true", help="print which physical combination each dynamic parameter is"
     )
     chk.set_defaults(func=_check_model)
+    from .init_scenario import add_parser as add_init
+
+    add_init(sub)
     from .sweep.cli import add_parser as add_sweep
 
     add_sweep(sub)

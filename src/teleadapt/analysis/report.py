@@ -76,10 +76,9 @@ def parameter_table(sc) -> list[str]:
     import numpy as np
 
     from ..interaction.forces import RaisedCosineForce
-    from ..models.model import ROBOTS
     from ..sim.build import build_sides
 
-    printed_by_case = ROBOTS[sc.robot].printed_theta_d
+    printed_by_case = sc.master.robot.printed_theta_d
     if sc.parameterization != "paper" or printed_by_case is None:
         return []
     master, slave = build_sides(sc, sc.controllers[0])

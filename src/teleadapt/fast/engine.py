@@ -232,9 +232,8 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None) -> 
     noise = np.random.default_rng(se.seed).standard_normal((steps + 1) * 2 * per) if per else np.zeros(0)
     metrics = np.zeros(len(loop.METRICS))
     wall = time.perf_counter()
-    from ..models.model import ROBOTS
 
-    threshold = settling_threshold(ROBOTS[sc.robot].task_unit, sc.settling_threshold)
+    threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
     status, k = loop.run(
         bm, bs, steps, sc.timing.dt, sc.timing.substeps, every, rec, noise, False, 0, threshold, metrics
     )
@@ -310,7 +309,6 @@ class BatchJob:
 
 def prepare_batch(scenarios, controller: str, *, duration: float | None = None) -> BatchJob:
     """Pack many runs of one structure for :meth:`BatchJob.run` (see :func:`run_batch`)."""
-    from ..models.model import ROBOTS
 
     scenarios = list(scenarios)
     if not scenarios:
@@ -320,9 +318,10 @@ def prepare_batch(scenarios, controller: str, *, duration: float | None = None) 
     loop = None
     rows_m, rows_s = [], []
     for sc in scenarios:
-        if (sc.timing, sc.robot, sc.gravity, sc.parameterization) != (
+        if (sc.timing, sc.master.robot, sc.slave.robot, sc.gravity, sc.parameterization) != (
             first.timing,
-            first.robot,
+            first.master.robot,
+            first.slave.robot,
             first.gravity,
             first.parameterization,
         ):
@@ -346,7 +345,7 @@ def prepare_batch(scenarios, controller: str, *, duration: float | None = None) 
         first.timing.dt,
         first.timing.substeps,
         seeds,
-        settling_threshold(ROBOTS[first.robot].task_unit, first.settling_threshold),
+        settling_threshold(first.task_unit, first.settling_threshold),
     )
 
 

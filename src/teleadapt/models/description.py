@@ -389,6 +389,7 @@ def urdf_description(
     *,
     gravity_direction=(0.0, 0.0, -1.0),
     task_axes: Sequence[int] | None = None,
+    text: str | None = None,
 ) -> RobotDescription:
     """A URDF serial chain, with chosen values made uncertain (nominal value: the URDF's).
 
@@ -404,11 +405,11 @@ def urdf_description(
     translation after the first joint a kinematic parameter.  Values not named stay the URDF's numbers;
     the dynamics must still be covered by uncertain values (a term no parameter multiplies is reported).
     ``task_axes`` picks tool coordinates (0, 1, 2 for x, y, z); the default is all three, which needs
-    ``n >= 3``.
+    ``n >= 3``.  ``text``: the URDF document itself (``path`` then only names it).
     """
     from .urdf import load_urdf
 
-    ch = load_urdf(path)
+    ch = load_urdf(path, text)
     link_names = [f"link{i + 1}" for i in range(len(ch.joints))]  # the moving links, in chain order
     own_names = list(ch.link_names) or link_names  # ... and as the URDF names them
     params: list[Parameter] = []

@@ -17,6 +17,7 @@ from functools import cache, lru_cache
 import numpy as np
 import sympy as sp
 
+from ..options import PARAMETERIZATIONS  # re-exported: the names live in teleadapt.options
 from . import cache as kernel_cache
 from .catalog import ROBOTS  # the built-in robots (lazy): name -> RobotDescription
 from .codegen import compile_function, load_function
@@ -41,10 +42,6 @@ __all__ = [
     "numeric_inverse_kinematics",
 ]
 
-#: ``paper``: the vectors printed in the paper (Section 5; Example 1 and the rehabilitation robot only);
-#: ``grouped``: monomials whose regressor columns are proportional merged; ``base``: a base
-#: (identifiable) parameter set, every linear dependence between columns removed.
-PARAMETERIZATIONS = ("paper", "grouped", "base")
 
 _KERNELS = (
     "h",
@@ -355,13 +352,21 @@ def initial_joints(robot: str | RobotDescription, x0, values: dict, branch: str 
 
 
 def numeric_inverse_kinematics(
-    desc: RobotDescription, x0, values: dict, branch: str = "positive", *, tol: float = 1e-12, iterations: int = 200
+    desc: RobotDescription,
+    x0,
+    values: dict,
+    branch: str = "positive",
+    *,
+    seed=None,
+    tol: float = 1e-12,
+    iterations: int = 200,
 ) -> tuple[float, ...]:
-    """Damped Newton iterations on ``h(q) = x0`` from ``desc.home`` (``branch="negative"`` negates it).
+    """Damped Newton iterations on ``h(q) = x0`` from ``seed`` [rad], default ``desc.home``
+    (``branch="negative"`` negates the home posture: the other elbow of most arms).
 
     For a redundant robot the answer is the solution nearest the start in the least-squares sense of
     the steps.  Raises ``ValueError`` (naming ``x0``) when no solution is found: out of reach, or too far
-    from ``home`` for the iteration to converge.
+    from the start for the iteration to converge.
     """
     if branch not in ("positive", "negative"):
         raise ValueError(f"branch must be 'positive' or 'negative', got {branch!r}")
@@ -370,7 +375,13 @@ def numeric_inverse_kinematics(
         raise ValueError(f"x0 must be {desc.m} finite numbers, got {x0.tolist()}")
     mdl = side_model(desc, "environment", active=(False, False, False))
     p = mdl.parameter_vector(desc.values({k: v for k, v in values.items() if k in desc.parameter_names}))
-    q = np.array(desc.home, float) * (1.0 if branch == "positive" else -1.0)
+    if seed is None:
+        q = np.array(desc.home, float) * (1.0 if branch == "positive" else -1.0)
+    else:
+        q = np.array(seed, float)
+        if q.shape != (desc.n,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"the seed must be {desc.n} finite joint angles [rad], got {q.tolist()}")
+    start = q.copy()
     for _ in range(iterations):
         e = x0 - mdl.h(q, p)
         if np.linalg.norm(e) <= tol * max(1.0, float(np.linalg.norm(x0))):
@@ -378,9 +389,11 @@ def numeric_inverse_kinematics(
         J = mdl.J(q, p)
         lam2 = 1e-6 * max(1.0, float(np.trace(J @ J.T)))
         q = q + J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(desc.m), e)
+    origin = "the home posture" if seed is None else "the seed"
     raise ValueError(
-        f"x0 = {x0.tolist()} is not reachable from the home posture {list(desc.home)} of {desc.name} "
-        f"(inverse kinematics did not converge; residual {np.linalg.norm(e):.3g})"
+        f"x0 = {x0.tolist()} is not reachable from {origin} {np.round(start, 6).tolist()} of {desc.name} "
+        f"(inverse kinematics did not converge; residual {np.linalg.norm(e):.3g}): a point out of reach, or "
+        "one the iteration cannot find from there (try another elbow or an ik_seed)"
     )
 
 

@@ -99,10 +99,11 @@ def _link_of(joint: ET.Element, tag: str) -> str | None:
     return el.get("link")
 
 
-def load_urdf(path: str | Path) -> UrdfChain:
-    """Read ``path`` as a serial chain; raises :class:`URDFError` naming what is wrong."""
+def load_urdf(path: str | Path, text: str | None = None) -> UrdfChain:
+    """Read ``path`` (or the document ``text``, ``path`` then only naming it) as a serial chain; raises
+    :class:`URDFError` naming what is wrong."""
     try:
-        root = ET.parse(path).getroot()
+        root = ET.parse(path).getroot() if text is None else ET.fromstring(text)
     except (ET.ParseError, OSError) as exc:
         raise URDFError(f"{path}: cannot read as XML: {exc}") from None
     links = {el.get("name"): el for el in root.findall("link")}

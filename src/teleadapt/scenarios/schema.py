@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from ..control.peb import CONTROLLERS
 from ..interaction.forces import FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce, ZeroForce
-from ..models.model import PARAMETERIZATIONS, ROBOTS, default_parameterization, initial_joints
-from ..models.regressor import ParameterizationError
-from ..sim.closed_loop import PEER_ACCELERATION
+from ..models.description import RobotDescription
+from ..options import CONTROLLER_NAMES, PARAMETERIZATIONS, PEER_ACCELERATION
+from .errors import ScenarioError
+from .robots import robot_description
 
 __all__ = [
     "ScenarioError",
@@ -35,6 +35,9 @@ __all__ = [
     "INTEGRATORS",
     "TIMING_POLICIES",
     "read_scenario_text",
+    "gain_matrix",
+    "absolute_robot_paths",
+    "check_bounds",
     "whole_samples",
     "with_duration",
 ]
@@ -43,14 +46,6 @@ INTEGRATORS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
 _ELBOWS = ("positive", "negative")
 _ANCHORS = ("origin", "initial")
 TIMING_POLICIES = ("continuous", "sampled")
-
-
-class ScenarioError(ValueError):
-    """A scenario field is missing, of the wrong type, or out of range; ``field`` is its dotted path."""
-
-    def __init__(self, field: str, message: str):
-        self.field = field
-        super().__init__(f"{field}: {message}")
 
 
 @dataclass(frozen=True)
@@ -70,16 +65,28 @@ class InteractionSpec:
 
 @dataclass(frozen=True)
 class SideSpec:
-    """One robot of the scenario, with its operator (master) or environment (slave)."""
+    """One robot of the scenario, with its operator (master) or environment (slave).
+
+    The start is given either as a task position ``x0`` (joint angles by inverse kinematics on the
+    ``elbow`` branch, or from ``ik_seed``) or as joint angles ``q0``; the initial estimates either as
+    vectors ``theta_hat_d0`` / ``theta_hat_k0`` or as the physical values the controller ``believes``
+    (``theta_hat(0) = theta(believed)``, every value not named at its nominal one).  What the file leaves
+    to be derived (``q0`` from ``x0``, ``x0`` from ``q0``, estimates from ``believed``) is filled in by
+    :func:`teleadapt.sim.build.resolve_scenario`, which needs the compiled model; until then it is None.
+    """
 
     kind: str  # "operator" (master side) or "environment" (slave side)
+    robot: RobotDescription
     parameters: dict[str, float]  # true robot parameters [m, kg]
-    x0: tuple[float, ...]  # initial task position [m]
+    x0: tuple[float, ...] | None  # initial task position [task unit]
     elbow: str  # inverse-kinematics branch for x0
-    theta_hat_d0: tuple[float, ...]
-    theta_hat_k0: tuple[float, ...]
+    theta_hat_d0: tuple[float, ...] | None
+    theta_hat_k0: tuple[float, ...] | None
     interaction: InteractionSpec
     friction: tuple[tuple[float, ...], tuple[float, ...]]  # (viscous [N m s/rad], Coulomb [N m]) per joint
+    q0: tuple[float, ...] | None = None  # initial joint angles [rad]
+    ik_seed: tuple[float, ...] | None = None  # joint angles [rad] the inverse kinematics starts from
+    believed: dict[str, float] | None = None  # values the controller believes (robot and interaction terms)
 
     @property
     def force(self) -> ForceProfile:
@@ -87,6 +94,8 @@ class SideSpec:
         it = self.interaction
         if it.anchor == "origin":
             return it.force
+        if self.x0 is None:
+            raise ValueError("the start x0 is derived from q0: resolve the scenario first (sim.build.resolve_scenario)")
         sign = 1.0 if self.kind == "operator" else -1.0
         return OffsetForce(it.force, tuple(sign * it.k * x for x in self.x0))
 
@@ -149,7 +158,8 @@ class Scenario:
     controllers : tuple of str
         The controllers to run (``"proposed"``, ``"baseline"``, ...).
     robot : str
-        A built-in robot name (``teleadapt.models.model.ROBOTS``), the same for master and slave.
+        The robot's name (``"a+b"`` when master ``a`` and slave ``b`` differ); each side's description is
+        ``master.robot`` / ``slave.robot``.
     gravity : float
         Gravitational acceleration [m/s^2] along the robot's gravity direction.
     parameterization : str
@@ -185,6 +195,16 @@ class Scenario:
     protection: ProtectionSpec
     claims: dict[str, str]  # what the paper says about this scenario, for the report
     settling_threshold: float | None = None  # [task unit]; None: 1 mm, or 1 px in image space (analysis.metrics)
+    resolved: bool = False  # True once sim.build.resolve_scenario has derived the start and the estimates
+
+    @property
+    def task_unit(self) -> str:
+        """Unit of the task coordinates: ``"m"``, or ``"px"`` for a camera's image space."""
+        return self.master.robot.task_unit
+
+    @property
+    def task_labels(self) -> tuple[str, ...]:
+        return self.master.robot.task_labels
 
 
 # -- small typed readers ---------------------------------------------------------------------------
@@ -230,14 +250,19 @@ def _choice(value: Any, field: str, allowed) -> str:
     return value
 
 
-def _spd(value: Any, field: str, size: int) -> np.ndarray:
-    """A gain: a positive scalar (times I), a list of positive diagonal entries, or a full SPD matrix."""
+def _spd(value: Any, field: str, size: int | None) -> Any:
+    """A gain: a positive scalar (times I), a list of positive diagonal entries, or a full SPD matrix.
+
+    ``size`` None (not known before the model is derived): a scalar is returned as a float, a list of
+    entries as its diagonal matrix, a matrix as is; :func:`gain_matrix` sizes them later."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return _number(value, field, low=0.0, low_open=True) * np.eye(size)
+        v = _number(value, field, low=0.0, low_open=True)
+        return v if size is None else v * np.eye(size)
     if isinstance(value, list) and value and all(not isinstance(v, list) for v in value):
-        return np.diag(
-            [_number(v, f"{field}[{i}]", low=0.0, low_open=True) for i, v in enumerate(_vector(value, field, size))]
-        )
+        entries = _vector(value, field, len(value) if size is None else size)
+        return np.diag([_number(v, f"{field}[{i}]", low=0.0, low_open=True) for i, v in enumerate(entries)])
+    if size is None and isinstance(value, list) and value:
+        size = len(value)
     if isinstance(value, list) and len(value) == size:
         mat = np.array([_vector(row, f"{field}[{i}]", size) for i, row in enumerate(value)])
         if not np.allclose(mat, mat.T) or np.linalg.eigvalsh(mat).min() <= 0.0:
@@ -282,13 +307,37 @@ def _interaction(table: Any, field: str, dim: int) -> InteractionSpec:
     )
 
 
-def _side(table: Any, tag: str, robot: str) -> SideSpec:
-    """One side; vector lengths follow the robot: ``x0`` has m entries, ``theta_hat_k0`` one per theta_k."""
+_SIDE_FIELDS = {
+    "robot",
+    "uncertain",
+    "task_axes",
+    "parameters",
+    "x0",
+    "q0",
+    "elbow",
+    "ik_seed",
+    "theta_hat_d0",
+    "theta_hat_k0",
+    "believed",
+    "friction",
+}
+
+
+def _side(table: Any, tag: str, robot: Any, base_dir: Path | None) -> SideSpec:
+    """One side; vector lengths follow its robot: ``x0`` has m entries, ``q0`` n, ``theta_hat_k0`` one per
+    kinematic parameter.  ``robot`` is the top-level robot entry (None if absent)."""
     if not isinstance(table, dict):
         raise ScenarioError(tag, "must be a table")
-    desc = ROBOTS[robot]
     contact = "operator" if tag == "master" else "environment"
-    _no_extra(table, {"parameters", "x0", "elbow", "theta_hat_d0", "theta_hat_k0", contact, "friction"}, tag)
+    _no_extra(table, _SIDE_FIELDS | {contact}, tag)
+    if "robot" in table:
+        desc = robot_description(
+            table["robot"], f"{tag}.robot", base_dir, table.get("uncertain"), table.get("task_axes")
+        )
+    elif robot is not None:
+        desc = robot_description(robot, "robot", base_dir, table.get("uncertain"), table.get("task_axes"), tag)
+    else:
+        raise ScenarioError("robot", f"is required (or {tag}.robot): a built-in name, a URDF path or DH rows")
     params_t = _take(table, "parameters", tag, {})
     if not isinstance(params_t, dict):
         raise ScenarioError(f"{tag}.parameters", "must be a table of parameter values")
@@ -297,86 +346,121 @@ def _side(table: Any, tag: str, robot: str) -> SideSpec:
     params = {}
     for p in desc.parameters:  # values not given are the datasheet's nominal ones
         field = f"{tag}.parameters.{p.name}"
-        params[p.name] = _parameter(p, params_t.get(p.name, p.nominal), field)
-    for name, value in desc.values(params).items():
-        if not math.isfinite(value):
-            raise ScenarioError(f"{tag}.parameters", f"the derived quantity {name} is not finite with these values")
-    x0 = _vector(_take(table, "x0", tag), f"{tag}.x0", desc.m)
+        params[p.name] = _parameter(p, params_t.get(p.name, p.nominal), field, signed=not _builtin(desc))
+    _check_derived(desc, params, f"{tag}.parameters")
+    if ("x0" in table) == ("q0" in table):
+        raise ScenarioError(
+            f"{tag}.x0", "is required (or q0): give the start as a task position x0 or as joint angles q0, one of them"
+        )
+    x0 = _vector(table["x0"], f"{tag}.x0", desc.m) if "x0" in table else None
+    q0 = _vector(table["q0"], f"{tag}.q0", desc.n) if "q0" in table else None
     elbow = _choice(_take(table, "elbow", tag, "positive"), f"{tag}.elbow", _ELBOWS)
-    try:
-        q0 = initial_joints(desc, x0, params, elbow)
-    except ValueError as exc:
-        raise ScenarioError(f"{tag}.x0", str(exc)) from None
-    th_d = _take(table, "theta_hat_d0", tag)
-    if not isinstance(th_d, list) or not th_d:
+    seed = _vector(table["ik_seed"], f"{tag}.ik_seed", desc.n) if "ik_seed" in table else None
+    if seed is not None and x0 is None:
+        raise ScenarioError(f"{tag}.ik_seed", "seeds the inverse kinematics of x0; with q0 there is none")
+    interaction = _interaction(table.get(contact), f"{tag}.{contact}", desc.m)
+    believed = None
+    if "believed" in table:
+        believed = _believed(table["believed"], f"{tag}.believed", desc, contact)
+    th_d = table.get("theta_hat_d0")
+    if th_d is not None and (not isinstance(th_d, list) or not th_d):
         raise ScenarioError(f"{tag}.theta_hat_d0", f"must be a non-empty list of numbers, got {th_d!r}")
-    th_k = _vector(_take(table, "theta_hat_k0", tag), f"{tag}.theta_hat_k0", len(desc.kinematic))
-    _check_start_jacobians(desc, tag, x0, q0, params, th_k)
+    th_k = table.get("theta_hat_k0")
+    th_k = None if th_k is None else _vector(th_k, f"{tag}.theta_hat_k0", len(desc.kinematic))
+    if believed is None and (th_d is None or th_k is None):
+        missing = "theta_hat_d0" if th_d is None else "theta_hat_k0"
+        raise ScenarioError(
+            f"{tag}.{missing}",
+            "is required unless the side gives `believed`, the physical values its controller believes "
+            "(e.g. believed = { link2_mass = 0.8 }; every value not named at its nominal one)",
+        )
     return SideSpec(
         kind=contact,
+        robot=desc,
         parameters=params,
         x0=x0,
         elbow=elbow,
-        theta_hat_d0=_vector(th_d, f"{tag}.theta_hat_d0", len(th_d)),
+        theta_hat_d0=None if th_d is None else _vector(th_d, f"{tag}.theta_hat_d0", len(th_d)),
         theta_hat_k0=th_k,
-        interaction=_interaction(table.get(contact), f"{tag}.{contact}", desc.m),
+        interaction=interaction,
         friction=_friction(table.get("friction"), f"{tag}.friction", desc.n),
+        q0=q0,
+        ik_seed=seed,
+        believed=believed,
     )
 
 
-#: Largest condition number of the Jacobian at the start pose, true ``J(q0)`` or estimated
-#: ``J(q0, theta_hat_k0)``: 1e8 ~ 1/sqrt(machine epsilon), beyond which the controller's ``J_hat^-1``
-#: loses more than half of the 16 significant digits, i.e. the pose is singular to working precision.
-#: Poses merely close to a singularity pass (the built-in ones have at most 2.8); if the loop then fails,
-#: the run-time diagnosis names the ill-conditioned Jacobian.
-START_JACOBIAN_CONDITION = 1e8
+def _builtin(desc: RobotDescription) -> bool:
+    """Whether ``desc`` is one of the built-in datasheets (not a URDF or DH robot)."""
+    from ..models.catalog import ROBOTS
+
+    return desc.name in ROBOTS and ROBOTS[desc.name] is desc
 
 
-def _parameter(p, value: Any, field: str) -> float:
-    """A robot parameter: a finite number; unless an angle, > 0 and inside the plausible range of its unit
-    (:data:`~teleadapt.models.plausibility.PLAUSIBLE_RANGES`: lengths 1e-6..1e3 m, masses 1e-9..1e6 kg, ...)."""
+def _check_derived(desc: RobotDescription, params: dict, field: str) -> None:
+    for name, value in desc.values(params).items():
+        if not math.isfinite(value):
+            raise ScenarioError(field, f"the derived quantity {name} is not finite with these values")
+
+
+_IMPEDANCE_NAMES = {"operator": ("m_h", "b_h", "k_h"), "environment": ("m_e", "b_e", "k_e")}
+
+
+def _believed(table: Any, field: str, desc: RobotDescription, contact: str) -> dict[str, float]:
+    """Believed values: robot parameters (checked as true values are) and the operator or environment terms."""
+    if not isinstance(table, dict):
+        raise ScenarioError(field, "must be a table of values, e.g. { link2_mass = 0.8 }")
+    _no_extra(table, set(desc.parameter_names) | set(_IMPEDANCE_NAMES[contact]), field)
+    out = {}
+    by_name = {p.name: p for p in desc.parameters}
+    for name, value in table.items():
+        if name in by_name:
+            out[name] = _parameter(by_name[name], value, f"{field}.{name}", signed=not _builtin(desc))
+        else:
+            out[name] = _number(value, f"{field}.{name}", low=0.0)
+    _check_derived(desc, {k: v for k, v in out.items() if k in by_name}, field)
+    return out
+
+
+def _parameter(p, value: Any, field: str, signed: bool = False) -> float:
+    """A robot parameter: a finite number inside the plausible range of its unit
+    (:data:`~teleadapt.models.plausibility.PLAUSIBLE_RANGES`: lengths 1e-6..1e3 m, masses 1e-9..1e6 kg, ...).
+
+    A built-in datasheet's lengths and masses are > 0 (angles any sign).  A URDF or DH robot's values
+    (``signed``) are coordinates — joint offsets, first moments ``m c``, products of inertia — of either sign:
+    only their magnitude is bounded above, and a mass must still be > 0."""
     from ..models.plausibility import implausible
 
     if p.unit == "rad":
         return _number(value, field)
-    v = _number(value, field, low=0.0, low_open=True)
-    why = implausible(v, p.unit)
+    if signed and p.unit != "kg":
+        v = _number(value, field)
+        why = implausible(abs(v), p.unit, lower=False)
+    else:
+        v = _number(value, field, low=0.0, low_open=True)
+        why = implausible(v, p.unit)
     if why:
         raise ScenarioError(field, why)
     return v
 
 
-def _check_start_jacobians(desc, tag: str, x0, q0, params: dict, theta_hat_k0) -> None:
-    """The true Jacobian at the start pose ``q0`` and the initial estimate ``J(q0, theta_hat_k0)`` must not be
-    singular (condition number <= :data:`START_JACOBIAN_CONDITION`).  Uses the compiled model of the robot
-    alone, the one the numeric inverse kinematics uses (cached in-process and on disk)."""
-    from ..models.model import side_model
-    from ..sim.diagnosis import condition_number
-
-    mdl = side_model(desc, "environment", active=(False, False, False))
-    q = np.asarray(q0, dtype=float)
-    p = mdl.parameter_vector(desc.values(params))
-    bound = START_JACOBIAN_CONDITION
-    c_true = condition_number(mdl.J(q, p))
-    if not c_true <= bound:
+def _check_pair(master: RobotDescription, slave: RobotDescription) -> None:
+    """Master and slave share one task space (dimension, unit) and, for now, the number of joints."""
+    if master.m != slave.m or master.task_unit != slave.task_unit:
         raise ScenarioError(
-            f"{tag}.x0",
-            f"x0 = {list(x0)} is a singular pose of {desc.name} (q0 = "
-            f"{np.round(q, 4).tolist()} rad): the Jacobian there has condition number "
-            f"{c_true:.3g}, and a start pose needs <= {bound:g}; a stretched or folded "
-            "arm: move x0 inside the workspace, away from its boundary and from the base",
+            "slave.robot",
+            f"{slave.name}'s task ({slave.m} axes in {slave.task_unit}) differs from the master {master.name}'s "
+            f"({master.m} in {master.task_unit}): both sides must share one task space (choose task_axes)",
         )
-    c_hat = condition_number(mdl.J_k(q, np.asarray(theta_hat_k0, dtype=float)))
-    if not c_hat <= bound:
+    if master.n != slave.n:
         raise ScenarioError(
-            f"{tag}.theta_hat_k0",
-            f"makes the estimated Jacobian J(q0, theta_hat_k0) singular at the "
-            f"start pose (condition number {c_hat:.3g}, must be <= {bound:g}; "
-            f"the true one's is {c_true:.3g}): the controller inverts it",
+            "slave.robot",
+            f"{slave.name} has {slave.n} joints and the master {master.name} {master.n}: master and slave "
+            "with different joint counts are not supported yet",
         )
 
 
-def parse_scenario(data: dict) -> Scenario:
+def parse_scenario(data: dict, *, base_dir: str | Path | None = None) -> Scenario:
     """Validate a scenario given as a parsed TOML document (a ``dict``, e.g. from ``tomllib.loads``).
 
     Parameters
@@ -385,6 +469,9 @@ def parse_scenario(data: dict) -> Scenario:
         The document: ``name``, ``duration`` [s], ``robot``, ``master``, ``slave``, ``gains``, ... in SI
         units (lengths [m], masses [kg], stiffness [N/m], damping [N s/m], times [s]), as in the files
         under ``teleadapt/scenarios/data/``.
+    base_dir : str or pathlib.Path, optional
+        The folder relative robot paths (``robot = "arms/my_arm.urdf"``) are read from: the scenario
+        file's folder (:func:`load_scenario` passes it); default the current folder.
 
     Returns
     -------
@@ -421,24 +508,30 @@ def parse_scenario(data: dict) -> Scenario:
     duration = _number(_take(data, "duration", ""), "duration", low=0.0, low_open=True)
     ctrls = _take(data, "controllers", "")
     if not isinstance(ctrls, list) or not ctrls:
-        raise ScenarioError("controllers", f"must be a non-empty list of names from {sorted(CONTROLLERS)}")
-    controllers = tuple(_choice(c, f"controllers[{i}]", sorted(CONTROLLERS)) for i, c in enumerate(ctrls))
+        raise ScenarioError("controllers", f"must be a non-empty list of names from {sorted(CONTROLLER_NAMES)}")
+    controllers = tuple(_choice(c, f"controllers[{i}]", sorted(CONTROLLER_NAMES)) for i, c in enumerate(ctrls))
     for i, c in enumerate(controllers):
         if c in controllers[:i]:
             first = controllers.index(c)
             raise ScenarioError(
                 f"controllers[{i}]", f"{c!r} is listed twice (also controllers[{first}]); list each controller once"
             )
-    robot = _choice(_take(data, "robot", ""), "robot", sorted(ROBOTS))
     gravity = _number(_take(data, "gravity", "", 0.0), "gravity", low=0.0)
+    base = None if base_dir is None else Path(base_dir)
+    master = _side(_take(data, "master", ""), "master", data.get("robot"), base)
+    slave = _side(_take(data, "slave", ""), "slave", data.get("robot"), base)
+    _check_pair(master.robot, slave.robot)
+    paper = all(side.robot.paper_theta_d is not None for side in (master, slave))
     parameterization = _choice(
-        _take(data, "parameterization", "", default_parameterization(robot)), "parameterization", PARAMETERIZATIONS
+        _take(data, "parameterization", "", "paper" if paper else "base"), "parameterization", PARAMETERIZATIONS
     )
-    master = _side(_take(data, "master", ""), "master", robot)
-    slave = _side(_take(data, "slave", ""), "slave", robot)
-
-    desc = ROBOTS[robot]
-    gains = _gains(_take(data, "gains", ""), master, slave, desc.m, len(desc.kinematic), desc.n)
+    if parameterization == "paper" and not paper:
+        raise ScenarioError(
+            "parameterization",
+            "the paper prints a parameter vector only for its own robots (two_link_planar and its tool and "
+            "camera variants, rehab_robot); use 'base' or 'grouped'",
+        )
+    gains = _gains(_take(data, "gains", ""), master, slave)
 
     s = data.get("simulation", {})
     if not isinstance(s, dict):
@@ -486,7 +579,7 @@ def parse_scenario(data: dict) -> Scenario:
         title=str(data.get("title", name)),
         duration=duration,
         controllers=controllers,
-        robot=robot,
+        robot=master.robot.name if master.robot == slave.robot else f"{master.robot.name}+{slave.robot.name}",
         gravity=gravity,
         parameterization=parameterization,
         master=master,
@@ -508,11 +601,10 @@ def parse_scenario(data: dict) -> Scenario:
                 "torque saturation needs timing.policy = 'sampled' "
                 "(the exact continuous loop is affine in the torques)",
             )
-    _check_parameter_counts(scenario)
     return scenario
 
 
-def _gains(g: Any, master: SideSpec, slave: SideSpec, m: int, w: int, n: int) -> dict[str, Any]:
+def _gains(g: Any, master: SideSpec, slave: SideSpec) -> dict[str, Any]:
     """Table 2 form (``alpha``, ``K_m``, ``K_s``) or Table 4 form (``K_mv, K_mp, K_sv, K_sp``).
 
     The Table 4 form is ``K_v dxd + K_p dx = K_v (dxd + alpha dx)`` with ``alpha = K_p / K_v`` per side
@@ -523,6 +615,7 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec, m: int, w: int, n: int) ->
     """
     if not isinstance(g, dict):
         raise ScenarioError("gains", "must be a table")
+    m, n = master.robot.m, master.robot.n
     common = {"L_md", "L_sd", "L_mk", "L_sk", "null_space_gain", "q_null", "joint_damping"}
     table4 = any(k in g for k in ("K_mv", "K_mp", "K_sv", "K_sp"))
     out: dict[str, Any] = {}
@@ -544,8 +637,8 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec, m: int, w: int, n: int) ->
             key = f"alpha_{tag}" if f"alpha_{tag}" in g else "alpha"
             out[f"alpha_{tag}"] = _number(_take(g, key, "gains"), f"gains.{key}", low=0.0, low_open=True)
             out[f"K_{tag}"] = _spd(_take(g, f"K_{tag}", "gains"), f"gains.K_{tag}", m)
-    for key in ("L_mk", "L_sk"):
-        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", w)
+    for key, side in (("L_mk", master), ("L_sk", slave)):
+        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", len(side.robot.kinematic))
     out["null_space_gain"] = _number(g.get("null_space_gain", 0.0), "gains.null_space_gain", low=0.0)
     if out["null_space_gain"] > 0.0 and m == n:
         raise ScenarioError(
@@ -554,8 +647,24 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec, m: int, w: int, n: int) ->
     out["q_null"] = _vector(g.get("q_null", [0.0] * n), "gains.q_null", n)
     out["joint_damping"] = _number(g.get("joint_damping", 0.0), "gains.joint_damping", low=0.0)
     for key, side in (("L_md", master), ("L_sd", slave)):
-        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", len(side.theta_hat_d0))
+        # with `believed` the length of theta_d is known only once the model is derived: a scalar gain
+        # stays a float and a list its diagonal, sized (and checked) by sim.build.resolve_scenario
+        size = None if side.theta_hat_d0 is None else len(side.theta_hat_d0)
+        out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", size)
     return out
+
+
+def gain_matrix(value: Any, size: int, field: str) -> np.ndarray:
+    """A gain of :func:`_spd` with a deferred size as a ``(size, size)`` matrix, or a ScenarioError naming
+    ``field`` when its entries do not match ``size`` (e.g. one per dynamic parameter)."""
+    if isinstance(value, float):
+        return value * np.eye(size)
+    mat = np.asarray(value, dtype=float)
+    if mat.shape != (size, size):
+        raise ScenarioError(
+            field, f"must be a scalar, {size} diagonal entries or a {size}x{size} matrix, got {mat.shape[0]} entries"
+        )
+    return mat
 
 
 def _timing(t: Any, duration: float) -> TimingSpec:
@@ -603,18 +712,30 @@ def _sensors(t: Any) -> SensorSpec:
     )
 
 
-def _bounds(value: Any, field: str, initial: tuple[float, ...]):
+def _bounds(value: Any, field: str, initial: tuple[float, ...] | None):
+    """Box bounds, one ``[low, high]`` pair per estimate; ``initial`` None (estimates from ``believed``, not
+    yet derived): the count and the containment are checked by :func:`check_bounds` later."""
     if value is None:
         return None
-    if not isinstance(value, list) or len(value) != len(initial):
-        raise ScenarioError(field, f"must be a list of {len(initial)} [low, high] pairs, got {value!r}")
+    if not isinstance(value, list) or (initial is not None and len(value) != len(initial)) or not value:
+        count = "" if initial is None else f"{len(initial)} "
+        raise ScenarioError(field, f"must be a list of {count}[low, high] pairs, got {value!r}")
     pairs = [_vector(v, f"{field}[{j}]", 2) for j, v in enumerate(value)]
     for j, (lo, hi) in enumerate(pairs):
         if not lo < hi:
             raise ScenarioError(f"{field}[{j}]", f"needs low < high, got [{lo:g}, {hi:g}]")
+    if initial is not None:
+        check_bounds(tuple(pairs), initial, field)
+    return tuple(pairs)
+
+
+def check_bounds(pairs, initial, field: str) -> None:
+    """The box ``pairs`` holds one pair per initial estimate and contains it (ScenarioError naming ``field``)."""
+    if len(pairs) != len(initial):
+        raise ScenarioError(field, f"must be a list of {len(initial)} [low, high] pairs, got {len(pairs)}")
+    for j, (lo, hi) in enumerate(pairs):
         if not lo <= initial[j] <= hi:
             raise ScenarioError(f"{field}[{j}]", f"[{lo:g}, {hi:g}] excludes the initial estimate {initial[j]:g}")
-    return tuple(pairs)
 
 
 def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
@@ -660,7 +781,7 @@ def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
         if v is not None:
             v = tuple(
                 _number(x, f"protection.tau_max_{tag}[{j}]", low=0.0, low_open=True)
-                for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", len(master.friction[0])))
+                for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", master.robot.n))
             )
         tau[tag] = v
     return ProtectionSpec(bounds=bounds, damped_inverse=dls, tau_max_m=tau["m"], tau_max_s=tau["s"])
@@ -681,24 +802,6 @@ def _friction(t: Any, field: str, n: int) -> tuple[tuple[float, ...], tuple[floa
         for j, v in enumerate(_vector(t.get("coulomb", [0.0] * n), f"{field}.coulomb", n))
     )
     return vis, cou
-
-
-def _check_parameter_counts(sc: Scenario) -> None:
-    """theta_hat_d0 must match the derived parameter vector of each side (derives the models)."""
-    from ..sim.build import side_models  # local import: derivation is only needed here
-
-    try:
-        models = side_models(sc)
-    except ParameterizationError as exc:
-        raise ScenarioError("parameterization", f"{exc}; 'grouped' derives a vector that fits") from None
-    for tag, model in zip(("master", "slave"), models, strict=True):
-        side = getattr(sc, tag)
-        if len(side.theta_hat_d0) != model.p_d:
-            raise ScenarioError(
-                f"{tag}.theta_hat_d0",
-                f"must have {model.p_d} entries, one per parameter {list(model.theta_d_names)}, "
-                f"got {len(side.theta_hat_d0)}",
-            )
 
 
 def whole_samples(duration: float, dt: float) -> bool:
@@ -771,6 +874,22 @@ def read_scenario_text(path: str | Path) -> str:
         ) from None
 
 
+def absolute_robot_paths(doc: dict, base_dir: str | Path) -> dict:
+    """A copy of the document ``doc`` with its robot files (``robot``, ``master.robot``, ``slave.robot``
+    naming a file rather than a built-in robot) made absolute against ``base_dir``."""
+    import copy
+
+    from ..models.catalog import ROBOTS
+
+    out = copy.deepcopy(doc)
+    tables = [out] + [out[k] for k in ("master", "slave") if isinstance(out.get(k), dict)]
+    for table in tables:
+        value = table.get("robot")
+        if isinstance(value, str) and value not in ROBOTS and not Path(value).is_absolute():
+            table["robot"] = str((Path(base_dir) / value).resolve())
+    return out
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file.
 
@@ -796,4 +915,4 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("scenario", f"{path} is not valid TOML: {exc}") from None
-    return parse_scenario(data)
+    return parse_scenario(data, base_dir=path.parent)

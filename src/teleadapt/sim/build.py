@@ -1,36 +1,167 @@
-"""Turn a validated :class:`~teleadapt.scenarios.schema.Scenario` into a closed loop and its initial state."""
+"""Turn a validated :class:`~teleadapt.scenarios.schema.Scenario` into a closed loop and its initial state.
+
+:func:`resolve_scenario` first derives what the file leaves open and checks what needs the compiled
+model — the start pose (``q0`` by inverse kinematics from ``x0``, or ``x0 = h(q0)``), the initial estimates
+from the ``believed`` values, the count of ``theta_hat_d0`` and its gains and bounds, the Jacobians at the
+start — raising a :class:`~teleadapt.scenarios.schema.ScenarioError` that names the field, before
+anything runs.  Validation (:mod:`teleadapt.scenarios.schema`) derives nothing; this is where derivation
+starts.
+"""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from ..control.peb import PEBGains, make_controller
 from ..control.robust import BoxProjection, DampedInverse
 from ..control.sampled import SampledPEB
-from ..models.model import ROBOTS, SideModel, initial_joints, side_model
+from ..models.model import SideModel, numeric_inverse_kinematics, side_model
+from ..models.regressor import ParameterizationError
+from ..scenarios.schema import ScenarioError, check_bounds, gain_matrix
 from .closed_loop import ClosedLoop, Side
+from .diagnosis import condition_number
 from .friction import Friction
 
-__all__ = ["side_models", "build_sides", "build_loop", "build_sampled", "initial_state"]
+__all__ = [
+    "side_models",
+    "build_sides",
+    "build_loop",
+    "build_sampled",
+    "initial_state",
+    "resolve_scenario",
+    "START_JACOBIAN_CONDITION",
+]
 
 _IMPEDANCE_NAMES = {"operator": ("m_h", "b_h", "k_h"), "environment": ("m_e", "b_e", "k_e")}
+
+#: Largest condition number of the Jacobian at the start pose, true ``J(q0)`` or estimated
+#: ``J(q0, theta_hat_k0)``: 1e8 ~ 1/sqrt(machine epsilon), beyond which the controller's ``J_hat^-1``
+#: loses more than half of the 16 significant digits, i.e. the pose is singular to working precision.
+#: Poses merely close to a singularity pass (the built-in ones have at most 2.8); if the loop then fails,
+#: the run-time diagnosis names the ill-conditioned Jacobian.
+START_JACOBIAN_CONDITION = 1e8
 
 
 def side_models(sc) -> tuple[SideModel, SideModel]:
     """Compiled master/operator and slave/environment models for a scenario."""
     out = []
-    for spec, kind in ((sc.master, "operator"), (sc.slave, "environment")):
-        out.append(
-            side_model(
-                sc.robot,
-                kind,
-                gravity=sc.gravity,
-                active=spec.interaction.active,
-                force_axes=spec.force.axes,
-                parameterization=sc.parameterization,
+    for spec in (sc.master, sc.slave):
+        try:
+            out.append(
+                side_model(
+                    spec.robot,
+                    spec.kind,
+                    gravity=sc.gravity,
+                    active=spec.interaction.active,
+                    force_axes=spec.force.axes,
+                    parameterization=sc.parameterization,
+                )
             )
-        )
+        except ParameterizationError as exc:
+            raise ScenarioError("parameterization", f"{exc}; 'grouped' derives a vector that fits") from None
     return out[0], out[1]
+
+
+def resolve_scenario(sc):
+    """``sc`` with its start pose and initial estimates derived and checked (see the module docstring).
+
+    Returns a scenario whose sides all have ``q0``, ``x0``, ``theta_hat_d0`` and ``theta_hat_k0``, whose
+    ``L_*d`` gains are matrices; a scenario already resolved is returned as is.
+    """
+    if sc.resolved:
+        return sc
+    sc = dataclasses.replace(sc, master=_resolve_start(sc.master, "master"), slave=_resolve_start(sc.slave, "slave"))
+    models = side_models(sc)
+    gains = dict(sc.gains)
+    bounds = dict(sc.protection.bounds)
+    sides = []
+    for spec, model, tag, name in zip((sc.master, sc.slave), models, "ms", ("master", "slave"), strict=True):
+        th_k = spec.theta_hat_k0
+        if th_k is None:
+            th_k = tuple(float(v) for v in spec.robot.theta_k_values(_robot_values(spec, spec.believed)))
+        th_d = spec.theta_hat_d0
+        if th_d is None:
+            th_d = tuple(float(v) for v in model.theta_d(model.parameter_vector(_side_values(spec, spec.believed))))
+        elif len(th_d) != model.p_d:
+            raise ScenarioError(
+                f"{name}.theta_hat_d0",
+                f"must have {model.p_d} entries, one per parameter {list(model.theta_d_names)}, got {len(th_d)}",
+            )
+        gains[f"L_{tag}d"] = gain_matrix(gains[f"L_{tag}d"], model.p_d, f"gains.L_{tag}d")
+        for kind, initial in (("d", th_d), ("k", th_k)):
+            if bounds[f"{tag}{kind}"] is not None:
+                check_bounds(bounds[f"{tag}{kind}"], initial, f"protection.theta_hat_{tag}{kind}_bounds")
+        _check_start_jacobians(spec.robot, name, spec.x0, spec.q0, spec.parameters, th_k)
+        sides.append(dataclasses.replace(spec, theta_hat_d0=th_d, theta_hat_k0=th_k))
+    return dataclasses.replace(sc, master=sides[0], slave=sides[1], gains=gains, resolved=True)
+
+
+def _robot_values(spec, given: dict | None) -> dict:
+    """Robot parameter values: the nominal (file or datasheet) ones, with ``given`` overriding them."""
+    names = set(spec.robot.parameter_names)
+    return spec.robot.values({k: v for k, v in (given or {}).items() if k in names})
+
+
+def _side_values(spec, believed: dict | None) -> dict:
+    """Every value of the side model's ``p``: robot parameters and the interaction terms present
+    (believed ones where given, else the scenario's own)."""
+    it = spec.interaction
+    values = _robot_values(spec, believed)
+    for key, v in zip(_IMPEDANCE_NAMES[spec.kind], (it.m, it.b, it.k), strict=True):
+        if v != 0.0:
+            values[key] = (believed or {}).get(key, v)
+    return values
+
+
+def _resolve_start(spec, name: str):
+    """The side with both ``q0`` [rad] and ``x0`` [task unit]: inverse kinematics of ``x0`` with the true
+    values (the ``elbow`` branch, or from ``ik_seed``), or the task map at ``q0``."""
+    desc = spec.robot
+    if spec.q0 is not None and spec.x0 is not None:
+        return spec
+    mdl = side_model(desc, "environment", active=(False, False, False))
+    p = mdl.parameter_vector(desc.values(spec.parameters))
+    if spec.q0 is not None:
+        x0 = tuple(float(v) for v in mdl.h(np.asarray(spec.q0, float), p))
+        return dataclasses.replace(spec, x0=x0)
+    try:
+        if spec.ik_seed is None and desc.ik is not None:
+            q0 = tuple(float(v) for v in desc.ik(spec.x0, spec.parameters, spec.elbow))
+        else:
+            q0 = numeric_inverse_kinematics(desc, spec.x0, spec.parameters, spec.elbow, seed=spec.ik_seed)
+    except ValueError as exc:
+        raise ScenarioError(f"{name}.x0", str(exc)) from None
+    return dataclasses.replace(spec, q0=q0)
+
+
+def _check_start_jacobians(desc, tag: str, x0, q0, params: dict, theta_hat_k0) -> None:
+    """The true Jacobian at the start pose ``q0`` and the initial estimate ``J(q0, theta_hat_k0)`` must not be
+    singular (condition number <= :data:`START_JACOBIAN_CONDITION`).  Uses the compiled model of the robot
+    alone, the one the numeric inverse kinematics uses (cached in-process and on disk)."""
+    mdl = side_model(desc, "environment", active=(False, False, False))
+    q = np.asarray(q0, dtype=float)
+    p = mdl.parameter_vector(desc.values(params))
+    bound = START_JACOBIAN_CONDITION
+    c_true = condition_number(mdl.J(q, p))
+    start = f"{tag}.x0" if x0 is not None else f"{tag}.q0"
+    if not c_true <= bound:
+        raise ScenarioError(
+            start,
+            f"x0 = {list(x0)} is a singular pose of {desc.name} (q0 = "
+            f"{np.round(q, 4).tolist()} rad): the Jacobian there has condition number "
+            f"{c_true:.3g}, and a start pose needs <= {bound:g}; a stretched or folded "
+            "arm: move x0 inside the workspace, away from its boundary and from the base",
+        )
+    c_hat = condition_number(mdl.J_k(q, np.asarray(theta_hat_k0, dtype=float)))
+    if not c_hat <= bound:
+        raise ScenarioError(
+            f"{tag}.theta_hat_k0",
+            f"makes the estimated Jacobian J(q0, theta_hat_k0) singular at the "
+            f"start pose (condition number {c_hat:.3g}, must be <= {bound:g}; "
+            f"the true one's is {c_true:.3g}): the controller inverts it",
+        )
 
 
 def _box(pairs):
@@ -39,6 +170,7 @@ def _box(pairs):
 
 def build_sides(sc, controller: str) -> tuple[Side, Side]:
     """True plants (with friction) and the named controller on both sides, with Remark 1's protections."""
+    sc = resolve_scenario(sc)
     g, prot = sc.gains, sc.protection
     inverse = None if prot.damped_inverse is None else DampedInverse(*prot.damped_inverse)
     sides = []
@@ -75,10 +207,10 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
 
 def initial_state(sc) -> dict[str, np.ndarray]:
     """Initial joint angles (true kinematics, the scenario's branch) and initial estimates."""
-    robot = ROBOTS[sc.robot]
+    sc = resolve_scenario(sc)
     out = {}
     for spec, tag in ((sc.master, "m"), (sc.slave, "s")):
-        out[f"q_{tag}"] = np.array(initial_joints(robot, spec.x0, spec.parameters, spec.elbow))
+        out[f"q_{tag}"] = np.array(spec.q0, float)
         out[f"theta_hat_{tag}d"] = np.array(spec.theta_hat_d0, float)
         out[f"theta_hat_{tag}k"] = np.array(spec.theta_hat_k0, float)
     return out

@@ -112,13 +112,11 @@ def estimate_cost(
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-    from ..models.model import ROBOTS
 
     T = sc.duration if duration is None else float(duration)
     if not (math.isfinite(T) and T > 0.0):
         raise CostError(f"duration must be a finite number > 0 s, got {duration!r}")
-    desc = ROBOTS[sc.robot]
-    n, m = desc.n, desc.m
+    n, m = sc.master.robot.n, sc.master.robot.m
     scale = max(1.0, (n / 2.0) ** 2)
     sampled = sc.timing.policy == "sampled"
     steps = round(T / sc.timing.dt) if sampled else 0

@@ -8,7 +8,6 @@ from collections.abc import Callable
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
-from ..models.model import ROBOTS
 from .build import build_loop, build_sampled, initial_state
 from .closed_loop import SimulationError
 from .cost import record_times
@@ -185,14 +184,13 @@ def _stiffness_message(loop, solver, steps: int, projected: float, max_steps: in
 
 
 def _task_meta(sc) -> dict:
-    desc = ROBOTS[sc.robot]
     return {
         "robot": sc.robot,
-        "task_labels": list(desc.task_labels),
-        "task_unit": desc.task_unit,
+        "task_labels": list(sc.task_labels),
+        "task_unit": sc.task_unit,
         "settling_threshold": sc.settling_threshold,
-        "theta_k_true_m": [float(v) for v in desc.theta_k_values(sc.master.parameters)],
-        "theta_k_true_s": [float(v) for v in desc.theta_k_values(sc.slave.parameters)],
+        "theta_k_true_m": [float(v) for v in sc.master.robot.theta_k_values(sc.master.parameters)],
+        "theta_k_true_s": [float(v) for v in sc.slave.robot.theta_k_values(sc.slave.parameters)],
     }
 
 

@@ -123,7 +123,6 @@ def _sweep(args) -> int:
         raise SweepError(f"--max-hours must be a finite number > 0, got {args.max_hours!r}")
 
     from ..analysis.metrics import settling_threshold
-    from ..models.model import ROBOTS
     from ..scenarios.catalog import BUILTIN_SCENARIOS, resolve
     from ..scenarios.schema import ScenarioError, parse_scenario, read_scenario_text
     from ..sim.cost import DEFAULT_MAX_HOURS
@@ -138,7 +137,7 @@ def _sweep(args) -> int:
         hint = f"; give a scenario file or one of {list(BUILTIN_SCENARIOS)}" if not path.exists() else ""
         raise SweepError(f"cannot read the scenario {args.scenario!r}: {str(exc).split(': ', 1)[-1]}{hint}") from None
     requested = None if args.controllers is None else [c for a in args.controllers for c in a.split(",") if c]
-    base = base_document(text, controllers=requested, duration=args.duration)
+    base = base_document(text, controllers=requested, duration=args.duration, base_dir=path.parent)
     plan = make_plan(args.vary, base, runs=args.runs, seed=args.seed)
     if args.duration is not None and "duration" in plan.names:
         raise SweepError("--duration and --vary duration=... contradict each other; give one of them")
@@ -156,7 +155,7 @@ def _sweep(args) -> int:
     )
     store = Store(out, identity, plan.names, METRICS, controllers)
     state = store.check(overwrite=args.overwrite)
-    unit = ROBOTS[sc.robot].task_unit
+    unit = sc.task_unit
     info = {
         "scenario": sc.name,
         "scenario_file": str(path),

@@ -28,7 +28,8 @@ METRICS = tuple(name for name in BATCH_METRICS if name != "samples")
 def _structure(sc: Scenario) -> tuple:
     """What must be equal for runs to share one compiled batch."""
     return (
-        sc.robot,
+        sc.master.robot,
+        sc.slave.robot,
         sc.gravity,
         sc.parameterization,
         sc.timing,

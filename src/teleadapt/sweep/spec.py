@@ -324,17 +324,23 @@ def apply_values(base: dict, varies: tuple[Vary, ...], values) -> dict:
 
 
 # -- the base document and the check of every run -----------------------------------------------
-def base_document(text: str, *, controllers: list[str] | None = None, duration: float | None = None) -> dict:
+def base_document(
+    text: str, *, controllers: list[str] | None = None, duration: float | None = None, base_dir=None
+) -> dict:
     """The scenario document every run starts from: the TOML ``text`` with the ``--controllers`` and
-    ``--duration`` [s] overrides applied, validated as a whole (a :class:`SweepError` names the field)."""
+    ``--duration`` [s] overrides applied, validated as a whole (a :class:`SweepError` names the field).
+    Robot files named relative to ``base_dir`` (the scenario file's folder) are made absolute, so that
+    every run's document can be parsed anywhere."""
     import tomllib
 
-    from ..scenarios.schema import ScenarioError, parse_scenario, with_duration
+    from ..scenarios.schema import ScenarioError, absolute_robot_paths, parse_scenario, with_duration
 
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"the scenario is not valid TOML: {exc}") from None
+    if base_dir is not None:
+        doc = absolute_robot_paths(doc, base_dir)
     if controllers is not None:
         seen = [c for i, c in enumerate(controllers) if c in controllers[:i]]
         if seen:

@@ -1,0 +1,22 @@
+"""Names of the choices a scenario offers, in a module that imports nothing.
+
+The scenario schema validates against these; the modules that implement them (``control.peb``,
+``sim.closed_loop``) import them from here, so validating a file needs neither.
+"""
+
+from __future__ import annotations
+
+__all__ = ["CONTROLLER_NAMES", "PARAMETERIZATIONS", "PEER_ACCELERATION"]
+
+#: The controllers a scenario can run: ``proposed`` (Section 3.3: adapts kinematics and dynamics),
+#: ``baseline`` ([6], dynamics only, with a task-space sensor) and ``baseline_nominal`` ([6] computing
+#: ``x`` from its nominal kinematics).
+CONTROLLER_NAMES = ("proposed", "baseline", "baseline_nominal")
+
+#: How a controller gets its peer's task acceleration (see :mod:`teleadapt.sim.closed_loop`).
+PEER_ACCELERATION = ("exact", "filtered", "zero")
+
+#: ``paper``: the vectors printed in the paper (Section 5; Example 1 and the rehabilitation robot only);
+#: ``grouped``: monomials whose regressor columns are proportional merged; ``base``: a base
+#: (identifiable) parameter set, every linear dependence between columns removed.
+PARAMETERIZATIONS = ("paper", "grouped", "base")
