@@ -241,9 +241,8 @@ def scenario_text(
             add(f"task_axes = {list(task_axes)}")
         add(f"x0 = {_vec(x0)}          # start [{desc.task_unit}], by inverse kinematics from ik_seed")
         add(f"ik_seed = {_vec(q0)}     # rad")
-        add(
-            f"# what the controller believes: inertial values {margin:.0%} below the true (file) ones, lengths {margin:.0%} longer"
-        )
+        add(f"# what the controller believes: inertial values {margin:.0%} below the true (file) ones,")
+        add(f"# lengths {margin:.0%} longer (why these signs: teleadapt.init_scenario._believed)")
         add("believed = { " + ", ".join(f"{k} = {_fmt(v)}" for k, v in believed.items()) + " }")
         if motion == "contact" and tag == "master":
             add("# the operator (7): a hand of 0.5 kg on a 50 N/m, 5 N s/m grip pushing 2 N along the first axis")
