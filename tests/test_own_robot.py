@@ -140,7 +140,8 @@ def test_believed_values_are_the_initial_estimates_through_the_models_own_theta(
     model_m, _ = side_models(sc)
     values = sc.master.robot.values({"link2_mass": 0.3, "elbow_x": 0.3})  # the rest at the file's values
     np.testing.assert_allclose(sc.master.theta_hat_d0, model_m.theta_d(model_m.parameter_vector(values)), rtol=1e-14)
-    np.testing.assert_allclose(sc.master.theta_hat_k0, sc.master.robot.theta_k_values(values), rtol=1e-14)
+    given = {"link2_mass": 0.3, "elbow_x": 0.3}
+    np.testing.assert_allclose(sc.master.theta_hat_k0, sc.master.robot.theta_k_values(given), rtol=1e-14)
     assert sc.master.theta_hat_k0 == pytest.approx((0.1, 0.3, 0.2))
 
 

@@ -80,7 +80,7 @@ def resolve_scenario(sc):
     for spec, model, tag, name in zip((sc.master, sc.slave), models, "ms", ("master", "slave"), strict=True):
         th_k = spec.theta_hat_k0
         if th_k is None:
-            th_k = tuple(float(v) for v in spec.robot.theta_k_values(_robot_values(spec, spec.believed)))
+            th_k = tuple(float(v) for v in spec.robot.theta_k_values(_robot_given(spec, spec.believed)))
         th_d = spec.theta_hat_d0
         if th_d is None:
             th_d = tuple(float(v) for v in model.theta_d(model.parameter_vector(_side_values(spec, spec.believed))))
@@ -98,10 +98,16 @@ def resolve_scenario(sc):
     return dataclasses.replace(sc, master=sides[0], slave=sides[1], gains=gains, resolved=True)
 
 
-def _robot_values(spec, given: dict | None) -> dict:
-    """Robot parameter values: the nominal (file or datasheet) ones, with ``given`` overriding them."""
+def _robot_given(spec, given: dict | None) -> dict:
+    """The robot parameters among ``given`` (believed values may also name interaction terms)."""
     names = set(spec.robot.parameter_names)
-    return spec.robot.values({k: v for k, v in (given or {}).items() if k in names})
+    return {k: v for k, v in (given or {}).items() if k in names}
+
+
+def _robot_values(spec, given: dict | None) -> dict:
+    """Robot parameter values and derived quantities: the nominal (file or datasheet) ones, with ``given``
+    overriding them."""
+    return spec.robot.values(_robot_given(spec, given))
 
 
 def _side_values(spec, believed: dict | None) -> dict:
