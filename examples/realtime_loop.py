@@ -1,8 +1,10 @@
 """A 1 kHz control loop as a user would write it around teleadapt's real-time-shaped controller.
 
-Here the "hardware" is the simulated rehabilitation robot pair of Section 5.2; on a real set-up
-``read_encoders``, ``read_task_sensor`` and ``write_torques`` talk to the drives and the two controllers
-may run on two computers, exchanging ``ctrl.message(state)`` over the network.
+Here the "hardware" is the simulated rehabilitation robot pair of Section 5.2 (a
+:class:`teleadapt.sim.plant.Plant` per side: its sensors and one sample of the physical world); on a
+real set-up ``sense`` and ``write_torques`` talk to the drives, and the two controllers may run on two
+computers, exchanging ``ctrl.message(state)`` over the network — here a
+:class:`teleadapt.sim.channel.OneSampleChannel` (one sample of transport delay).
 
     python examples/realtime_loop.py [seconds]
 """
@@ -14,50 +16,55 @@ import time
 
 import numpy as np
 
-from teleadapt.control.sampled import Measurement
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.build import build_sampled, initial_state
-from teleadapt.sim.sampled import _rk4  # the simulated hardware: RK4 over one sample
+from teleadapt.sim.channel import OneSampleChannel
 
 
-def main(seconds: float = 2.0) -> float:
-    sc = load_scenario(builtin_path("rehab_experiment"))
+def main(seconds: float = 2.0, scenario: str = "rehab_experiment") -> float:
+    sc = load_scenario(builtin_path(scenario))
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
-    dt = sc.timing.dt
+    dt = ctrl_m.dt
     x0 = initial_state(sc)
-    plant = {"m": [master, x0["q_m"], np.zeros(2)], "s": [slave, x0["q_s"], np.zeros(2)]}
+    tags = ("m", "s")
+    plant = {"m": master.plant, "s": slave.plant}
     ctrl = {"m": ctrl_m, "s": ctrl_s}
+    q = {tag: x0[f"q_{tag}"].copy() for tag in tags}
+    qd = {tag: np.zeros(plant[tag].model.n) for tag in tags}  # the joint count comes from the model
+    rng = np.random.default_rng(sc.sensors.seed)  # the sensors' noise
+    channel = OneSampleChannel(dt)
 
-    def read_encoders(tag):  # 20000 counts per revolution
-        step = 2 * np.pi / sc.sensors.encoder_counts
-        return np.round(plant[tag][1] / step) * step
+    def sense(tag, t):  # read_encoders + read_task_sensor
+        x, xd, _ = plant[tag].task(t, q[tag], qd[tag])
+        return plant[tag].sense(rng, q[tag], qd[tag], x, xd)
 
-    def read_task_sensor(tag):
-        side, q, _ = plant[tag]
-        return side.model.h(q, side.p)
-
-    state = {tag: ctrl[tag].init(read_encoders(tag), read_task_sensor(tag), x0[f"theta_hat_{tag}d"],
-                                 x0[f"theta_hat_{tag}k"]) for tag in ("m", "s")}
-    inbox = {"m": ctrl_s.message(state["s"]), "s": ctrl_m.message(state["m"])}  # last message received
+    state = {}
+    for tag in tags:  # at rest at the known start pose
+        x_start = plant[tag].task(0.0, q[tag], qd[tag])[0]
+        state[tag] = ctrl[tag].init(q[tag], x_start, x0[f"theta_hat_{tag}d"], x0[f"theta_hat_{tag}k"])
+        channel.prime(tag, ctrl[tag].message(state[tag]))  # what the peer holds before our first message
     step_times = []
     for k in range(round(seconds / dt)):
         t = k * dt
-        outbox, tau = {}, {}
-        for tag in ("m", "s"):
+        tau = {}
+        for tag in tags:
+            meas = sense(tag, t)
+            received = channel.receive(t, tag)
+            assert received is not None  # primed above
             tic = time.perf_counter()
-            meas = Measurement(q=read_encoders(tag), x=read_task_sensor(tag), x_peer=inbox[tag][0], xd_peer=inbox[tag][1])
-            tau[tag] = ctrl[tag].step(t, dt, meas, state[tag])  # the controller's whole work per sample
+            tau[tag], state[tag] = ctrl[tag].step(t, meas, received, state[tag])  # the controller's work
             step_times.append(time.perf_counter() - tic)
-            outbox[tag] = tuple(a.copy() for a in ctrl[tag].message(state[tag]))
-        inbox = {"m": outbox["s"], "s": outbox["m"]}
-        for tag in ("m", "s"):  # write_torques + one sample of the physical world
-            side, q, qd = plant[tag]
-            plant[tag][1], plant[tag][2] = _rk4(side, side.friction, t, q, qd, tau[tag], dt)
-    err = np.linalg.norm(read_task_sensor("m") - read_task_sensor("s"))
+            channel.send(t, tag, ctrl[tag].message(state[tag]))
+        for tag in tags:  # write_torques + one sample of the physical world
+            q[tag], qd[tag] = plant[tag].step(t, q[tag], qd[tag], tau[tag], dt, sc.timing.substeps)
+    T = round(seconds / dt) * dt
+    err = float(np.linalg.norm(plant["m"].task(T, q["m"], qd["m"])[0] - plant["s"].task(T, q["s"], qd["s"])[0]))
     us = 1e6 * np.array(step_times)
-    print(f"after {seconds:g} s: |x_m - x_s| = {err * 1e3:.3f} mm; controller step median {np.median(us):.0f} us, "
-          f"99th percentile {np.percentile(us, 99):.0f} us, worst {us.max():.0f} us (Python kernels)")
+    print(
+        f"after {seconds:g} s: |x_m - x_s| = {err * 1e3:.3f} mm; controller step median {np.median(us):.0f} us, "
+        f"99th percentile {np.percentile(us, 99):.0f} us, worst {us.max():.0f} us (Python kernels)"
+    )
     return err
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from teleadapt.analysis import metrics
-from teleadapt.control.sampled import Measurement
+from teleadapt.sim.signals import Measurement, Message
 from teleadapt.fast import BATCH_METRICS, as_sampled, run_batch, simulate_compiled
 from teleadapt.fast.codegen import numba_kernel
 from teleadapt.fast.controller import CompiledSampledPEB
@@ -134,14 +134,14 @@ def _random_measurements(rng, n, m, steps, q0, x0, measured):
     for _ in range(steps):
         q = q + rng.normal(0.0, 2e-3, n)
         x = x + rng.normal(0.0, 1e-3, m)
-        yield Measurement(
+        peer = Message(x=x + rng.normal(0.0, 1e-2, m), xd=rng.normal(0.0, 0.1, m))
+        meas = Measurement(
             q=q.copy(),
             x=x.copy(),
-            x_peer=x + rng.normal(0.0, 1e-2, m),
-            xd_peer=rng.normal(0.0, 0.1, m),
             qd=rng.normal(0.0, 0.3, n) if measured else None,
             xd=rng.normal(0.0, 0.1, m) if measured else None,
         )
+        yield meas, peer
 
 
 @pytest.mark.parametrize(
@@ -164,18 +164,20 @@ def test_compiled_step_agrees_with_sampled_peb(name, controller, measured):
     st_ref = ctrl.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
     st_fast = fast.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
     rng = np.random.default_rng(3)
-    for k, meas in enumerate(_random_measurements(rng, master.model.n, master.model.m, 200, q0, h0, measured)):
-        tau_ref = ctrl.step(k * ctrl.dt, ctrl.dt, meas, st_ref).copy()
+    samples = _random_measurements(rng, master.model.n, master.model.m, 200, q0, h0, measured)
+    for k, (meas, peer) in enumerate(samples):
+        tau_ref = ctrl.step(k * ctrl.dt, meas, peer, st_ref)[0].copy()
         if k % 2:
-            tau_fast = fast.step(k * ctrl.dt, ctrl.dt, meas, st_fast)
+            tau_fast, st_fast = fast.step(k * ctrl.dt, meas, peer, st_fast)
         else:
-            y = np.concatenate([meas.q, meas.x, meas.x_peer, meas.xd_peer] + ([meas.qd, meas.xd] if measured else []))
+            y = np.concatenate([meas.q, meas.x, peer.x, peer.xd] + ([meas.qd, meas.xd] if measured else []))
             tau_fast = st_fast.step_packed(y)
         scale = max(1.0, np.max(np.abs(tau_ref)))
         assert np.max(np.abs(tau_fast - tau_ref)) / scale < 1e-11, k
     np.testing.assert_allclose(st_fast.theta_hat_d, st_ref.theta_hat_d, rtol=1e-11, atol=1e-13)
     np.testing.assert_allclose(st_fast.theta_hat_k, st_ref.theta_hat_k, rtol=1e-11, atol=1e-13)
-    np.testing.assert_allclose(fast.message(st_fast)[0], ctrl.message(st_ref)[0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(fast.message(st_fast).x, ctrl.message(st_ref).x, rtol=1e-12, atol=1e-14)
+    assert fast.message(st_fast).t_sent == ctrl.message(st_ref).t_sent == 199 * ctrl.dt
 
 
 def test_compiled_step_projects_like_sampled_peb_when_the_boxes_bind():
@@ -193,9 +195,9 @@ def test_compiled_step_projects_like_sampled_peb_when_the_boxes_bind():
     h0 = master.model.h(q0, master.p)
     st_ref, st_fast = ctrl.init(q0, h0, th_d, th_k), fast.init(q0, h0, th_d, th_k)
     on_bound = 0
-    for k, meas in enumerate(_random_measurements(np.random.default_rng(5), 2, 2, 100, q0, h0, False)):
-        ctrl.step(k * ctrl.dt, ctrl.dt, meas, st_ref)
-        fast.step(k * ctrl.dt, ctrl.dt, meas, st_fast)
+    for k, (meas, peer) in enumerate(_random_measurements(np.random.default_rng(5), 2, 2, 100, q0, h0, False)):
+        ctrl.step(k * ctrl.dt, meas, peer, st_ref)
+        fast.step(k * ctrl.dt, meas, peer, st_fast)
         np.testing.assert_array_equal(st_fast.theta_hat_k, st_ref.theta_hat_k)
         np.testing.assert_allclose(st_fast.theta_hat_d, st_ref.theta_hat_d, rtol=0, atol=1e-15)
         box = ctrl.law.projection_k

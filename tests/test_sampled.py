@@ -8,7 +8,7 @@ import pytest
 from checks import expect_scenario_error, raw_scenario
 from teleadapt.control.peb import make_controller
 from teleadapt.control.robust import BoxProjection, DampedInverse
-from teleadapt.control.sampled import Measurement, SampledPEB
+from teleadapt.control.sampled import Measurement, Message, SampledPEB
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.closed_loop import SimulationError
@@ -158,8 +158,9 @@ def test_realtime_api_updates_state_in_place(rehab):
     ids = {k: id(v) for k, v in vars(state).items() if isinstance(v, np.ndarray)}
     tau_first = None
     for k in range(20):
-        meas = Measurement(q=x0["q_m"] + 1e-4 * k, x=x + 1e-4 * k, x_peer=x - 0.05, xd_peer=np.zeros(2))
-        tau = ctrl.step(k * 1e-3, 1e-3, meas, state)
+        meas = Measurement(q=x0["q_m"] + 1e-4 * k, x=x + 1e-4 * k)
+        tau, new_state = ctrl.step(k * 1e-3, meas, Message(x=x - 0.05, xd=np.zeros(2)), state)
+        assert new_state is state
         tau_first = tau if tau_first is None else tau_first
         assert tau is tau_first
     assert {k: id(v) for k, v in vars(state).items() if isinstance(v, np.ndarray)} == ids
@@ -207,9 +208,10 @@ def test_realtime_step_allocates_no_arrays(rehab):
     x0 = initial_state(rehab)
     x = master.model.h(x0["q_m"], master.p_at(0.0))
     state = ctrl.init(x0["q_m"], x, x0["theta_hat_md"], x0["theta_hat_mk"])
-    meas = Measurement(q=x0["q_m"].copy(), x=x.copy(), x_peer=x - 0.05, xd_peer=np.zeros(2))
+    meas = Measurement(q=x0["q_m"].copy(), x=x.copy())
+    peer = Message(x=x - 0.05, xd=np.zeros(2))
     for k in range(50):
-        ctrl.step(k * 1e-3, 1e-3, meas, state)
+        ctrl.step(k * 1e-3, meas, peer, state)
     tracemalloc.start()
     try:
         base = tracemalloc.get_traced_memory()[0]
@@ -217,7 +219,7 @@ def test_realtime_step_allocates_no_arrays(rehab):
         for k in range(1000):
             meas.q += 1e-5
             meas.x += 1e-5
-            ctrl.step(k * 1e-3, 1e-3, meas, state)
+            ctrl.step(k * 1e-3, meas, peer, state)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

@@ -60,8 +60,9 @@ def _wall(fn, repeats: int) -> float:
 
 
 def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) -> dict:
-    from ..control.sampled import Measurement, SampledPEB
+    from ..control.sampled import SampledPEB
     from ..fast.controller import CompiledSampledPEB
+    from ..sim.signals import Measurement, Message
 
     n, m = law.model.n, law.model.m
     ref = SampledPEB(law, dt)
@@ -72,14 +73,15 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) 
     st_ref = ref.init(q0, x0, th_d, th_k)
     rng = np.random.default_rng(0)
     q = np.array(q0, float) + rng.normal(0.0, 1e-3, n)
-    meas = Measurement(q=q, x=np.array(x0, float) + 1e-3, x_peer=np.array(x0, float), xd_peer=np.full(m, 0.01))
-    y = np.concatenate([meas.q, meas.x, meas.x_peer, meas.xd_peer])
+    meas = Measurement(q=q, x=np.array(x0, float) + 1e-3)
+    peer = Message(x=np.array(x0, float), xd=np.full(m, 0.01))
+    y = np.concatenate([meas.q, meas.x, peer.x, peer.xd])
     st_fast.step_packed(y)  # compiles (or loads) step_packed
     # Every call repeats one sample's computation on an evolving state; the estimates drift by the
     # update laws, which is the work a real step does.
-    ref_us = _per_call_us(lambda: ref.step(0.0, dt, meas, st_ref), max(calls // 20, 200))
+    ref_us = _per_call_us(lambda: ref.step(0.0, meas, peer, st_ref), max(calls // 20, 200))
     packed_us = _per_call_us(lambda: st_fast.step_packed(y), calls)
-    step_us = _per_call_us(lambda: fast.step(0.0, dt, meas, st_fast), calls)
+    step_us = _per_call_us(lambda: fast.step(0.0, meas, peer, st_fast), calls)
     say(
         f"  step {label}: NumPy {ref_us:8.1f} us | compiled {packed_us:6.3f} us packed, {step_us:6.3f} us "
         f"via Measurement | x{ref_us / packed_us:,.0f}"

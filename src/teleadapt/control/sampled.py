@@ -4,15 +4,16 @@ A user's fixed-rate loop (e.g. 1 kHz in QUARC, ros2_control or a bare RT thread)
 
     ctrl = SampledPEB(law, dt=1e-3, velocity_cutoff_hz=50.0, acceleration_cutoff_hz=20.0)
     state = ctrl.init(q0, x0, theta_hat_d0, theta_hat_k0)
-    message = ctrl.message(state)                  # what to send to the peer: (x, xd)
+    send(ctrl.message(state))                      # what the peer holds before our first step
     while running:
-        meas = Measurement(q=read_encoders(), x=read_task_sensor(),
-                           x_peer=peer_msg[0], xd_peer=peer_msg[1])
-        tau = ctrl.step(t, dt, meas, state)          # state is updated in place
+        meas = Measurement(q=read_encoders(), x=read_task_sensor())
+        tau, state = ctrl.step(t, meas, peer_message, state)   # state is updated in place
         write_torques(tau); send(ctrl.message(state)); t += dt
 
-What the controller knows at a sample: its encoder angles ``q`` and task-sensor position ``x`` (and
-``qd``, ``xd`` if the hardware measures them), and the peer's last message ``(x_peer, xd_peer)``.
+(the :class:`~teleadapt.control.protocol.SampledController` protocol; ``Measurement`` and ``Message``
+are :mod:`teleadapt.sim.signals`).  What the controller knows at a sample: its encoder angles ``q`` and
+task-sensor position ``x`` (and ``qd``, ``xd`` if the hardware measures them), and the peer's latest
+message ``(x, xd)``.
 Everything else is estimated:
 
 * velocities — where not measured — by a filtered backward difference
@@ -37,21 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..sim.signals import Measurement, Message
 from .peb import AdaptivePEB, Workspace
 
-__all__ = ["Measurement", "SampledState", "SampledPEB"]
-
-
-@dataclass
-class Measurement:
-    """One sample of what a side's controller receives (SI units)."""
-
-    q: np.ndarray  # encoder angles [rad]
-    x: np.ndarray  # task-space sensor position [m]
-    x_peer: np.ndarray  # peer's last message: position [m]
-    xd_peer: np.ndarray  # and velocity [m/s]
-    qd: np.ndarray | None = None  # measured joint velocity [rad/s], if available
-    xd: np.ndarray | None = None  # measured task velocity [m/s], if available
+__all__ = ["Measurement", "Message", "SampledState", "SampledPEB"]
 
 
 @dataclass
@@ -76,6 +66,7 @@ class SampledState:
     scratch_d: np.ndarray
     scratch_k: np.ndarray
     first: bool = True
+    t: float = 0.0  # time of the last step [s] (0 before the first): the messages' t_sent
 
 
 def _check_cutoff(name: str, f_c: float, dt: float) -> float:
@@ -149,9 +140,9 @@ class SampledPEB:
         return state
 
     @staticmethod
-    def message(state: SampledState) -> tuple[np.ndarray, np.ndarray]:
-        """``(x, xd)`` to send to the peer (the state's own buffers: copy them to keep them)."""
-        return state.x_est, state.xd_est
+    def message(state: SampledState) -> Message:
+        """The task position and velocity to send to the peer (copies of the state's buffers)."""
+        return Message(x=state.x_est.copy(), xd=state.xd_est.copy(), t_sent=state.t)
 
     @staticmethod
     def _filtered_difference(a: float, y, y_prev, v, dt: float, scratch) -> None:
@@ -161,15 +152,20 @@ class SampledPEB:
         v *= a
         v += scratch
 
-    def step(self, t: float, dt: float, meas: Measurement, state: SampledState) -> np.ndarray:
-        """Torque to hold over the next ``dt`` [N m]; ``state`` is advanced in place.
+    def step(
+        self, t: float, meas: Measurement, received: Message, state: SampledState
+    ) -> tuple[np.ndarray, SampledState]:
+        """Torque to hold over the next ``dt`` [N m] and the state, advanced in place.
 
-        The returned array is ``state.tau`` (the same buffer at every call).  No NumPy array is allocated
-        unless a damped inverse is configured (its singular values are computed by LAPACK).
+        ``meas``: this side's sensors at ``t`` [s]; ``received``: the peer's latest message.  The torque is
+        ``state.tau`` (the same buffer at every call).  No NumPy array is allocated unless a damped
+        inverse is configured (its singular values are computed by LAPACK).
         """
-        law = self.law
+        law, dt = self.law, self.dt
+        state.t = t
+        x_peer, xd_peer = received.x, received.xd
         if state.first:
-            state.xd_peer_prev[:] = meas.xd_peer
+            state.xd_peer_prev[:] = xd_peer
             state.first = False
         if meas.qd is not None:  # own velocities: measured, or filtered differences
             state.qd_est[:] = meas.qd
@@ -190,18 +186,16 @@ class SampledPEB:
             out=(state.x_est, state.xd_est, state.J_nom),
         )
         if self.peer_acceleration == "filtered":  # the peer's acceleration from its communicated velocity
-            self._filtered_difference(
-                self.a_a, meas.xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt, state.scratch_m
-            )
-        state.xd_peer_prev[:] = meas.xd_peer
+            self._filtered_difference(self.a_a, xd_peer, state.xd_peer_prev, state.xdd_peer_est, dt, state.scratch_m)
+        state.xd_peer_prev[:] = xd_peer
 
         ws = law.prepare(
             meas.q,
             state.qd_est,
             state.x_est,
             state.xd_est,
-            meas.x_peer,
-            meas.xd_peer,
+            x_peer,
+            xd_peer,
             state.theta_hat_d,
             state.theta_hat_k,
             ws=state.ws,
@@ -219,4 +213,4 @@ class SampledPEB:
             state.tau[:] = tau
         else:
             np.clip(tau, -self.tau_max, self.tau_max, out=state.tau)
-        return state.tau
+        return state.tau, state

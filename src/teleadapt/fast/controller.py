@@ -4,7 +4,7 @@ For a user's own real-time loop::
 
     ctrl = CompiledSampledPEB(law, dt=1e-3)          # law: an AdaptivePEB, as for SampledPEB
     state = ctrl.init(q0, x0, theta_hat_d0, theta_hat_k0)
-    tau = ctrl.step(t, dt, Measurement(...), state)  # drop-in for SampledPEB.step
+    tau, state = ctrl.step(t, Measurement(...), peer_message, state)  # drop-in for SampledPEB.step
 
 (``CompiledSampledPEB.from_sampled(sampled_peb)`` compiles an existing ``SampledPEB`` as configured)
 
@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.peb import AdaptivePEB
-from ..control.sampled import Measurement, SampledPEB
+from ..control.sampled import SampledPEB
+from ..sim.signals import Measurement, Message
 from .engine import _law_slots, _put, side_module
 
 __all__ = ["CompiledSampledPEB", "CompiledState"]
@@ -44,6 +45,7 @@ class CompiledState:
         self.x_peer, self.xd_peer = view("meas_x_peer"), view("meas_xd_peer")
         self.qd, self.xd = view("meas_qd"), view("meas_xd")
         self.packed_size = module.N + 3 * module.MT
+        self.t = 0.0  # time of the last step [s] (0 before the first): the messages' t_sent
         self._step = module.controller_step
         self._step_packed = module.controller_step_packed
 
@@ -104,17 +106,20 @@ class CompiledSampledPEB:
         return CompiledState(mod, b)
 
     @staticmethod
-    def message(state: CompiledState) -> tuple[np.ndarray, np.ndarray]:
-        """``(x, xd)`` to send to the peer (views of the state: copy them to keep them)."""
-        return state.x_est, state.xd_est
+    def message(state: CompiledState) -> Message:
+        """The task position and velocity to send to the peer (copies of the state's views)."""
+        return Message(x=state.x_est.copy(), xd=state.xd_est.copy(), t_sent=state.t)
 
-    def step(self, t: float, dt: float, meas: Measurement, state: CompiledState) -> np.ndarray:
-        """Torque to hold over the next ``dt`` [N m] (``state.tau``); ``state`` is advanced in place."""
+    def step(
+        self, t: float, meas: Measurement, received: Message, state: CompiledState
+    ) -> tuple[np.ndarray, CompiledState]:
+        """Torque to hold over the next ``dt`` [N m] (``state.tau``) and the state, advanced in place."""
         b, mod = state.buffer, self.module
+        state.t = t
         state.q[:] = meas.q
         state.x[:] = meas.x
-        state.x_peer[:] = meas.x_peer
-        state.xd_peer[:] = meas.xd_peer
+        state.x_peer[:] = received.x
+        state.xd_peer[:] = received.xd
         measured = meas.qd is not None
         if measured != (meas.xd is not None):
             raise ValueError("a measurement gives both qd and xd or neither")
@@ -122,7 +127,6 @@ class CompiledSampledPEB:
             state.qd[:] = meas.qd
             state.xd[:] = meas.xd
         b[mod.MEAS_VEL] = float(measured)
-        b[mod.DT] = dt
         if not state._step(b):
             raise np.linalg.LinAlgError("singular matrix: the estimated Jacobian J_hat is singular")
-        return state.tau
+        return state.tau, state

@@ -6,9 +6,13 @@ for the scenario's two side models (:mod:`teleadapt.fast.codegen`).  Nothing run
 
 Side buffers
     :func:`side_buffer` fills one side's flat buffer (slots in the side module's ``LAYOUT``) from the same
-    objects the reference uses: a :class:`~teleadapt.sim.closed_loop.Side` (true plant, force profile,
-    friction, :class:`~teleadapt.control.peb.AdaptivePEB`), a
-    :class:`~teleadapt.control.sampled.SampledPEB` (dt, filter poles, saturation) and the sensors.
+    objects the reference uses: a :class:`~teleadapt.sim.plant.Plant` (true values, force profile,
+    friction, impedance, sensors) and a :class:`~teleadapt.control.sampled.SampledPEB` (its
+    :class:`~teleadapt.control.peb.AdaptivePEB`, dt, filter poles, saturation).
+
+Channel
+    The compiled loop exchanges the messages as :class:`~teleadapt.sim.channel.OneSampleChannel` does
+    (each controller steps with the peer's message of the previous sample); it has no other channel.
 
 Warm-up
     The first use of a pair of side models generates and compiles their modules (seconds to tens of
@@ -36,8 +40,11 @@ from ..interaction.forces import (
 )
 from ..models.model import SideModel
 from ..scenarios.schema import TimingSpec
-from ..sim.closed_loop import Side, SimulationError
+from ..sim.channel import Channel, OneSampleChannel
+from ..sim.closed_loop import SimulationError
+from ..sim.plant import Plant
 from ..sim.result import Result
+from ..sim.signals import signal_key
 from . import loop_template
 from .codegen import load_module, loop_module_source, side_module_source
 
@@ -121,36 +128,37 @@ def _law_slots(mod, b: np.ndarray, law: AdaptivePEB) -> None:
         put(f"theta_{tag}_high", np.zeros(size) if proj is None else proj.high)
 
 
-def side_buffer(mod, side: Side, ctrl: SampledPEB, sensors, q0, theta_hat_d0, theta_hat_k0) -> np.ndarray:
+def side_buffer(mod, plant: Plant, ctrl: SampledPEB, q0, theta_hat_d0, theta_hat_k0) -> np.ndarray:
     """One side's buffer for the compiled loop, from the objects the NumPy reference runs.
 
-    ``sensors`` has the fields of :class:`teleadapt.sim.sampled.SensorModel`; ``q0`` [rad] is the plant's
-    initial joint position (at rest), ``theta_hat_*0`` the initial estimates.
+    ``q0`` [rad] is the plant's initial joint position (at rest), ``theta_hat_*0`` the initial estimates;
+    the sensors are the plant's (:class:`teleadapt.sim.plant.SensorModel`).
     """
     b = np.zeros(mod.SIZE)
 
     def put(name, value):
         _put(mod, b, name, value)
 
-    _law_slots(mod, b, side.controller)
+    law = ctrl.law
+    _law_slots(mod, b, law)
     put("a_v", ctrl.a_v)
     put("a_a", ctrl.a_a)
     put("peer_filtered", float(ctrl.peer_acceleration == "filtered"))
     put("dt", ctrl.dt)
     put("saturate", float(ctrl.tau_max is not None))
     put("tau_max", np.zeros(mod.N) if ctrl.tau_max is None else ctrl.tau_max)
-    model = side.model
-    put("p", side.p)
+    model, sensors = plant.model, plant.sensors
+    put("p", plant.p)
     put("force_index", np.array(model.force_index, float))
-    f_c, f_a, omega = _force_terms(side.force, model.m)
+    f_c, f_a, omega = _force_terms(plant.force, model.m)
     put("force_constant", f_c)
     put("force_amplitude", f_a)
     put("force_omega", omega)
-    fr = side.friction
+    fr = plant.friction
     put("viscous", np.broadcast_to(np.asarray(fr.viscous, float), (mod.N,)))
     put("coulomb", np.broadcast_to(np.asarray(fr.coulomb, float), (mod.N,)))
     put("v_c", fr.v_c)
-    put("impedance", side.impedance)
+    put("impedance", plant.impedance)
     put("operator", float(model.kind == "operator"))
     put("encoder_step", 0.0 if sensors.encoder_counts is None else 2.0 * math.pi / sensors.encoder_counts)
     put("joint_noise_std", sensors.joint_noise_std)
@@ -159,7 +167,6 @@ def side_buffer(mod, side: Side, ctrl: SampledPEB, sensors, q0, theta_hat_d0, th
     put("q", q0)
     put("theta_hat_d", theta_hat_d0)
     put("theta_hat_k", theta_hat_k0)
-    law = side.controller
     if law.projection_d is not None:  # as SampledPEB.init
         law.projection_d.check_contains(np.asarray(theta_hat_d0, float), "theta_hat_d0")
     if law.projection_k is not None:
@@ -200,8 +207,8 @@ def _prepare(sc, controller: str):
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     loop, sm, ss = loop_module(master.model, slave.model)
     x0 = initial_state(sc)
-    bm = side_buffer(sm, master, ctrl_m, sc.sensors, x0["q_m"], x0["theta_hat_md"], x0["theta_hat_mk"])
-    bs = side_buffer(ss, slave, ctrl_s, sc.sensors, x0["q_s"], x0["theta_hat_sd"], x0["theta_hat_sk"])
+    bm = side_buffer(sm, master.plant, ctrl_m, x0["q_m"], x0["theta_hat_md"], x0["theta_hat_mk"])
+    bs = side_buffer(ss, slave.plant, ctrl_s, x0["q_s"], x0["theta_hat_sd"], x0["theta_hat_sk"])
     return loop, sm, ss, master, slave, bm, bs
 
 
@@ -213,14 +220,21 @@ def _steps(sc, duration: float | None) -> tuple[float, int]:
     return T, steps
 
 
-def simulate_compiled(sc, controller: str, *, duration: float | None = None) -> Result:
+def simulate_compiled(sc, controller: str, *, duration: float | None = None, channel: Channel | None = None) -> Result:
     """Run sampled-time scenario ``sc`` under ``controller`` with the compiled loop; same signals as
     :func:`teleadapt.sim.run.simulate`.
 
+    ``channel``: None or a :class:`~teleadapt.sim.channel.OneSampleChannel` (the only one compiled).
     Raises :class:`~teleadapt.sim.closed_loop.SimulationError` when the estimated Jacobian becomes singular or
     the state non-finite (the message says when).
     """
     from ..sim.run import output_every, sampled_meta
+
+    if channel is not None and type(channel) is not OneSampleChannel:
+        raise ValueError(
+            f"the compiled engine has the one-sample channel only (OneSampleChannel), got {type(channel).__name__}; "
+            "run other channels with the NumPy engine (teleadapt.sim.sampled.simulate_sampled)"
+        )
 
     T, steps = _steps(sc, duration)
     loop, sm, ss, master, slave, bm, bs = _prepare(sc, controller)
@@ -255,17 +269,12 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None) -> 
 
 
 def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
+    """The recorded columns under the public signal names (:func:`teleadapt.sim.signals.signal_key`)."""
     out = {"loop_cond": np.full((rec.shape[0], 1), np.nan)}
     col = 0
     for mod, tag in ((sm, "m"), (ss, "s")):
         for name, width in mod.RECORD:
-            key = {
-                "theta_hat_d": f"theta_hat_{tag}d",
-                "theta_hat_k": f"theta_hat_{tag}k",
-                "theta_d": f"theta_{tag}d",
-                "f": "f_h" if mod.KIND == "operator" else "f_e",
-            }.get(name, f"{name}_{tag}")
-            out[key] = rec[:, col : col + width].copy()
+            out[signal_key(name, tag, mod.KIND)] = rec[:, col : col + width].copy()
             col += width
     out["V"] = rec[:, col : col + 1].copy()
     return out

@@ -10,6 +10,7 @@ from ..control.sampled import SampledPEB
 from ..models.model import ROBOTS, SideModel, initial_joints, side_model
 from .closed_loop import ClosedLoop, Side
 from .friction import Friction
+from .plant import Plant, SensorModel
 
 __all__ = ["side_models", "build_sides", "build_loop", "build_sampled", "initial_state"]
 
@@ -38,8 +39,14 @@ def _box(pairs):
 
 
 def build_sides(sc, controller: str) -> tuple[Side, Side]:
-    """True plants (with friction) and the named controller on both sides, with Remark 1's protections."""
-    g, prot = sc.gains, sc.protection
+    """True plants (with friction and sensors) and the named law on both sides, with Remark 1's protections."""
+    g, prot, se = sc.gains, sc.protection, sc.sensors
+    sensors = SensorModel(
+        encoder_counts=se.encoder_counts,
+        joint_noise_std=se.joint_noise_std,
+        task_noise_std=se.task_noise_std,
+        measure_velocity=se.measure_velocity,
+    )
     inverse = None if prot.damped_inverse is None else DampedInverse(*prot.damped_inverse)
     sides = []
     for spec, model, tag in zip((sc.master, sc.slave), side_models(sc), ("m", "s"), strict=True):
@@ -60,16 +67,15 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
             projection_k=_box(prot.bounds[f"{tag}k"]),
             **null,
         )
-        sides.append(
-            Side(
-                model=model,
-                p=model.parameter_vector(values),
-                force=spec.force,
-                impedance=(it.m, it.b, it.k),
-                controller=law,
-                friction=Friction(viscous=spec.friction[0], coulomb=spec.friction[1]),
-            )
+        plant = Plant(
+            model=model,
+            p=model.parameter_vector(values),
+            force=spec.force,
+            impedance=(it.m, it.b, it.k),
+            friction=Friction(viscous=spec.friction[0], coulomb=spec.friction[1]),
+            sensors=sensors,
         )
+        sides.append(Side(plant, law))
     return sides[0], sides[1]
 
 
@@ -94,7 +100,7 @@ def build_loop(sc, controller: str) -> tuple[ClosedLoop, np.ndarray]:
 
 
 def build_sampled(sc, controller: str) -> tuple[Side, Side, SampledPEB, SampledPEB]:
-    """Plants and the real-time-shaped controllers of a sampled-time scenario."""
+    """Plants and the real-time-shaped controllers of a sampled-time scenario (``dt`` [s] fixed in them)."""
     master, slave = build_sides(sc, controller)
     tm = sc.timing
     ctrls = [

@@ -41,6 +41,7 @@ from ..interaction.forces import ForceProfile
 from ..models.model import SideModel
 from .diagnosis import condition_number, diagnose_jacobian, diagnose_loop
 from .friction import Friction
+from .plant import Plant
 
 __all__ = ["Side", "ClosedLoop", "SimulationError", "PEER_ACCELERATION"]
 
@@ -62,27 +63,37 @@ class SimulationError(RuntimeError):
 
 @dataclass(frozen=True)
 class Side:
-    """One side: true combined plant, its exogenous force, and its controller.
+    """One side of the loop: the true :class:`~teleadapt.sim.plant.Plant` and its control law.
 
-    ``p`` holds the true physical values (the plant only); ``impedance = (m, b, k)`` are the scalar
-    mass [kg], damping [N s/m] and stiffness [N/m] of the operator or environment.
+    The plant's fields are readable here too (``side.model``, ``side.p``, ``side.force``, ...).
     """
 
-    model: SideModel
-    p: np.ndarray
-    force: ForceProfile
-    impedance: tuple[float, float, float]
+    plant: Plant
     controller: AdaptivePEB
-    friction: Friction = Friction()
+
+    @property
+    def model(self) -> SideModel:
+        return self.plant.model
+
+    @property
+    def p(self) -> np.ndarray:
+        return self.plant.p
+
+    @property
+    def force(self) -> ForceProfile:
+        return self.plant.force
+
+    @property
+    def impedance(self) -> tuple[float, float, float]:
+        return self.plant.impedance
+
+    @property
+    def friction(self) -> Friction:
+        return self.plant.friction
 
     def p_at(self, t: float) -> np.ndarray:
-        """True parameter values at time ``t``, with ``f*(t)`` in its slots."""
-        p = self.p.copy()
-        f = self.force(t)
-        for axis, idx in enumerate(self.model.force_index):
-            if idx >= 0:
-                p[idx] = f[axis]
-        return p
+        """True parameter values at time ``t`` [s], with ``f*(t)`` in its slots."""
+        return self.plant.p_at(t)
 
 
 class ClosedLoop:

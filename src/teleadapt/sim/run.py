@@ -1,7 +1,8 @@
-"""One entry point: :func:`simulate` a scenario under one controller in continuous time."""
+"""One entry point: :func:`simulate` a scenario under one controller, with the NumPy or the compiled engine."""
 
 from __future__ import annotations
 
+import importlib
 import time
 from collections.abc import Callable
 
@@ -13,9 +14,13 @@ from .build import build_loop, build_sampled, initial_state
 from .closed_loop import SimulationError
 from .cost import record_times
 from .result import Result
-from .sampled import SensorModel, simulate_sampled, stack_records
+from .sampled import simulate_sampled, stack_records
+from .timing import ContinuousTiming, SampledTiming, timing_of
 
-__all__ = ["simulate", "output_times"]
+__all__ = ["simulate", "output_times", "ENGINES"]
+
+#: The engines :func:`simulate` runs: the NumPy reference, or the Numba-compiled sampled loop.
+ENGINES = ("numpy", "compiled")
 
 
 _SOLVERS = {"RK45": RK45, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
@@ -31,11 +36,19 @@ def output_times(duration: float, every: float) -> np.ndarray:
 
 
 def simulate(
-    sc, controller: str, *, duration: float | None = None, progress: Callable[[float], None] | None = None
+    sc,
+    controller: str,
+    *,
+    engine: str = "numpy",
+    duration: float | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Result:
-    """Integrate the closed loop of scenario ``sc`` under ``controller``.
+    """Simulate the closed loop of scenario ``sc`` under ``controller``.
 
-    The integrator is the ``scipy.integrate`` solver named by the scenario's ``simulation.method``
+    A sampled-time scenario (``timing.policy = "sampled"``) runs the sampled loop of
+    :mod:`teleadapt.sim.sampled`, with ``engine="numpy"`` or, the same numerics compiled,
+    ``engine="compiled"`` (:func:`teleadapt.fast.engine.simulate_compiled`; ``progress`` is then called
+    once, at the end).  A continuous-time one runs on the NumPy engine only: the integrator is the ``scipy.integrate`` solver named by the scenario's ``simulation.method``
     (default DOP853, an explicit 8th-order Runge-Kutta method with error control), stepped as
     ``solve_ivp`` does, with relative tolerance ``rtol`` and absolute tolerance ``atol``; signals are
     recorded every ``output_dt`` seconds from the dense output, and at the final time.  A continuous run
@@ -50,6 +63,8 @@ def simulate(
     controller : str
         ``"proposed"`` (adapts kinematics), ``"baseline"`` (keeps its kinematic estimates) or
         ``"baseline_nominal"`` (also computes ``x`` from its nominal kinematics).
+    engine : {"numpy", "compiled"}
+        The NumPy reference or the compiled sampled loop (sampled-time scenarios only).
     duration : float, optional
         Simulated time [s]; default the scenario's ``duration``.
     progress : callable, optional
@@ -68,14 +83,27 @@ def simulate(
         message says when and why, ``exc.time`` is that time [s] and ``exc.result`` the run recorded up to
         it (``meta["status"] = "failed"``, ``meta["failure"]``), None if nothing could be recorded.
     """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    timing = timing_of(sc)
+    if engine == "compiled" and not isinstance(timing, SampledTiming):
+        raise ValueError(
+            f"engine='compiled' runs sampled-time scenarios only ({sc.name} is continuous; allowed for it: "
+            "engine='numpy'); teleadapt.fast.as_sampled(scenario) makes a sampled one"
+        )
     T = sc.duration if duration is None else float(duration)
     if not (np.isfinite(T) and T > 0.0):
         raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
-    if sc.timing.policy == "sampled":
-        return _simulate_sampled(sc, controller, T, progress)
+    if engine == "compiled":
+        result = _compiled_engine()(sc, controller, duration=T)
+        if progress is not None:
+            progress(T)
+        return result
+    if isinstance(timing, SampledTiming):
+        return _simulate_sampled(sc, controller, T, timing, progress)
     loop, X0 = build_loop(sc, controller)
     sim = sc.simulation
-    t_eval = output_times(T, sim.output_dt)
+    t_eval = output_times(T, timing.output_dt)
 
     def rhs(t, X):
         if progress is not None:
@@ -83,7 +111,7 @@ def simulate(
         return loop.rhs(t, X)
 
     wall = time.perf_counter()
-    Y, steps, nfev, failure = _integrate(rhs, loop, X0, T, sim, t_eval, sim.max_steps)
+    Y, steps, nfev, failure = _integrate(rhs, loop, X0, T, timing, t_eval)
     wall = time.perf_counter() - wall
     m, s = loop.master.model, loop.slave.model
     meta = {
@@ -119,6 +147,15 @@ def simulate(
     return result
 
 
+def _compiled_engine() -> Callable[..., Result]:
+    """:func:`teleadapt.fast.engine.simulate_compiled`, imported by name on first use.
+
+    By name, as ``models.catalog.ROBOTS`` imports datasheets: the compiled engine builds its ``meta``
+    with :func:`sampled_meta` from this module, so an import statement here would close a cycle.
+    """
+    return getattr(importlib.import_module("teleadapt.fast.engine"), "simulate_compiled")
+
+
 def _fail(sc, controller: str, result: Result, t: float, reason: str):
     """Mark ``result`` failed at ``t`` [s] and raise the SimulationError that carries it."""
     result.meta.update(status="failed", failure={"time_s": float(t), "reason": reason})
@@ -126,13 +163,14 @@ def _fail(sc, controller: str, result: Result, t: float, reason: str):
     raise exc
 
 
-def _integrate(rhs, loop, X0, T: float, sim, t_eval: np.ndarray, max_steps: int):
+def _integrate(rhs, loop, X0, T: float, timing: ContinuousTiming, t_eval: np.ndarray):
     """Step the solver as ``solve_ivp`` does, keeping the samples reached when it fails.
 
     Returns ``(Y, steps, nfev, failure)``: the states at the first ``len(Y)`` times of ``t_eval``, the
     steps taken, the right-hand-side evaluations, and ``(t, reason)`` or None.
     """
-    solver = _SOLVERS[sim.method](rhs, 0.0, X0, T, rtol=sim.rtol, atol=sim.atol)
+    solver = _SOLVERS[timing.method](rhs, 0.0, X0, T, rtol=timing.rtol, atol=timing.atol)
+    max_steps = timing.max_steps
     Y = np.empty((t_eval.size, X0.size))
     done, steps, failure = 0, 0, None
     while solver.status == "running":
@@ -198,7 +236,9 @@ def _task_meta(sc) -> dict:
 
 def output_every(sc) -> int:
     """Samples between recorded signals of a sampled-time scenario."""
-    return max(1, round(sc.simulation.output_dt / sc.timing.dt))
+    timing = timing_of(sc)
+    assert isinstance(timing, SampledTiming), "output_every: a sampled-time scenario"
+    return timing.output_every
 
 
 def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "numpy") -> dict:
@@ -230,35 +270,21 @@ def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "nu
     }
 
 
-def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
+def _simulate_sampled(sc, controller: str, T: float, timing: SampledTiming, progress) -> Result:
     """Fixed-rate controllers with ZOH torques; plants by RK4 between samples (see sim.sampled)."""
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     x0 = initial_state(sc)
-    tm, se = sc.timing, sc.sensors
-    sensors = SensorModel(
-        encoder_counts=se.encoder_counts,
-        joint_noise_std=se.joint_noise_std,
-        task_noise_std=se.task_noise_std,
-        measure_velocity=se.measure_velocity,
-        seed=se.seed,
-    )
-    every = output_every(sc)
     wall = time.perf_counter()
     meta = sampled_meta(sc, controller, T, master, slave)
     try:
         r = simulate_sampled(
-            master,
-            slave,
-            ctrl_m,
-            ctrl_s,
-            x0["q_m"],
-            x0["q_s"],
-            x0,
+            (master.plant, slave.plant),
+            (ctrl_m, ctrl_s),
+            (x0["q_m"], x0["q_s"]),
+            ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
             T,
-            tm.dt,
-            substeps=tm.substeps,
-            sensors=sensors,
-            output_every=every,
+            timing,
+            seed=sc.sensors.seed,
             progress=progress,
             meta=meta,
         )
