@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from teleadapt.analysis import metrics
-from teleadapt.sim.signals import Measurement, Message
 from teleadapt.fast import BATCH_METRICS, as_sampled, run_batch, simulate_compiled
 from teleadapt.fast.codegen import numba_kernel
 from teleadapt.fast.controller import CompiledSampledPEB
@@ -21,6 +20,7 @@ from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.build import build_sampled, initial_state
 from teleadapt.sim.closed_loop import SimulationError
 from teleadapt.sim.run import simulate
+from teleadapt.sim.signals import Measurement, Message
 
 
 def _scenario(name: str, **timing):

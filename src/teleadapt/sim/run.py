@@ -48,13 +48,14 @@ def simulate(
     A sampled-time scenario (``timing.policy = "sampled"``) runs the sampled loop of
     :mod:`teleadapt.sim.sampled`, with ``engine="numpy"`` or, the same numerics compiled,
     ``engine="compiled"`` (:func:`teleadapt.fast.engine.simulate_compiled`; ``progress`` is then called
-    once, at the end).  A continuous-time one runs on the NumPy engine only: the integrator is the ``scipy.integrate`` solver named by the scenario's ``simulation.method``
-    (default DOP853, an explicit 8th-order Runge-Kutta method with error control), stepped as
-    ``solve_ivp`` does, with relative tolerance ``rtol`` and absolute tolerance ``atol``; signals are
-    recorded every ``output_dt`` seconds from the dense output, and at the final time.  A continuous run
-    may take ``simulation.max_steps`` integrator steps: once the steps it has taken project to more than
-    that by the end, it stops as failed, naming the loop's stiffness.  ``duration`` [s] overrides the
-    scenario's (for short test runs); ``progress(t)`` is called with the simulated time as it advances.
+    once, at the end).  A continuous-time one runs on the NumPy engine only: the integrator is the
+    ``scipy.integrate`` solver named by the scenario's ``simulation.method`` (default DOP853, an explicit
+    8th-order Runge-Kutta method with error control), stepped as ``solve_ivp`` does, with relative
+    tolerance ``rtol`` and absolute tolerance ``atol``; signals are recorded every ``output_dt`` seconds
+    from the dense output, and at the final time.  A continuous run may take ``simulation.max_steps``
+    integrator steps: once the steps it has taken project to more than that by the end, it stops as
+    failed, naming the loop's stiffness.  ``duration`` [s] overrides the scenario's (for short test
+    runs); ``progress(t)`` is called with the simulated time as it advances.
 
     Parameters
     ----------
@@ -153,7 +154,7 @@ def _compiled_engine() -> Callable[..., Result]:
     By name, as ``models.catalog.ROBOTS`` imports datasheets: the compiled engine builds its ``meta``
     with :func:`sampled_meta` from this module, so an import statement here would close a cycle.
     """
-    return getattr(importlib.import_module("teleadapt.fast.engine"), "simulate_compiled")
+    return importlib.import_module("teleadapt.fast.engine").simulate_compiled
 
 
 def _fail(sc, controller: str, result: Result, t: float, reason: str):
