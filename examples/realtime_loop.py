@@ -6,7 +6,7 @@ real set-up ``sense`` and ``write_torques`` talk to the drives, and the two cont
 computers, exchanging ``ctrl.message(state)`` over the network — here a
 :class:`teleadapt.sim.channel.OneSampleChannel` (one sample of transport delay).
 
-    python examples/realtime_loop.py [seconds]
+    python examples/realtime_loop.py [seconds [scenario]]
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from teleadapt.fast import as_sampled
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.build import build_sampled, initial_state
@@ -23,7 +24,7 @@ from teleadapt.sim.channel import OneSampleChannel
 
 
 def main(seconds: float = 2.0, scenario: str = "rehab_experiment") -> float:
-    sc = load_scenario(builtin_path(scenario))
+    sc = as_sampled(load_scenario(builtin_path(scenario)))  # a continuous one at 1 kHz
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
     dt = ctrl_m.dt
     x0 = initial_state(sc)
@@ -69,4 +70,4 @@ def main(seconds: float = 2.0, scenario: str = "rehab_experiment") -> float:
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 2.0)
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 2.0, *sys.argv[2:3])

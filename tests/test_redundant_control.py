@@ -24,6 +24,7 @@ from teleadapt.models.regressor import group_monomials, kinematic_parameterizati
 from teleadapt.models.symbolic import Interaction, combine
 from teleadapt.sim.closed_loop import ClosedLoop, Side
 from teleadapt.sim.friction import Friction
+from teleadapt.sim.plant import Plant
 
 L_TRUE = (0.4, 0.35, 0.25)
 M_TRUE = (3.0, 2.0, 1.0)
@@ -353,14 +354,14 @@ def test_closed_loop_redundant_teleoperation(planar3, k_N, T, factor):
     def side(model):
         gains = PEBGains(alpha=2.0, K=40.0 * np.eye(2), L_d=1e-6 * np.eye(model.p_d), L_k=0.5 * np.eye(model.w))
         law = AdaptivePEB(model, gains, null_space_gain=k_N, q_null=np.array([0.3, 0.9, 0.6]))
-        return Side(
+        plant = Plant(
             model=model,
             p=p,
             force=ZeroForce(2),
             impedance=(0.0, 0.0, 0.0),
-            controller=law,
             friction=Friction(viscous=(0.0,) * 3, coulomb=(0.0,) * 3),
         )
+        return Side(plant, law)
 
     loop = ClosedLoop(side(master_mdl), side(mdl), peer_acceleration="exact")
     th_d0 = 0.6 * mdl.theta_d(p)

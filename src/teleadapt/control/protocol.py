@@ -10,7 +10,7 @@ construction.  One sample::
 
 from __future__ import annotations
 
-from typing import Protocol, TypeVar
+from typing import Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -22,6 +22,7 @@ __all__ = ["SampledController"]
 S = TypeVar("S")
 
 
+@runtime_checkable
 class SampledController(Protocol[S]):
     """A fixed-rate controller of one side: ``init`` / ``step`` / ``message`` on a state of type ``S``."""
 

@@ -4,7 +4,11 @@ State vector, in this order (``n`` joints, ``m`` task axes, ``p_*`` / ``w`` para
 
     q_m, qd_m, q_s, qd_s, theta_hat_md, theta_hat_mk, theta_hat_sd, theta_hat_sk [, z_m, z_s]
 
-``z_*`` exist only with ``peer_acceleration="filtered"``.
+``z_*`` exist only with ``peer_acceleration="filtered"``.  :class:`StateLayout` holds the slices, one
+:class:`SideSlices` per side; an evaluation computes one :class:`SideEval` per side.  Each controller
+reads the peer's communicated task position and velocity at the same instant (the semantics of
+:class:`~teleadapt.sim.channel.IdealChannel`; a solver's evaluations are not monotone in time, so no
+channel object with a queue is kept between them).
 
 How each controller gets the peer's task acceleration ``xdd_peer`` (it enters ``qdd_r``):
 
@@ -32,18 +36,19 @@ How each controller gets the peer's task acceleration ``xdd_peer`` (it enters ``
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.peb import AdaptivePEB
+from ..control.peb import AdaptivePEB, Workspace
 from ..interaction.forces import ForceProfile
 from ..models.model import SideModel
 from .diagnosis import condition_number, diagnose_jacobian, diagnose_loop
 from .friction import Friction
 from .plant import Plant
+from .signals import SideRecord, record_signals
 
-__all__ = ["Side", "ClosedLoop", "SimulationError", "PEER_ACCELERATION"]
+__all__ = ["Side", "ClosedLoop", "StateLayout", "SideSlices", "SideEval", "SimulationError", "PEER_ACCELERATION"]
 
 PEER_ACCELERATION = ("exact", "filtered", "zero")
 
@@ -96,6 +101,78 @@ class Side:
         return self.plant.p_at(t)
 
 
+@dataclass(frozen=True)
+class SideSlices:
+    """Where one side's states lie in the loop's state vector ``X``; ``z`` only with a filtered peer
+    acceleration."""
+
+    q: slice
+    qd: slice
+    theta_hat_d: slice
+    theta_hat_k: slice
+    z: slice | None = None
+
+
+class StateLayout:
+    """The typed layout of ``X``: :class:`SideSlices` per side tag and the flat names of :meth:`names`."""
+
+    def __init__(self, n: int, m: int, p_d: tuple[int, int], w: tuple[int, int], filtered: bool):
+        sizes = [("q_m", n), ("qd_m", n), ("q_s", n), ("qd_s", n)]
+        for tag, pd_i, w_i in zip(("m", "s"), p_d, w, strict=True):
+            sizes += [(f"theta_hat_{tag}d", pd_i), (f"theta_hat_{tag}k", w_i)]
+        if filtered:
+            sizes += [("z_m", m), ("z_s", m)]
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for name, size in sizes:
+            self.slices[name] = slice(start, start + size)
+            start += size
+        self.size = start
+        sl = self.slices
+        self.sides = {
+            tag: SideSlices(
+                q=sl[f"q_{tag}"],
+                qd=sl[f"qd_{tag}"],
+                theta_hat_d=sl[f"theta_hat_{tag}d"],
+                theta_hat_k=sl[f"theta_hat_{tag}k"],
+                z=sl.get(f"z_{tag}"),
+            )
+            for tag in ("m", "s")
+        }
+
+
+@dataclass
+class SideEval:
+    """One side's quantities at one evaluation of the loop (true plant values unless named ``_c``: what
+    its controller believes, or an estimate).  Fields after ``bias`` are filled as the evaluation
+    proceeds."""
+
+    side: Side
+    tag: str
+    p: np.ndarray  # true parameters at t
+    q: np.ndarray  # views of X
+    qd: np.ndarray
+    theta_hat_d: np.ndarray
+    theta_hat_k: np.ndarray
+    x: np.ndarray
+    J: np.ndarray
+    xd: np.ndarray
+    J_dot: np.ndarray
+    M: np.ndarray
+    bias: np.ndarray  # C qd + G - tau_friction [N m]
+    x_c: np.ndarray = field(init=False)  # the task position and velocity the controller uses and sends
+    xd_c: np.ndarray = field(init=False)
+    prep: Workspace = field(init=False)
+    J_c: np.ndarray = field(init=False)  # Jacobian relating qd to xd_c, and its derivative
+    J_dot_c: np.ndarray = field(init=False)
+    qdd: np.ndarray = field(init=False)
+    xdd_peer: np.ndarray = field(init=False)
+    z_dot: np.ndarray = field(init=False)
+    tau: np.ndarray = field(init=False)
+    theta_hat_d_dot: np.ndarray = field(init=False)
+    qdd_r: np.ndarray = field(init=False)
+
+
 class ClosedLoop:
     """Right-hand side and recorded signals of the master-slave system."""
 
@@ -115,90 +192,79 @@ class ClosedLoop:
         self.peer_acceleration = peer_acceleration
         self.tau_f = tau_f
         self.max_loop_condition = max_loop_condition
-        n, m = master.model.n, master.model.m
-        sizes = [
-            ("q_m", n),
-            ("qd_m", n),
-            ("q_s", n),
-            ("qd_s", n),
-            ("theta_hat_md", master.model.p_d),
-            ("theta_hat_mk", master.model.w),
-            ("theta_hat_sd", slave.model.p_d),
-            ("theta_hat_sk", slave.model.w),
-        ]
-        if peer_acceleration == "filtered":
-            sizes += [("z_m", m), ("z_s", m)]
-        self.slices: dict[str, slice] = {}
-        start = 0
-        for name, size in sizes:
-            self.slices[name] = slice(start, start + size)
-            start += size
-        self.size = start
+        self.layout = StateLayout(
+            master.model.n,
+            master.model.m,
+            (master.model.p_d, slave.model.p_d),
+            (master.model.w, slave.model.w),
+            filtered=peer_acceleration == "filtered",
+        )
+        self.slices = self.layout.slices
+        self.size = self.layout.size
 
     # -- state helpers --------------------------------------------------------------------------
     def pack(self, **parts) -> np.ndarray:
+        """``X`` from named parts (``q_m=..., theta_hat_sk=...``; missing ones are zero)."""
         X = np.zeros(self.size)
         for name, sl in self.slices.items():
             X[sl] = parts.get(name, 0.0)
         return X
 
     def unpack(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        """The named parts of ``X`` (views)."""
         return {name: X[sl] for name, sl in self.slices.items()}
 
     # -- dynamics -------------------------------------------------------------------------------
-    def _evaluate(self, t: float, X: np.ndarray):
-        u = self.unpack(X)
-        sides = []
-        for side, tag in ((self.master, "m"), (self.slave, "s")):
-            mdl = side.model
-            p = side.p_at(t)
-            q, qd = u[f"q_{tag}"], u[f"qd_{tag}"]
-            J = mdl.J(q, p)
-            sides.append(
-                dict(
-                    side=side,
-                    tag=tag,
-                    p=p,
-                    q=q,
-                    qd=qd,
-                    x=mdl.h(q, p),
-                    J=J,
-                    xd=J @ qd,
-                    J_dot=mdl.J_dot(q, qd, p),
-                    M=mdl.M(q, p),
-                    bias=mdl.C(q, qd, p) @ qd + mdl.G(q, p) - side.friction.torque(qd),
-                )
-            )
-        for s_ in sides:  # what each controller believes its task position is (sensor or nominal)
-            s_["x_c"], s_["xd_c"] = s_["side"].controller.task_state(
-                s_["q"], s_["qd"], s_["x"], s_["xd"], u[f"theta_hat_{s_['tag']}k"]
-            )
+    def _side_eval(self, side: Side, tag: str, t: float, X: np.ndarray) -> SideEval:
+        sl = self.layout.sides[tag]
+        mdl = side.model
+        p = side.p_at(t)
+        q, qd = X[sl.q], X[sl.qd]
+        J = mdl.J(q, p)
+        return SideEval(
+            side=side,
+            tag=tag,
+            p=p,
+            q=q,
+            qd=qd,
+            theta_hat_d=X[sl.theta_hat_d],
+            theta_hat_k=X[sl.theta_hat_k],
+            x=mdl.h(q, p),
+            J=J,
+            xd=J @ qd,
+            J_dot=mdl.J_dot(q, qd, p),
+            M=mdl.M(q, p),
+            bias=mdl.C(q, qd, p) @ qd + mdl.G(q, p) - side.friction.torque(qd),
+        )
+
+    def _evaluate(self, t: float, X: np.ndarray) -> tuple[list[SideEval], float]:
+        sides = [self._side_eval(self.master, "m", t, X), self._side_eval(self.slave, "s", t, X)]
+        for e in sides:  # what each controller believes its task position is (sensor or nominal)
+            e.x_c, e.xd_c = e.side.controller.task_state(e.q, e.qd, e.x, e.xd, e.theta_hat_k)
         for own, peer in ((sides[0], sides[1]), (sides[1], sides[0])):
-            th_d, th_k = u[f"theta_hat_{own['tag']}d"], u[f"theta_hat_{own['tag']}k"]
             try:
-                own["prep"] = own["side"].controller.prepare(
-                    own["q"], own["qd"], own["x_c"], own["xd_c"], peer["x_c"], peer["xd_c"], th_d, th_k
+                own.prep = own.side.controller.prepare(
+                    own.q, own.qd, own.x_c, own.xd_c, peer.x_c, peer.xd_c, own.theta_hat_d, own.theta_hat_k
                 )
             except np.linalg.LinAlgError as exc:
-                raise SimulationError(f"t = {t:.6g} s: {diagnose_jacobian(own, u)}") from exc
-        for s_ in sides:  # Jacobian relating q_dot to the task velocity the controller communicates
-            ctrl, mdl = s_["side"].controller, s_["side"].model
+                raise SimulationError(f"t = {t:.6g} s: {diagnose_jacobian(own)}") from exc
+        for e in sides:  # Jacobian relating q_dot to the task velocity the controller communicates
+            ctrl, mdl = e.side.controller, e.side.model
             if ctrl.task_position == "sensor":
-                s_["J_c"], s_["J_dot_c"] = s_["J"], s_["J_dot"]
+                e.J_c, e.J_dot_c = e.J, e.J_dot
             else:
-                th_k = u[f"theta_hat_{s_['tag']}k"]
-                s_["J_c"] = mdl.J_k(s_["q"], th_k)
-                s_["J_dot_c"] = mdl.J_dot_k(s_["q"], s_["qd"], th_k) + mdl.J_k(s_["q"], s_["prep"].theta_hat_k_dot)
+                e.J_c = mdl.J_k(e.q, e.theta_hat_k)
+                e.J_dot_c = mdl.J_dot_k(e.q, e.qd, e.theta_hat_k) + mdl.J_k(e.q, e.prep.theta_hat_k_dot)
         mm, ss = sides
-        n = mm["q"].size
+        n = mm.q.size
         loop_cond = np.nan
         if self.peer_acceleration == "exact":
-            Am, As = mm["prep"].A, ss["prep"].A
-            L = np.block([[mm["M"], -Am @ ss["J_c"]], [-As @ mm["J_c"], ss["M"]]])
+            Am, As = mm.prep.A, ss.prep.A
+            L = np.block([[mm.M, -Am @ ss.J_c], [-As @ mm.J_c, ss.M]])
             rhs = np.concatenate(
                 [
-                    mm["prep"].tau_0 + Am @ (ss["J_dot_c"] @ ss["qd"]) - mm["bias"],
-                    ss["prep"].tau_0 + As @ (mm["J_dot_c"] @ mm["qd"]) - ss["bias"],
+                    mm.prep.tau_0 + Am @ (ss.J_dot_c @ ss.qd) - mm.bias,
+                    ss.prep.tau_0 + As @ (mm.J_dot_c @ mm.qd) - ss.bias,
                 ]
             )
             loop_cond = condition_number(L)
@@ -206,79 +272,61 @@ class ClosedLoop:
                 raise SimulationError(
                     f"t = {t:.6g} s: the master-slave algebraic loop is singular (condition number "
                     f"{loop_cond:.3g} > max_loop_condition = {self.max_loop_condition:.3g}): "
-                    f"{diagnose_loop(mm, ss, u, self.max_loop_condition)}"
+                    f"{diagnose_loop(mm, ss, self.max_loop_condition)}"
                 )
             qdd = np.linalg.solve(L, rhs)
-            mm["qdd"], ss["qdd"] = qdd[:n], qdd[n:]
+            mm.qdd, ss.qdd = qdd[:n], qdd[n:]
             for own, peer in ((mm, ss), (ss, mm)):
-                own["xdd_peer"] = peer["J_c"] @ peer["qdd"] + peer["J_dot_c"] @ peer["qd"]
+                own.xdd_peer = peer.J_c @ peer.qdd + peer.J_dot_c @ peer.qd
         elif self.peer_acceleration == "zero":
             for own in sides:
-                own["xdd_peer"] = np.zeros_like(own["x"])
+                own.xdd_peer = np.zeros_like(own.x)
         else:
             for own, peer in ((mm, ss), (ss, mm)):
-                z = u[f"z_{own['tag']}"]
-                own["xdd_peer"] = (peer["xd_c"] - z) / self.tau_f
-                own["z_dot"] = own["xdd_peer"]
-        for s_ in sides:
-            th_d = u[f"theta_hat_{s_['tag']}d"]
-            s_["tau"], s_["theta_hat_d_dot"], s_["qdd_r"] = s_["side"].controller.finish(
-                s_["prep"], s_["q"], s_["qd"], s_["xdd_peer"], th_d
-            )
+                z = X[self.layout.sides[own.tag].z]
+                own.xdd_peer = (peer.xd_c - z) / self.tau_f
+                own.z_dot = own.xdd_peer
+        for e in sides:
+            e.tau, e.theta_hat_d_dot, e.qdd_r = e.side.controller.finish(e.prep, e.q, e.qd, e.xdd_peer, e.theta_hat_d)
             if self.peer_acceleration != "exact":
-                s_["qdd"] = np.linalg.solve(s_["M"], s_["tau"] - s_["bias"])
+                e.qdd = np.linalg.solve(e.M, e.tau - e.bias)
         return sides, loop_cond
 
     def rhs(self, t: float, X: np.ndarray) -> np.ndarray:
         sides, _ = self._evaluate(t, X)
         dX = np.empty_like(X)
-        sl = self.slices
-        for s_ in sides:
-            tag = s_["tag"]
-            dX[sl[f"q_{tag}"]] = s_["qd"]
-            dX[sl[f"qd_{tag}"]] = s_["qdd"]
-            dX[sl[f"theta_hat_{tag}d"]] = s_["theta_hat_d_dot"]
-            dX[sl[f"theta_hat_{tag}k"]] = s_["prep"].theta_hat_k_dot
-            if self.peer_acceleration == "filtered":
-                dX[sl[f"z_{tag}"]] = s_["z_dot"]
+        for e in sides:
+            sl = self.layout.sides[e.tag]
+            dX[sl.q] = e.qd
+            dX[sl.qd] = e.qdd
+            dX[sl.theta_hat_d] = e.theta_hat_d_dot
+            dX[sl.theta_hat_k] = e.prep.theta_hat_k_dot
+            if sl.z is not None:
+                dX[sl.z] = e.z_dot
         return dX
 
     def signals(self, t: float, X: np.ndarray) -> dict[str, np.ndarray]:
         """Named signals at one instant (see :class:`teleadapt.sim.result.Result` for the list)."""
         sides, loop_cond = self._evaluate(t, X)
-        out: dict[str, np.ndarray] = {"loop_cond": np.array([loop_cond])}
-        V = 0.0
-        for s_ in sides:
-            tag, side, prep = s_["tag"], s_["side"], s_["prep"]
-            mdl = side.model
-            xdd = s_["J"] @ s_["qdd"] + s_["J_dot"] @ s_["qd"]
-            mi, bi, ki = side.impedance
-            f_star = side.force(t)
-            if mdl.kind == "operator":  # (7): force of the operator on the master
-                f = f_star - (mi * xdd + bi * s_["xd"] + ki * s_["x"])
-                out["f_h"] = f
-            else:  # (8): force of the slave on the environment
-                f = f_star + mi * xdd + bi * s_["xd"] + ki * s_["x"]
-                out["f_e"] = f
-            th_d = X[self.slices[f"theta_hat_{tag}d"]]
-            th_k = X[self.slices[f"theta_hat_{tag}k"]]
-            Vi = side.controller.lyapunov(prep, s_["M"], mdl.theta_d(s_["p"]), mdl.theta_k(s_["p"]), th_d, th_k)
-            V += Vi
-            out.update(
-                {
-                    f"q_{tag}": s_["q"],
-                    f"qd_{tag}": s_["qd"],
-                    f"qdd_{tag}": s_["qdd"],
-                    f"x_{tag}": s_["x"],
-                    f"xd_{tag}": s_["xd"],
-                    f"xdd_{tag}": xdd,
-                    f"tau_{tag}": s_["tau"],
-                    f"s_{tag}": prep.s,
-                    f"V_{tag}": np.array([Vi]),
-                    f"theta_hat_{tag}d": th_d.copy(),
-                    f"theta_hat_{tag}k": th_k.copy(),
-                    f"theta_{tag}d": mdl.theta_d(s_["p"]),
-                }
+        records = []
+        for e in sides:
+            plant, law, mdl = e.side.plant, e.side.controller, e.side.model
+            xdd = e.J @ e.qdd + e.J_dot @ e.qd
+            Vi = law.lyapunov(e.prep, e.M, mdl.theta_d(e.p), mdl.theta_k(e.p), e.theta_hat_d, e.theta_hat_k)
+            record = SideRecord(
+                f=plant.interaction_force(t, e.x, e.xd, xdd),
+                q=e.q,
+                qd=e.qd,
+                qdd=e.qdd,
+                x=e.x,
+                xd=e.xd,
+                xdd=xdd,
+                tau=e.tau,
+                s=e.prep.s,
+                V=np.array([Vi]),
+                theta_hat_d=e.theta_hat_d.copy(),
+                theta_hat_k=e.theta_hat_k.copy(),
+                theta_d=mdl.theta_d(e.p),
             )
-        out["V"] = np.array([V])
-        return out
+            records.append((e.tag, mdl.kind, record))
+        return record_signals(records, loop_cond)

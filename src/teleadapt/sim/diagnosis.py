@@ -4,7 +4,8 @@ When the exact master-slave loop matrix becomes singular, or a side's ``J_hat`` 
 message names the cause found at that instant: a diverged state, estimates that reproduce both plants, an
 ill-conditioned true or estimated Jacobian (a singular pose), ill-scaled inertia, or estimates that moved
 the loop gain to one (gains too large when they change faster than a 1 kHz period).  The functions read the
-per-side entries :meth:`~teleadapt.sim.closed_loop.ClosedLoop._evaluate` builds.
+per-side :class:`~teleadapt.sim.closed_loop.SideEval` that :meth:`~teleadapt.sim.closed_loop.ClosedLoop._evaluate`
+builds.
 """
 
 from __future__ import annotations
@@ -55,40 +56,41 @@ def _vec(v) -> str:
     return "[" + ", ".join(f"{x:.4g}" for x in np.ravel(v)) + "]"
 
 
-def _facts(s_: dict, u: dict) -> dict:
+def _facts(e) -> dict:
     """What the diagnosis compares on one side: conditioning of ``J``, ``J_hat``, ``M`` and the estimates
-    against the truth, from the side's entry of :meth:`ClosedLoop._evaluate`."""
-    side, tag = s_["side"], s_["tag"]
+    against the truth, from the side's :class:`~teleadapt.sim.closed_loop.SideEval`."""
+    side, tag = e.side, e.tag
     mdl = side.model
-    th_d, th_k = u[f"theta_hat_{tag}d"], u[f"theta_hat_{tag}k"]
+    th_d, th_k = e.theta_hat_d, e.theta_hat_k
     f = dict(
         tag=tag,
         name=_SIDE_NAMES[tag],
         side=side,
-        q=s_["q"],
+        q=e.q,
+        qd=e.qd,
         th_k=th_k,
         th_d=th_d,
-        finite=all(np.all(np.isfinite(v)) for v in (s_["q"], s_["qd"], th_d, th_k)),
+        finite=all(np.all(np.isfinite(v)) for v in (e.q, e.qd, th_d, th_k)),
     )
     if not f["finite"]:
         return f
-    J_hat = mdl.J_k(s_["q"], th_k)
-    M_hat = (mdl.Y_M(s_["q"]) @ th_d).T
+    J_hat = mdl.J_k(e.q, th_k)
+    M_hat = (mdl.Y_M(e.q) @ th_d).T
     f.update(
-        x=s_["x"],
-        M=s_["M"],
-        cond_J=condition_number(s_["J"]),
+        x=e.x,
+        M=e.M,
+        cond_J=condition_number(e.J),
         cond_J_hat=condition_number(J_hat),
-        theta_k=mdl.theta_k(s_["p"]),
-        err_M=_rel(M_hat, s_["M"]),
-        err_J=_rel(J_hat, s_["J"]),
+        theta_k=mdl.theta_k(e.p),
+        err_M=_rel(M_hat, e.M),
+        err_J=_rel(J_hat, e.J),
         P=None,
         gain_error=np.inf,
-        prep=s_.get("prep"),
+        prep=getattr(e, "prep", None),  # not yet set when this side's own prepare failed
     )
     if f["prep"] is not None:  # the loop gain P = J_c M^-1 A, A = M_hat J_hat^-1
         try:
-            f["P"] = s_["J_c"] @ np.linalg.solve(s_["M"], f["prep"].A)
+            f["P"] = e.J_c @ np.linalg.solve(e.M, f["prep"].A)
             f["gain_error"] = float(np.linalg.norm(f["P"] - np.eye(f["P"].shape[0]), 2))
         except np.linalg.LinAlgError:
             pass
@@ -186,11 +188,11 @@ def _exact_cause(sides) -> str | None:
     )
 
 
-def _adaptation_time(f: dict, u: dict) -> float:
+def _adaptation_time(f: dict) -> float:
     """``|theta_hat| / |d theta_hat/dt|`` [s], the shorter of the dynamic and kinematic estimates; the
     dynamic rate is evaluated with the (undetermined) peer acceleration left out."""
     prep, side = f["prep"], f["side"]
-    q, qd = f["q"], u[f"qd_{f['tag']}"]
+    q, qd = f["q"], f["qd"]
     th_d_dot = side.controller.finish(prep, q, qd, np.zeros(side.model.m), f["th_d"])[1]
     times = [
         np.linalg.norm(th) / np.linalg.norm(rate)
@@ -200,13 +202,13 @@ def _adaptation_time(f: dict, u: dict) -> float:
     return float(min(times, default=np.inf))
 
 
-def _moving_estimates_cause(sides, u: dict) -> str:
+def _moving_estimates_cause(sides) -> str:
     """(d) nothing ill-conditioned, estimates far from exact: the loop gain reached 1 as the estimates moved;
     gains are named too large when the estimates change faster than :data:`FAST_ADAPTATION`."""
     fm, fs = sides
     lam = np.linalg.eigvals(fm["P"] @ fs["P"])
     cond_J = max(max(f["cond_J"], f["cond_J_hat"]) for f in sides)
-    tau = min(_adaptation_time(f, u) for f in sides)
+    tau = min(_adaptation_time(f) for f in sides)
     if tau < FAST_ADAPTATION:
         remedy = (
             f"shorter than a 1 kHz controller's period ({FAST_ADAPTATION:g} s): the gains are too large for "
@@ -227,8 +229,8 @@ def _moving_estimates_cause(sides, u: dict) -> str:
     )
 
 
-def diagnose_loop(mm: dict, ss: dict, u: dict, max_loop_condition: float) -> str:
-    """Why the exact master-slave loop matrix is singular, from the sides' entries of ``_evaluate``.
+def diagnose_loop(mm, ss, max_loop_condition: float) -> str:
+    """Why the exact master-slave loop matrix is singular, from the sides' :class:`SideEval` (master, slave).
 
     The first that applies: the state is not finite (diverged); (c) both loop gains
     ``P = J_c M^-1 M_hat J_hat^-1`` are the identity within :data:`EXACT_LOOP_GAIN` (the estimates reproduce
@@ -239,7 +241,7 @@ def diagnose_loop(mm: dict, ss: dict, u: dict, max_loop_condition: float) -> str
     has an eigenvalue 1 (``det L = det M_m det M_s det(I - P_m P_s)``), and if they change on a time scale
     below :data:`FAST_ADAPTATION` the gains are named too large.
     """
-    sides = [_facts(mm, u), _facts(ss, u)]
+    sides = [_facts(mm), _facts(ss)]
     diverged = _diverged(sides)
     if diverged is not None:
         return diverged
@@ -247,13 +249,13 @@ def diagnose_loop(mm: dict, ss: dict, u: dict, max_loop_condition: float) -> str
     if exact is not None:
         return exact
     causes = [c for c in (*map(_jacobian_cause, sides), _inertia_cause(sides, max_loop_condition)) if c]
-    return "; and ".join(causes) if causes else _moving_estimates_cause(sides, u)
+    return "; and ".join(causes) if causes else _moving_estimates_cause(sides)
 
 
-def diagnose_jacobian(own: dict, u: dict) -> str:
+def diagnose_jacobian(own) -> str:
     """Why one side's ``J_hat`` could not be inverted: a diverged state, a singular pose (the true
     Jacobian ill-conditioned too) or a kinematic estimate singular at a regular pose."""
-    f = _facts(own, u)
+    f = _facts(own)
     diverged = _diverged([f])  # None while the state is finite
     if diverged is not None:
         return diverged
