@@ -1,4 +1,4 @@
-"""One entry point: :func:`simulate` a scenario under one controller in continuous time."""
+"""One entry point: :func:`simulate` a scenario under one controller, with the NumPy or the compiled engine."""
 
 from __future__ import annotations
 
@@ -11,10 +11,15 @@ from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 from .build import build_loop, build_sampled, initial_state
 from .closed_loop import SimulationError
 from .cost import record_times
+from .meta import sampled_meta, task_meta
 from .result import Result
-from .sampled import SensorModel, simulate_sampled, stack_records
+from .sampled import simulate_sampled, stack_records
+from .timing import ContinuousTiming, SampledTiming, timing_of
 
-__all__ = ["simulate", "output_times"]
+__all__ = ["simulate", "output_times", "ENGINES"]
+
+#: The engines :func:`simulate` runs: the NumPy reference, or the Numba-compiled sampled loop.
+ENGINES = ("numpy", "compiled")
 
 
 _SOLVERS = {"RK45": RK45, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
@@ -30,17 +35,26 @@ def output_times(duration: float, every: float) -> np.ndarray:
 
 
 def simulate(
-    sc, controller: str, *, duration: float | None = None, progress: Callable[[float], None] | None = None
+    sc,
+    controller: str,
+    *,
+    engine: str = "numpy",
+    duration: float | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Result:
-    """Integrate the closed loop of scenario ``sc`` under ``controller``.
+    """Simulate the closed loop of scenario ``sc`` under ``controller``.
 
-    The integrator is the ``scipy.integrate`` solver named by the scenario's ``simulation.method``
-    (default DOP853, an explicit 8th-order Runge-Kutta method with error control), stepped as
-    ``solve_ivp`` does, with relative tolerance ``rtol`` and absolute tolerance ``atol``; signals are
-    recorded every ``output_dt`` seconds from the dense output, and at the final time.  A continuous run
-    may take ``simulation.max_steps`` integrator steps: once the steps it has taken project to more than
-    that by the end, it stops as failed, naming the loop's stiffness.  ``duration`` [s] overrides the
-    scenario's (for short test runs); ``progress(t)`` is called with the simulated time as it advances.
+    A sampled-time scenario (``timing.policy = "sampled"``) runs the sampled loop of
+    :mod:`teleadapt.sim.sampled`, with ``engine="numpy"`` or, the same numerics compiled,
+    ``engine="compiled"`` (:func:`teleadapt.fast.engine.simulate_compiled`; ``progress`` is then called
+    once, at the end).  A continuous-time one runs on the NumPy engine only: the integrator is the
+    ``scipy.integrate`` solver named by the scenario's ``simulation.method`` (default DOP853, an explicit
+    8th-order Runge-Kutta method with error control), stepped as ``solve_ivp`` does, with relative
+    tolerance ``rtol`` and absolute tolerance ``atol``; signals are recorded every ``output_dt`` seconds
+    from the dense output, and at the final time.  A continuous run may take ``simulation.max_steps``
+    integrator steps: once the steps it has taken project to more than that by the end, it stops as
+    failed, naming the loop's stiffness.  ``duration`` [s] overrides the scenario's (for short test
+    runs); ``progress(t)`` is called with the simulated time as it advances.
 
     Parameters
     ----------
@@ -49,6 +63,8 @@ def simulate(
     controller : str
         ``"proposed"`` (adapts kinematics), ``"baseline"`` (keeps its kinematic estimates) or
         ``"baseline_nominal"`` (also computes ``x`` from its nominal kinematics).
+    engine : {"numpy", "compiled"}
+        The NumPy reference or the compiled sampled loop (sampled-time scenarios only).
     duration : float, optional
         Simulated time [s]; default the scenario's ``duration``.
     progress : callable, optional
@@ -67,14 +83,27 @@ def simulate(
         message says when and why, ``exc.time`` is that time [s] and ``exc.result`` the run recorded up to
         it (``meta["status"] = "failed"``, ``meta["failure"]``), None if nothing could be recorded.
     """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    timing = timing_of(sc)
+    if engine == "compiled" and not isinstance(timing, SampledTiming):
+        raise ValueError(
+            f"engine='compiled' runs sampled-time scenarios only ({sc.name} is continuous; allowed for it: "
+            "engine='numpy'); teleadapt.fast.as_sampled(scenario) makes a sampled one"
+        )
     T = sc.duration if duration is None else float(duration)
     if not (np.isfinite(T) and T > 0.0):
         raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
-    if sc.timing.policy == "sampled":
-        return _simulate_sampled(sc, controller, T, progress)
+    if engine == "compiled":
+        result = _compiled_engine()(sc, controller, duration=T)
+        if progress is not None:
+            progress(T)
+        return result
+    if isinstance(timing, SampledTiming):
+        return _simulate_sampled(sc, controller, T, timing, progress)
     loop, X0 = build_loop(sc, controller)
     sim = sc.simulation
-    t_eval = output_times(T, sim.output_dt)
+    t_eval = output_times(T, timing.output_dt)
 
     def rhs(t, X):
         if progress is not None:
@@ -82,7 +111,7 @@ def simulate(
         return loop.rhs(t, X)
 
     wall = time.perf_counter()
-    Y, steps, nfev, failure = _integrate(rhs, loop, X0, T, sim, t_eval, sim.max_steps)
+    Y, steps, nfev, failure = _integrate(rhs, loop, X0, T, timing, t_eval)
     wall = time.perf_counter() - wall
     m, s = loop.master.model, loop.slave.model
     meta = {
@@ -101,7 +130,7 @@ def simulate(
         "theta_md_names": list(m.theta_d_names),
         "theta_sd_names": list(s.theta_d_names),
         "theta_k_names": list(m.theta_k_names),
-        **_task_meta(sc),
+        **task_meta(sc),
         "adapt_kinematics": loop.master.controller.adapt_kinematics,
         "timing": "continuous",
     }
@@ -118,6 +147,13 @@ def simulate(
     return result
 
 
+def _compiled_engine() -> Callable[..., Result]:
+    """:func:`teleadapt.fast.engine.simulate_compiled`, imported on first use (it loads Numba)."""
+    from ..fast.engine import simulate_compiled
+
+    return simulate_compiled
+
+
 def _fail(sc, controller: str, result: Result, t: float, reason: str):
     """Mark ``result`` failed at ``t`` [s] and raise the SimulationError that carries it."""
     result.meta.update(status="failed", failure={"time_s": float(t), "reason": reason})
@@ -125,13 +161,14 @@ def _fail(sc, controller: str, result: Result, t: float, reason: str):
     raise exc
 
 
-def _integrate(rhs, loop, X0, T: float, sim, t_eval: np.ndarray, max_steps: int):
+def _integrate(rhs, loop, X0, T: float, timing: ContinuousTiming, t_eval: np.ndarray):
     """Step the solver as ``solve_ivp`` does, keeping the samples reached when it fails.
 
     Returns ``(Y, steps, nfev, failure)``: the states at the first ``len(Y)`` times of ``t_eval``, the
     steps taken, the right-hand-side evaluations, and ``(t, reason)`` or None.
     """
-    solver = _SOLVERS[sim.method](rhs, 0.0, X0, T, rtol=sim.rtol, atol=sim.atol)
+    solver = _SOLVERS[timing.method](rhs, 0.0, X0, T, rtol=timing.rtol, atol=timing.atol)
+    max_steps = timing.max_steps
     Y = np.empty((t_eval.size, X0.size))
     done, steps, failure = 0, 0, None
     while solver.status == "running":
@@ -183,80 +220,21 @@ def _stiffness_message(loop, solver, steps: int, projected: float, max_steps: in
     )
 
 
-def _task_meta(sc) -> dict:
-    return {
-        "robot": sc.robot,
-        "task_labels": list(sc.task_labels),
-        "task_unit": sc.task_unit,
-        "settling_threshold": sc.settling_threshold,
-        "theta_k_true_m": [float(v) for v in sc.master.robot.theta_k_values(sc.master.parameters)],
-        "theta_k_true_s": [float(v) for v in sc.slave.robot.theta_k_values(sc.slave.parameters)],
-    }
-
-
-def output_every(sc) -> int:
-    """Samples between recorded signals of a sampled-time scenario."""
-    return max(1, round(sc.simulation.output_dt / sc.timing.dt))
-
-
-def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "numpy") -> dict:
-    """``Result.meta`` of a sampled-time run of ``sc`` (``master``, ``slave``: its :class:`Side` objects)."""
-    tm = sc.timing
-    return {
-        "scenario": sc.name,
-        "title": sc.title,
-        "controller": controller,
-        "duration": T,
-        "method": f"RK4 x{tm.substeps} per sample, ZOH",
-        "rtol": None,
-        "atol": None,
-        "output_dt": output_every(sc) * tm.dt,
-        "peer_acceleration": (
-            f"filtered difference {tm.acceleration_cutoff_hz:g} Hz"
-            if sc.simulation.peer_acceleration == "filtered"
-            else "left out (zero)"
-        ),
-        "nfev": 4 * tm.substeps * round(T / tm.dt),
-        "timing": "sampled",
-        "dt": tm.dt,
-        "engine": engine,
-        "theta_md_names": list(master.model.theta_d_names),
-        "theta_sd_names": list(slave.model.theta_d_names),
-        "theta_k_names": list(master.model.theta_k_names),
-        **_task_meta(sc),
-        "adapt_kinematics": master.controller.adapt_kinematics,
-    }
-
-
-def _simulate_sampled(sc, controller: str, T: float, progress) -> Result:
+def _simulate_sampled(sc, controller: str, T: float, timing: SampledTiming, progress) -> Result:
     """Fixed-rate controllers with ZOH torques; plants by RK4 between samples (see sim.sampled)."""
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     x0 = initial_state(sc)
-    tm, se = sc.timing, sc.sensors
-    sensors = SensorModel(
-        encoder_counts=se.encoder_counts,
-        joint_noise_std=se.joint_noise_std,
-        task_noise_std=se.task_noise_std,
-        measure_velocity=se.measure_velocity,
-        seed=se.seed,
-    )
-    every = output_every(sc)
     wall = time.perf_counter()
     meta = sampled_meta(sc, controller, T, master, slave)
     try:
         r = simulate_sampled(
-            master,
-            slave,
-            ctrl_m,
-            ctrl_s,
-            x0["q_m"],
-            x0["q_s"],
-            x0,
+            (master.plant, slave.plant),
+            (ctrl_m, ctrl_s),
+            (x0["q_m"], x0["q_s"]),
+            ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
             T,
-            tm.dt,
-            substeps=tm.substeps,
-            sensors=sensors,
-            output_every=every,
+            timing,
+            seed=sc.sensors.seed,
             progress=progress,
             meta=meta,
         )

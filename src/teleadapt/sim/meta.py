@@ -1,0 +1,59 @@
+"""``Result.meta`` of a run: what a scenario's run records about itself (robot, task, settings).
+
+Shared by the NumPy engines (:mod:`teleadapt.sim.run`) and the compiled one (:mod:`teleadapt.fast.engine`),
+in a module of its own so that neither engine imports the other.
+"""
+
+from __future__ import annotations
+
+from .timing import SampledTiming, timing_of
+
+__all__ = ["output_every", "sampled_meta", "task_meta"]
+
+
+def task_meta(sc) -> dict:
+    """The robot and task of ``sc``: names, unit [m or px], settling threshold, true ``theta_k`` per side."""
+    return {
+        "robot": sc.robot,
+        "task_labels": list(sc.task_labels),
+        "task_unit": sc.task_unit,
+        "settling_threshold": sc.settling_threshold,
+        "theta_k_true_m": [float(v) for v in sc.master.robot.theta_k_values(sc.master.parameters)],
+        "theta_k_true_s": [float(v) for v in sc.slave.robot.theta_k_values(sc.slave.parameters)],
+    }
+
+
+def output_every(sc) -> int:
+    """Samples between recorded signals of a sampled-time scenario."""
+    timing = timing_of(sc)
+    assert isinstance(timing, SampledTiming), "output_every: a sampled-time scenario"
+    return timing.output_every
+
+
+def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "numpy") -> dict:
+    """``Result.meta`` of a sampled-time run of ``sc`` (``master``, ``slave``: its :class:`Side` objects)."""
+    tm = sc.timing
+    return {
+        "scenario": sc.name,
+        "title": sc.title,
+        "controller": controller,
+        "duration": T,
+        "method": f"RK4 x{tm.substeps} per sample, ZOH",
+        "rtol": None,
+        "atol": None,
+        "output_dt": output_every(sc) * tm.dt,
+        "peer_acceleration": (
+            f"filtered difference {tm.acceleration_cutoff_hz:g} Hz"
+            if sc.simulation.peer_acceleration == "filtered"
+            else "left out (zero)"
+        ),
+        "nfev": 4 * tm.substeps * round(T / tm.dt),
+        "timing": "sampled",
+        "dt": tm.dt,
+        "engine": engine,
+        "theta_md_names": list(master.model.theta_d_names),
+        "theta_sd_names": list(slave.model.theta_d_names),
+        "theta_k_names": list(master.model.theta_k_names),
+        **task_meta(sc),
+        "adapt_kinematics": master.controller.adapt_kinematics,
+    }
