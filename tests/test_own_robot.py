@@ -222,3 +222,57 @@ def test_inline_dh_rows_are_the_same_robot_as_the_written_urdf(tmp_path):
     r = ta.simulate(sc, "proposed", duration=1.0)
     e = np.linalg.norm(r.signals["x_m"] - r.signals["x_s"], axis=1)
     assert e[-1] < 0.5 * e[0]  # a DH robot runs and converges like any other
+
+
+def test_reproduce_with_the_compiled_engine_and_a_sweep_run_the_written_scenario(workspace, capsys):
+    """The same file through ``reproduce --engine compiled`` and through ``sweep`` (the compiled batch on the
+    embedded Dask cluster), varying a believed value by its dotted path."""
+    import pyarrow.parquet as pq
+
+    root, files = workspace
+    out = root / "results_compiled"
+    assert (
+        main(["reproduce", "--scenario", str(files["sampled"]), "--out", str(out), "--engine", "compiled", "--quiet"])
+        == 0
+    )
+    m = _metrics(out)["arm3_sampled/proposed"]
+    assert m["status"] == "ok" and m["final_position_error"] < 1e-3
+    sweep = root / "sweep"
+    code = main(
+        [
+            "sweep",
+            str(files["sampled"]),
+            "--vary",
+            "both.believed.link3_mass=uniform(0.1,0.14)",
+            "--runs",
+            "4",
+            "--duration",
+            "2",
+            "--controllers",
+            "proposed",
+            "--out",
+            str(sweep),
+            "--quiet",
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    table = pq.read_table(sweep / "results.parquet")
+    assert table.num_rows == 4 and sum(table.column("diverged").to_pylist()) == 0
+    rms = table.column("rms_position_error").to_pylist()
+    # every run with its own believed forearm mass (link2_mass would not do: in joint-frame standard
+    # parameters a link's mass enters only where its frame origin moves, and the shoulder's is on the yaw axis)
+    assert len(set(rms)) == 4
+
+
+def test_reproduce_refuses_a_scenario_whose_start_is_out_of_reach_before_writing(workspace, capsys):
+    root, files = workspace
+    bad = root / "scenarios" / "unreachable.toml"
+    text = files["continuous"].read_text()
+    doc = tomllib.loads(text)
+    line = next(ln for ln in text.splitlines() if ln.startswith("x0 = "))
+    bad.write_text(text.replace(line, "x0 = [3.0, 0.0, 0.0]", 1).replace(f'name = "{doc["name"]}"', 'name = "far"'))
+    out = root / "results_unreachable"
+    assert main(["reproduce", "--scenario", str(bad), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "master.x0" in err and "is not reachable" in err
+    assert not out.exists()

@@ -7,10 +7,10 @@ What it chooses, and why (the written file says it too):
   master starts there, the slave ``offset`` [m] (default 2 % of the reach) away along every task axis,
   both found again by inverse kinematics from that configuration (``ik_seed``), so the file is the same
   pose whatever the IK's home;
-* **believed values** — every uncertain value off its true one by ``margin`` (default 20 %): the inertial
-  values below (links believed lighter), the lengths above, so that
+* **believed values** — every uncertain value off its true one by ``margin`` (default 20 %), above or
+  below as keeps the loop gains through the peer smallest (:func:`_believed`), so that
   ``theta_hat(0) = theta(believed)`` is wrong in both the dynamics and the kinematics, as in the paper's
-  studies (why lighter: :func:`_believed`);
+  studies;
 * **gains** — ``K`` so that the fastest velocity-loop rate ``r_max = max eig(M^-1 J_hat^T K J_hat)`` at the
   start is ``RATE_TARGET`` (100 1/s): a 1 kHz controller then runs at ``r_max dt = 0.1``, well inside the
   rule ``r_max dt <= 0.35`` of :mod:`teleadapt.control.tuning`; ``alpha`` (the position-error rate of
@@ -34,6 +34,18 @@ __all__ = ["add_parser", "scenario_text", "RATE_TARGET"]
 
 #: Fastest velocity-loop rate [1/s] the chosen ``K`` gives at the start (``r_max dt = 0.1`` at 1 kHz).
 RATE_TARGET = 100.0
+#: Decay rate [1/s] of a redundant arm's null-space modes under the joint damping ``k_D`` chosen for it.
+NULL_RATE = 20.0
+
+
+def _gain_for_rate(M, J_hat, k_D: float, rate) -> float:
+    """The scalar ``K`` with ``rate(M, J_hat, K, k_D) = RATE_TARGET`` (bisection in log K; the rate grows
+    with ``K``)."""
+    lo, hi = 1e-9, 1e9
+    for _ in range(100):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if rate(M, J_hat, mid, k_D) < RATE_TARGET else (lo, mid)
+    return math.sqrt(lo * hi)
 
 
 def add_parser(sub) -> None:
@@ -144,23 +156,89 @@ def _start_pose(model, p, n: int, seed: int) -> np.ndarray:
     return best
 
 
-def _believed(desc, margin: float) -> dict[str, float]:
-    """Believed values: every inertial value ``margin`` below its true one (links believed lighter), every
-    kinematic length ``margin`` longer.
+def _loop_gain(desc, q0):
+    """``given -> (J J_hat^+, P)`` at the start ``q0`` [rad], ``P = J M^-1 M_hat J_hat^+`` (both (m, m)), with the
+    estimates of the believed values ``given`` (see :func:`_believed`); None where ``M_hat`` is not positive
+    definite."""
+    from .models.model import side_model
 
-    The signs matter once the peer's acceleration is not exact (sampled controllers, docs/architecture.md
-    "peer acceleration"): on the sliding manifold the common motion of the two arms is fed back with gain
-    ``1 / (a b)`` for ``J_hat_m = a J_m``, ``J_hat_s = b J_s``, and the loop through ``M_hat J_hat^-1 xdd_peer``
-    with gain about ``(M_hat / M) / a`` per side: longer believed links (``a, b > 1``) and lighter believed
-    links keep both below one.  Estimates off the other way make the same gains exceed one and the
-    common motion grow (measured on a 3-DOF URDF arm: non-finite at 0.14 s, at 1 kHz and in continuous time
-    with a filtered peer acceleration)."""
-    kinematic = set(desc.kinematic)
-    out = {}
-    for prm in desc.parameters:
-        if prm.nominal != 0.0:
-            out[prm.name] = prm.nominal * (1.0 + margin if prm.name in kinematic else 1.0 - margin)
-    return out
+    bare = side_model(desc, "environment", active=(False, False, False))
+    q = np.asarray(q0, float)
+    p_true = bare.parameter_vector(desc.values())
+    J, M = bare.J(q, p_true), bare.M(q, p_true)
+    Y_M = bare.Y_M(q)
+
+    def P(given: dict):
+        theta_d = bare.theta_d(bare.parameter_vector(desc.values(given)))
+        M_hat = np.array([Y_M[j] @ theta_d for j in range(desc.n)]).T
+        if np.linalg.eigvalsh(0.5 * (M_hat + M_hat.T))[0] <= 0.0:
+            return None
+        J_hat_inv = np.linalg.pinv(bare.J_k(q, desc.theta_k_values(given)))
+        return J @ J_hat_inv, J @ np.linalg.solve(M, M_hat) @ J_hat_inv
+
+    return P
+
+
+#: Up to this many uncertain values every combination of signs is tried; above, coordinate descent.
+EXHAUSTIVE_SIGNS = 10
+
+
+def _believed(sides, margin: float) -> list[dict[str, float]]:
+    """Believed values of each side ``(desc, q0)``: every non-zero uncertain value ``margin`` above or below
+    its true one, the signs chosen so that the loop gains through the peer are as far below one as these
+    margins allow (the same signs on both sides when they are the same robot).
+
+    The signs matter (docs/architecture.md, "What init-scenario chooses"): on the sliding manifold the two
+    arms' common motion is fed back through the kinematic gain ``J_m J_hat_m^+ J_s J_hat_s^+`` and the
+    acceleration loop through ``P_m P_s``, ``P = J M^-1 M_hat J_hat^+``; where an eigenvalue of either
+    reaches one the exact loop is singular (a filtered one unstable), and on the way the common motion is
+    amplified by ``1 / (1 - lambda)``.  Lighter believed links shrink ``P``, a larger believed Jacobian
+    both, but a length enters both (``M`` grows with it), so the signs are searched: the larger spectral
+    radius of the two products at the start is minimised over the sign patterns with ``M_hat`` positive
+    definite (all of them up to :data:`EXHAUSTIVE_SIGNS` values, coordinate descent from "inertial values
+    low, kinematic ones high" above)."""
+    import itertools
+
+    (dm, qm), (ds, qs) = sides
+    same = dm == ds
+    groups = [(dm, (_loop_gain(dm, qm), _loop_gain(ds, qs) if same else None))]
+    if not same:
+        groups.append((ds, (_loop_gain(ds, qs), None)))
+    out = []
+    for desc, gains in groups:
+        nominal = {prm.name: prm.nominal for prm in desc.parameters if prm.nominal != 0.0}
+        names = list(nominal)
+        theta_k0 = desc.theta_k_values()
+
+        def values(signs, nominal=nominal, names=names):
+            return {k: nominal[k] * (1.0 + sg * margin) for k, sg in zip(names, signs, strict=True)}
+
+        def cost(signs, gains=gains, values=values) -> float:
+            given = values(signs)
+            Pm, Ps = gains[0](given), (gains[1] or gains[0])(given)
+            if Pm is None or Ps is None:
+                return math.inf
+            return max(float(np.max(np.abs(np.linalg.eigvals(a @ b)))) for a, b in zip(Pm, Ps, strict=True))
+
+        start = [
+            1.0 if not np.allclose(desc.theta_k_values({k: nominal[k] * (1.0 + margin)}), theta_k0) else -1.0
+            for k in names
+        ]
+        if len(names) <= EXHAUSTIVE_SIGNS:
+            best = list(min(itertools.product((-1.0, 1.0), repeat=len(names)), key=cost))
+        else:
+            best, c_best, improved = start, cost(start), True
+            while improved:
+                improved = False
+                for i in range(len(names)):
+                    trial = [*best[:i], -best[i], *best[i + 1 :]]
+                    c = cost(trial)
+                    if c < c_best:
+                        best, c_best, improved = trial, c, True
+        if not math.isfinite(cost(best)):
+            raise ValueError(f"{desc.name}: no believed values {margin:.0%} off keep the estimated inertia positive")
+        out.append(values(best))
+    return out * 2 if same else out
 
 
 def _fmt(v: float) -> str:
@@ -229,8 +307,9 @@ def scenario_text(
     add(f"gravity = {_fmt(gravity)}                      # m/s^2 along the robot's gravity direction")
     add('parameterization = "base"           # the identifiable combinations of the uncertain inertial values')
     sides = {}
-    for tag, desc, q0, x0 in (("master", dm, q_m, x_m), ("slave", ds, q_s, x_s)):
-        believed = _believed(desc, margin)
+    believed_all = _believed(((dm, q_m), (ds, q_s)), margin)
+    sides_info = (("master", dm, q_m, x_m, believed_all[0]), ("slave", ds, q_s, x_s, believed_all[1]))
+    for tag, desc, q0, x0, believed in sides_info:
         sides[tag] = (desc, q0, x0, believed)
         add("")
         add(f"[{tag}]")
@@ -241,8 +320,8 @@ def scenario_text(
             add(f"task_axes = {list(task_axes)}")
         add(f"x0 = {_vec(x0)}          # start [{desc.task_unit}], by inverse kinematics from ik_seed")
         add(f"ik_seed = {_vec(q0)}     # rad")
-        add(f"# what the controller believes: inertial values {margin:.0%} below the true (file) ones,")
-        add(f"# lengths {margin:.0%} longer (why these signs: teleadapt.init_scenario._believed)")
+        add(f"# what the controller believes: every uncertain value {margin:.0%} off its true (file) value, above or")
+        add("# below as keeps the loop gains through the peer smallest (teleadapt.init_scenario._believed)")
         add("believed = { " + ", ".join(f"{k} = {_fmt(v)}" for k, v in believed.items()) + " }")
         if motion == "contact" and tag == "master":
             add("# the operator (7): a hand of 0.5 kg on a 50 N/m, 5 N s/m grip pushing 2 N along the first axis")
@@ -261,11 +340,21 @@ def scenario_text(
     sc = resolve_scenario(parse_scenario(doc, base_dir=folder))
     ms = build_sides(sc, "proposed")
     gains = {}
+    redundant = dm.m < dm.n
+    # a redundant arm: its null-space motion is held by a null-space term towards the start posture and
+    # damped by -k_D s (the law's task feedback does not see it), k_D making those modes decay at
+    # NULL_RATE; K then fills the rest of the rate budget
+    k_D = 0.0
+    if redundant:
+        k_D = min(
+            NULL_RATE * float(np.linalg.eigvalsh(side.model.M(np.asarray(spec.q0, float), side.p))[0])
+            for side, spec in zip(ms, (sc.master, sc.slave), strict=True)
+        )
     for side, spec, tag in zip(ms, (sc.master, sc.slave), "ms", strict=True):
         q = np.asarray(spec.q0, float)
         M = side.model.M(q, side.p)
         J_hat = side.model.J_k(q, np.asarray(spec.theta_hat_k0, float))
-        gains[f"K_{tag}"] = RATE_TARGET / velocity_loop_rate(M, J_hat, 1.0)
+        gains[f"K_{tag}"] = _gain_for_rate(M, J_hat, k_D, velocity_loop_rate)
         # adaptation: L ~ 1 / |Y|^2 at a unit reference motion, so the estimates respond in about a second
         n = spec.robot.n
         Y_d = side.model.Y_d(q, np.zeros(n), np.ones(n), np.ones(n))
@@ -280,6 +369,10 @@ def scenario_text(
     add("# r_max dt = 0.1 at 1 kHz (the rule r_max dt <= 0.35: teleadapt.control.tuning); alpha: position-error")
     add("# rate [1/s]; L_*d, L_*k: adaptation gains, 1/|Y|^2 of the regressors at the start (unit rates)")
     add("alpha = 1.0")
+    if redundant:
+        add(f"null_space_gain = 1.0                # 1/s: the {dm.n - dm.m} redundant joint(s) pulled towards q_null")
+        add(f"q_null = {_vec(q_m)}   # rad: the master's start posture")
+        add(f"joint_damping = {k_D:.4g}             # N m s/rad: null-space modes decay at {NULL_RATE:g} 1/s")
     for key in ("K_m", "K_s", "L_md", "L_sd", "L_mk", "L_sk"):
         add(f"{key} = {gains[key]:.4g}")
     add("")

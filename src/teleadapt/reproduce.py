@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -91,6 +92,13 @@ def add_parser(subparsers) -> None:
         metavar="FMT[,FMT...]",
         help="the files of every run's signals, comma-separated from csv, parquet, mat (default: csv)",
     )
+    rep.add_argument(
+        "--engine",
+        choices=("numpy", "compiled"),
+        default="numpy",
+        help="numpy (default: the reference engines) or compiled (Numba; sampled time: a continuous scenario "
+        "runs as its 1 kHz sampled counterpart, and the report says so)",
+    )
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=handle)
 
@@ -132,11 +140,18 @@ def handle(args) -> int:
 
     paths = [resolve(p) for p in args.scenario] if args.scenario else builtin_scenarios()
     scenarios = {}
-    for path in paths:  # validate everything before anything is written
+    from .sim.build import resolve_scenario
+
+    for path in paths:  # validate (and resolve: start poses, estimates) everything before anything is written
         try:
             sc = load_scenario(path)
             if args.duration is not None:
                 sc = with_duration(sc, args.duration, field="--duration")
+            if args.engine == "compiled" and sc.timing.policy == "continuous":
+                from .fast.engine import as_sampled
+
+                sc = dataclasses.replace(as_sampled(sc), title=f"{sc.title} (its 1 kHz sampled counterpart)")
+            sc = resolve_scenario(sc)
         except ScenarioError as exc:
             if exc.field == "scenario":  # the file itself: its message names it
                 return _error(str(exc).removeprefix("scenario: "))
@@ -158,10 +173,10 @@ def handle(args) -> int:
             print(
                 f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr
             )
-        return _run_all(runs, scenarios, folder, args.quiet)
+        return _run_all(runs, scenarios, folder, args.quiet, args.engine)
 
 
-def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool) -> int:
+def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = "numpy") -> int:
     from tqdm import tqdm
 
     from .analysis import plots
@@ -203,7 +218,7 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool) -> int:
 
                 failure = None
                 try:
-                    r = simulate(sc, ctrl, progress=progress)
+                    r = simulate(sc, ctrl, engine=engine, progress=progress)
                 except SimulationError as exc:
                     reason = re.sub(r"^t = [^:]* s: ", "", str(exc).removeprefix(f"{key}: "))
                     r, failure = exc.result, {"time_s": exc.time, "reason": reason}
