@@ -16,25 +16,21 @@ import time
 
 import numpy as np
 
-from teleadapt.fast import as_sampled
-from teleadapt.scenarios.catalog import builtin_path
-from teleadapt.scenarios.schema import load_scenario
-from teleadapt.sim.build import build_sampled, initial_state
-from teleadapt.sim.channel import OneSampleChannel
+import teleadapt as ta
 
 
 def main(seconds: float = 2.0, scenario: str = "rehab_experiment") -> float:
-    sc = as_sampled(load_scenario(builtin_path(scenario)))  # a continuous one at 1 kHz
-    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
+    sc = ta.resolve_scenario(ta.as_sampled(ta.load_scenario(ta.builtin_scenario(scenario))))  # at 1 kHz
+    master, slave, ctrl_m, ctrl_s = ta.build_sampled(sc, "proposed")
     dt = ctrl_m.dt
-    x0 = initial_state(sc)
     tags = ("m", "s")
     plant = {"m": master.plant, "s": slave.plant}
     ctrl = {"m": ctrl_m, "s": ctrl_s}
-    q = {tag: x0[f"q_{tag}"].copy() for tag in tags}
+    side = {"m": sc.master, "s": sc.slave}  # start pose and initial estimates, resolved
+    q = {tag: np.array(side[tag].q0) for tag in tags}
     qd = {tag: np.zeros(plant[tag].model.n) for tag in tags}  # the joint count comes from the model
     rng = np.random.default_rng(sc.sensors.seed)  # the sensors' noise
-    channel = OneSampleChannel(dt)
+    channel = ta.OneSampleChannel(dt)
 
     def sense(tag, t):  # read_encoders + read_task_sensor
         x, xd, _ = plant[tag].task(t, q[tag], qd[tag])
@@ -43,7 +39,7 @@ def main(seconds: float = 2.0, scenario: str = "rehab_experiment") -> float:
     state = {}
     for tag in tags:  # at rest at the known start pose
         x_start = plant[tag].task(0.0, q[tag], qd[tag])[0]
-        state[tag] = ctrl[tag].init(q[tag], x_start, x0[f"theta_hat_{tag}d"], x0[f"theta_hat_{tag}k"])
+        state[tag] = ctrl[tag].init(q[tag], x_start, side[tag].theta_hat_d0, side[tag].theta_hat_k0)
         channel.prime(tag, ctrl[tag].message(state[tag]))  # what the peer holds before our first message
     step_times = []
     for k in range(round(seconds / dt)):

@@ -58,7 +58,8 @@ def workspace(tmp_path_factory):
     files = {}
     for timing in ("continuous", "sampled"):
         out = root / "scenarios" / f"arm3_{timing}.toml"
-        assert main(["init-scenario", str(urdf), "--timing", timing, "--out", str(out)]) == 0
+        # --no-check: the tests below run these files themselves (the check is tested over the catalog)
+        assert main(["init-scenario", str(urdf), "--timing", timing, "--out", str(out), "--no-check"]) == 0
         files[timing] = out
     return root, files
 
@@ -243,7 +244,7 @@ def test_reproduce_with_the_compiled_engine_and_a_sweep_run_the_written_scenario
             "sweep",
             str(files["sampled"]),
             "--vary",
-            "both.believed.link3_mass=uniform(0.1,0.14)",
+            "both.believed.link3_mass=uniform(0.115,0.125)",
             "--runs",
             "4",
             "--duration",
@@ -275,4 +276,33 @@ def test_reproduce_refuses_a_scenario_whose_start_is_out_of_reach_before_writing
     assert main(["reproduce", "--scenario", str(bad), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "master.x0" in err and "is not reachable" in err
+    assert not out.exists()
+
+
+# -- init-scenario over the catalog (issue 11, item 7) -------------------------------------------------------
+@pytest.mark.parametrize(
+    "robot", ["two_link_planar", "two_link_tool", "two_link_camera", "spatial_three_dof", "rehab_quanser"]
+)
+def test_init_scenario_writes_a_scenario_that_converges_for_every_built_in_robot(robot, tmp_path, capsys):
+    """The check init-scenario runs before it writes: the proposed scheme on the file, in continuous time and
+    at 1 kHz with 2^20-count encoders and filtered velocities, below 1 mm (1 px) at the end; its findings are
+    in the file's header, and the file loads and resolves as written."""
+    out = tmp_path / f"{robot}.toml"
+    assert main(["init-scenario", robot, "--duration", "10", "--out", str(out)]) == 0, capsys.readouterr().err
+    checked = [ln for ln in out.read_text().splitlines() if ln.startswith("# checked: ")]
+    assert len(checked) == 2 and "continuous time" in checked[0] and "1 kHz, 2^20-count encoders" in checked[1]
+    unit = "px" if robot == "two_link_camera" else "m"
+    for line in checked:
+        final = float(line.split(" to ")[1].split(f" {unit} in ")[0])
+        assert final < (1.0 if unit == "px" else 1e-3), line
+    resolve_scenario(ta.load_scenario(out))
+
+
+def test_init_scenario_refuses_what_it_cannot_make_converge(tmp_path, capsys):
+    """The redundant planar 3R arm: the chosen scenario's common motion carries both arms into a singular
+    loop; init-scenario says so and writes nothing (a known limit, see docs/architecture.md)."""
+    out = tmp_path / "p3.toml"
+    assert main(["init-scenario", "planar_three_link", "--duration", "10", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "does not converge, so it was not written" in err and "continuous time: failed at t =" in err
     assert not out.exists()

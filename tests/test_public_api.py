@@ -36,6 +36,15 @@ PUBLIC = {
     "summary": "teleadapt.analysis.metrics:summary",
     "load_robot": "teleadapt.robot:load_model",
     "check_model": "teleadapt.check:check_model",
+    "resolve_scenario": "teleadapt.sim.build:resolve_scenario",
+    "build_sampled": "teleadapt.sim.build:build_sampled",
+    "as_sampled": "teleadapt.fast.engine:as_sampled",
+    "Plant": "teleadapt.sim.plant:Plant",
+    "IdealChannel": "teleadapt.sim.channel:IdealChannel",
+    "OneSampleChannel": "teleadapt.sim.channel:OneSampleChannel",
+    "Measurement": "teleadapt.sim.signals:Measurement",
+    "Message": "teleadapt.sim.signals:Message",
+    "SampledPEB": "teleadapt.control.sampled:SampledPEB",
 }
 
 

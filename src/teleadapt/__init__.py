@@ -23,6 +23,15 @@ name                   what it is (where it lives)
 ``summary``            every metric of one run, JSON-ready (:mod:`teleadapt.analysis.metrics`)
 ``load_robot``         compile a robot into NumPy functions (:func:`teleadapt.robot.load_model`)
 ``check_model``        check a compiled robot's identities (:mod:`teleadapt.check`)
+``resolve_scenario``   derive a scenario's start pose and initial estimates, checked (:mod:`teleadapt.sim.build`)
+``build_sampled``      a sampled scenario's plants and real-time controllers (same)
+``as_sampled``         a continuous scenario as its 1 kHz counterpart (:mod:`teleadapt.fast.engine`)
+``Plant``              a true robot with its operator or environment and sensors (:mod:`teleadapt.sim.plant`)
+``IdealChannel``,      what each side receives of the other and when: at once, or one sample later
+``OneSampleChannel``   (:mod:`teleadapt.sim.channel`)
+``Measurement``,       a side's own sensor readings; what it sends its peer (:mod:`teleadapt.sim.signals`)
+``Message``
+``SampledPEB``         the real-time controller: ``init`` / ``step`` / ``message`` (:mod:`teleadapt.control.sampled`)
 ``__version__``        the installed distribution's version
 =====================  ====================================================================
 
@@ -44,6 +53,15 @@ _API = {
     "summary": ("teleadapt.analysis.metrics", "summary"),
     "load_robot": ("teleadapt.robot", "load_model"),
     "check_model": ("teleadapt.check", "check_model"),
+    "resolve_scenario": ("teleadapt.sim.build", "resolve_scenario"),
+    "build_sampled": ("teleadapt.sim.build", "build_sampled"),
+    "as_sampled": ("teleadapt.fast.engine", "as_sampled"),
+    "Plant": ("teleadapt.sim.plant", "Plant"),
+    "IdealChannel": ("teleadapt.sim.channel", "IdealChannel"),
+    "OneSampleChannel": ("teleadapt.sim.channel", "OneSampleChannel"),
+    "Measurement": ("teleadapt.sim.signals", "Measurement"),
+    "Message": ("teleadapt.sim.signals", "Message"),
+    "SampledPEB": ("teleadapt.control.sampled", "SampledPEB"),
 }
 
 __all__ = sorted(_API) + ["__version__"]

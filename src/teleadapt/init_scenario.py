@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -70,6 +71,12 @@ def add_parser(sub) -> None:
     p.add_argument("--gravity", type=float, default=9.81, help="[m/s^2] (default 9.81; 0 for a horizontal robot)")
     p.add_argument("--seed", type=int, default=0, help="seed of the start-pose search (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite FILE.toml if it exists")
+    p.add_argument(
+        "--no-check",
+        action="store_true",
+        help="write the file without first running it (by default the proposed scheme is run on it, in "
+        "continuous time and at 1 kHz with encoders, and the file is written only if both converge)",
+    )
     p.set_defaults(func=handle)
 
 
@@ -116,9 +123,78 @@ def handle(args) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"teleadapt init-scenario: {exc}", file=sys.stderr)
         return 2
-    out.write_text(text, encoding="utf-8")
+    if not args.no_check:
+        print("teleadapt init-scenario: running the proposed scheme on it (--no-check skips this) ...", file=sys.stderr)
+        ok, lines = check_scenario_text(text, out.parent)
+        if not ok:
+            print(
+                "teleadapt init-scenario: the scenario chosen for this robot does not converge, so it was not "
+                "written:\n  " + "\n  ".join(lines) + "\n(write it anyway with --no-check and tune it by hand: "
+                "docs/architecture.md, 'What init-scenario chooses')",
+                file=sys.stderr,
+            )
+            return 1
+        text = text.replace(_CHECK_MARK, "\n".join(f"# checked: {line}" for line in lines), 1)
+    out.write_text(text.replace(_CHECK_MARK + "\n", ""), encoding="utf-8")
     print(f"wrote {out}: run it with  teleadapt reproduce --scenario {out}")
     return 0
+
+
+#: Integrator steps the continuous check may take (the catalog's scenarios need 2,000-10,000).
+CHECK_MAX_STEPS = 100_000
+
+#: Where the results of :func:`check_scenario_text` go in the written file.
+_CHECK_MARK = "# @check@"
+
+
+def check_scenario_text(text: str, folder: Path) -> tuple[bool, list[str]]:
+    """Run the proposed scheme on the scenario ``text`` (robot paths relative to ``folder``) for its whole
+    duration, in continuous time and at 1 kHz with 2^20-count encoders and filtered velocities (the file's
+    own timing and its counterpart); converged when both runs end with ``||x_m - x_s||`` below the
+    settling threshold (1 mm, or 1 px).  Returns ``(ok, one line per run)``."""
+    import dataclasses
+    import tomllib
+
+    from .analysis.metrics import settling_threshold
+    from .fast.engine import as_sampled
+    from .scenarios.schema import SensorSpec, TimingSpec, parse_scenario
+    from .sim.closed_loop import SimulationError
+    from .sim.run import simulate
+
+    sc = parse_scenario(tomllib.loads(text), base_dir=folder)
+    if sc.timing.policy == "sampled":
+        continuous = dataclasses.replace(
+            sc,
+            timing=TimingSpec("continuous", 1e-3, 1, sc.timing.velocity_cutoff_hz, sc.timing.acceleration_cutoff_hz),
+            simulation=dataclasses.replace(sc.simulation, peer_acceleration="exact"),
+        )
+        sampled = sc
+    else:
+        continuous = sc
+        sampled = dataclasses.replace(as_sampled(sc), sensors=SensorSpec(2**20, 0.0, 0.0, False, 0))
+    # a well-tuned scenario takes a few thousand integrator steps: one that needs CHECK_MAX_STEPS is too stiff
+    continuous = dataclasses.replace(
+        continuous, simulation=dataclasses.replace(continuous.simulation, max_steps=CHECK_MAX_STEPS)
+    )
+    threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
+    unit = sc.task_unit
+    ok, lines = True, []
+    for what, case in (("continuous time", continuous), ("1 kHz, 2^20-count encoders", sampled)):
+        try:
+            r = simulate(case, "proposed")
+        except SimulationError as exc:
+            ok = False
+            reason = re.sub(r"^t = [^:]* s: ", "", str(exc).split(": ", 1)[-1])
+            lines.append(f"{what}: failed at t = {exc.time:.3g} s: {reason[:300]}")
+            continue
+        e = np.linalg.norm(r.signals["x_m"] - r.signals["x_s"], axis=1)
+        good = bool(e[-1] < threshold)
+        ok &= good
+        lines.append(
+            f"{what}: the proposed scheme's |x_m - x_s| goes from {e[0]:.3g} to {e[-1]:.3g} {unit} in "
+            f"{r.t[-1]:g} s" + ("" if good else f", not below {threshold:g} {unit}")
+        )
+    return ok, lines
 
 
 def _robot_entry(spec: str, folder: Path) -> str:
@@ -300,6 +376,7 @@ def scenario_text(
     what = dm.name if dm == ds else f"{dm.name} (master) and {ds.name} (slave)"
     add(f"# {what}: {motion} motion, written by `teleadapt init-scenario` (see its --help for the choices).")
     add("# Every value is in SI units; edit freely: `teleadapt reproduce --scenario THIS_FILE` validates it first.")
+    add(_CHECK_MARK)
     add(f'name = "{name}"')
     add(f'title = "{what}, {motion} motion, uncertain kinematics and dynamics"')
     add(f"duration = {_fmt(duration)}                     # s")

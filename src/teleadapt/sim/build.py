@@ -84,7 +84,12 @@ def resolve_scenario(sc):
             th_k = tuple(float(v) for v in spec.robot.theta_k_values(_robot_given(spec, spec.believed)))
         th_d = spec.theta_hat_d0
         if th_d is None:
-            th_d = tuple(float(v) for v in model.theta_d(model.parameter_vector(_side_values(spec, spec.believed))))
+            p_hat = model.parameter_vector(_side_values(spec, spec.believed))
+            f0 = spec.force(0.0)  # the exogenous force f*(0) (a grip's anchor included): believed as it is
+            for axis, idx in enumerate(model.force_index):
+                if idx >= 0:
+                    p_hat[idx] = f0[axis]
+            th_d = tuple(float(v) for v in model.theta_d(p_hat))
         elif len(th_d) != model.p_d:
             raise ScenarioError(
                 f"{name}.theta_hat_d0",
