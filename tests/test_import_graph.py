@@ -10,6 +10,9 @@ components (Tarjan) with more than one module, or a module importing itself.
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
@@ -155,3 +158,41 @@ def test_an_acyclic_package_passes(tmp_path):
         },
     )
     assert cycles(import_graph(tmp_path, "pkg")) == []
+
+
+def test_validating_a_scenario_imports_neither_sim_nor_control_and_derives_nothing(tmp_path):
+    """Issue 11, item 3: ``load_scenario`` checks every field (a URDF robot's file is read) but derives no
+    model: neither ``teleadapt.sim`` nor ``teleadapt.control`` is imported, nor ``teleadapt.models.model``,
+    the module that derives and compiles side models."""
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(
+        '<?xml version="1.0"?><robot name="arm"><link name="base"/>'
+        '<link name="a"><inertial><origin xyz="0.1 0 0"/><mass value="1"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+        '<link name="b"><inertial><origin xyz="0.1 0 0"/><mass value="1"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+        '<joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/></joint>'
+        '<joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0.3 0 0"/>'
+        '<axis xyz="0 0 1"/></joint></robot>'
+    )
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        'name = "s"\nduration = 1.0\ncontrollers = ["proposed"]\nrobot = "arm.urdf"\n'
+        "[master]\ntask_axes = [0, 1]\nx0 = [0.3, 0.2]\nbelieved = { link2_mass = 0.8 }\n"
+        "[slave]\ntask_axes = [0, 1]\nx0 = [0.32, 0.2]\nbelieved = { link2_mass = 0.8 }\n"
+        "[gains]\nalpha = 1.0\nK_m = 5.0\nK_s = 5.0\nL_md = 0.1\nL_sd = 0.1\nL_mk = 0.1\nL_sk = 0.1\n"
+    )
+    code = f"""
+        import sys
+        import teleadapt as ta
+        for path in (ta.builtin_scenario("contact_motion"), {str(scenario)!r}):
+            sc = ta.load_scenario(path)
+        print(sc.master.robot.n, sc.master.theta_hat_d0)
+        print(sorted(m for m in sys.modules if m.startswith(("teleadapt.sim", "teleadapt.control",
+                                                               "teleadapt.models.model"))))
+    """
+    out = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    first, second = out.stdout.strip().splitlines()
+    assert first == "2 None"  # the URDF was read; theta_hat_d0 (from `believed`) is not derived yet
+    assert second == "[]"

@@ -126,3 +126,14 @@ def test_anchor_readings_differ_in_the_initial_force():
     # K_h x_m(0) = 1000 [0.6, 0.2] N pulls the master towards the base in the literal reading
     np.testing.assert_allclose(f_lit, -1000.0 * np.array([0.6, 0.2]), rtol=0.02)
     assert np.linalg.norm(f_anc) < 0.01 * np.linalg.norm(f_lit)
+
+
+def test_the_names_the_schema_accepts_are_the_ones_the_code_implements():
+    """teleadapt.options lists the choices so that validation needs no implementation module; they must be
+    exactly what control.peb and sim.closed_loop implement."""
+    from teleadapt.control.peb import CONTROLLERS
+    from teleadapt.options import CONTROLLER_NAMES, PEER_ACCELERATION
+    from teleadapt.sim import closed_loop
+
+    assert set(CONTROLLERS) == set(CONTROLLER_NAMES)
+    assert closed_loop.PEER_ACCELERATION == PEER_ACCELERATION
