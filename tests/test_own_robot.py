@@ -306,3 +306,28 @@ def test_init_scenario_refuses_what_it_cannot_make_converge(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "does not converge, so it was not written" in err and "continuous time: failed at t =" in err
     assert not out.exists()
+
+
+def test_init_scenario_pairs_two_different_robots(workspace, tmp_path, capsys):
+    """A built-in master with the URDF arm as slave: one task (3-D position, metres), two robots, each side's
+    believed values searched for its own robot; the check converges."""
+    root, _ = workspace
+    out = tmp_path / "mixed.toml"
+    code = main(
+        [
+            "init-scenario",
+            "spatial_three_dof",
+            "--slave",
+            str(root / "arms" / "arm3.urdf"),
+            "--duration",
+            "10",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    sc = resolve_scenario(ta.load_scenario(out))
+    assert sc.robot == "spatial_three_dof+arm3" and sc.slave.robot.name == "arm3"
+    assert set(sc.master.believed) <= set(sc.master.robot.parameter_names)
+    assert set(sc.slave.believed) <= set(sc.slave.robot.parameter_names)
+    assert sum(ln.startswith("# checked: ") for ln in out.read_text().splitlines()) == 2

@@ -59,7 +59,10 @@ def add_parser(sub) -> None:
     p.add_argument("master", metavar="MASTER", help="the master robot: a built-in name or a URDF file")
     p.add_argument("--slave", default=None, metavar="SLAVE", help="the slave robot (default: the master's)")
     p.add_argument(
-        "--motion", choices=("free", "contact"), default="free", help="free motion or contact (default free)"
+        "--motion",
+        choices=("free",),
+        default="free",
+        help="free motion (contact is not offered yet: every contact scenario it wrote failed its own check)",
     )
     p.add_argument("--timing", choices=("continuous", "sampled"), default="continuous", help="default continuous")
     p.add_argument("--out", required=True, metavar="FILE.toml", help="the scenario file to write (not overwritten)")
@@ -400,15 +403,6 @@ def scenario_text(
         add(f"# what the controller believes: every uncertain value {margin:.0%} off its true (file) value, above or")
         add("# below as keeps the loop gains through the peer smallest (teleadapt.init_scenario._believed)")
         add("believed = { " + ", ".join(f"{k} = {_fmt(v)}" for k, v in believed.items()) + " }")
-        if motion == "contact" and tag == "master":
-            add("# the operator (7): a hand of 0.5 kg on a 50 N/m, 5 N s/m grip pushing 2 N along the first axis")
-            add(
-                'operator = { m = 0.5, b = 5.0, k = 50.0, anchor = "initial", '
-                f'force = {{ kind = "constant", value = {_vec([2.0] + [0.0] * (desc.m - 1))} }} }}'
-            )
-        if motion == "contact" and tag == "slave":
-            add("# the environment (8): a 200 N/m, 2 N s/m spring at rest at the slave's start")
-            add('environment = { m = 0.0, b = 2.0, k = 200.0, anchor = "initial" }')
     # gains: first a provisional document to size them from the resolved start
     doc = tomllib.loads(
         "\n".join(lines) + "\n[gains]\nalpha = 1.0\nK_m = 1.0\nK_s = 1.0\nL_md = 1.0\n"
