@@ -22,6 +22,7 @@ Descriptions come from :func:`chain_description` (joints and links, URDF style o
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import inspect
 import math
@@ -42,6 +43,8 @@ __all__ = [
     "Parameter",
     "RobotDescription",
     "ChainData",
+    "JointLimits",
+    "JointFriction",
     "DescriptionError",
     "chain_description",
     "urdf_description",
@@ -101,6 +104,25 @@ class ChainData:
     task_map: Callable[[dict], tuple[np.ndarray, np.ndarray]] = field(repr=False, compare=False)
 
 
+@dataclass(frozen=True)
+class JointLimits:
+    """One joint's URDF ``<limit>``: ``lower`` / ``upper`` [rad], ``effort`` [N m], ``velocity`` [rad/s];
+    None where the URDF gives none (``lower`` / ``upper`` of a ``continuous`` joint)."""
+
+    lower: float | None = None
+    upper: float | None = None
+    effort: float | None = None
+    velocity: float | None = None
+
+
+@dataclass(frozen=True)
+class JointFriction:
+    """One joint's URDF ``<dynamics>``: viscous ``damping`` [N m s/rad] and Coulomb ``friction`` [N m]."""
+
+    damping: float = 0.0
+    friction: float = 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class RobotDescription:
     """Everything the model compiler needs about one robot (see the module docstring).
@@ -109,7 +131,9 @@ class RobotDescription:
     ``build(gravity)`` derives the :class:`~teleadapt.models.symbolic.SymbolicArm` for a gravitational
     acceleration [m/s^2] along ``gravity_direction``; ``ik(x0, values, branch)`` is an optional analytic
     inverse kinematics (otherwise damped Newton iterations start from ``home``: see
-    :func:`teleadapt.models.model.initial_joints`).
+    :func:`teleadapt.models.model.initial_joints`).  ``joint_limits`` and ``joint_friction`` (one entry per
+    joint, or empty) are what a URDF says of each joint: available to a plant, not part of the rigid-body
+    model, nor of ``key``.
     """
 
     name: str
@@ -129,6 +153,8 @@ class RobotDescription:
     chain: ChainData | None = field(default=None, repr=False)
     gravity_direction: tuple[float, ...] = ()
     summary: str = ""
+    joint_limits: tuple[JointLimits, ...] = ()
+    joint_friction: tuple[JointFriction, ...] = ()
 
     def __post_init__(self):
         if self.n < 1:
@@ -390,6 +416,7 @@ def urdf_description(
     gravity_direction=(0.0, 0.0, -1.0),
     task_axes: Sequence[int] | None = None,
     text: str | None = None,
+    tip: str | None = None,
 ) -> RobotDescription:
     """A URDF serial chain, with chosen values made uncertain (nominal value: the URDF's).
 
@@ -405,11 +432,15 @@ def urdf_description(
     translation after the first joint a kinematic parameter.  Values not named stay the URDF's numbers;
     the dynamics must still be covered by uncertain values (a term no parameter multiplies is reported).
     ``task_axes`` picks tool coordinates (0, 1, 2 for x, y, z); the default is all three, which needs
-    ``n >= 3``.  ``text``: the URDF document itself (``path`` then only names it).
+    ``n >= 3``.  ``text``: the URDF document itself (``path`` then only names it).  ``tip``: the link whose
+    origin is the tool point, the chain running from the root to it (default: see
+    :func:`~teleadapt.models.urdf.load_urdf`); fixed joints are merged, branches off the chain locked at
+    zero and merged into the chain link they hang from (the ``summary`` lists both).  Each joint's
+    ``<limit>`` and ``<dynamics>`` become ``joint_limits`` and ``joint_friction``.
     """
     from .urdf import load_urdf
 
-    ch = load_urdf(path, text)
+    ch = load_urdf(path, text, tip)
     link_names = [f"link{i + 1}" for i in range(len(ch.joints))]  # the moving links, in chain order
     own_names = list(ch.link_names) or link_names  # ... and as the URDF names them
     params: list[Parameter] = []
@@ -469,7 +500,7 @@ def urdf_description(
             f"{len(axes)} task axes {axes}; choose at most {len(joints)} "
             f"(e.g. --task-axes {'xyz'[: min(len(joints), 2)]})",
         )
-    return chain_description(
+    desc = chain_description(
         _identifier(ch.name),
         joints,
         links,
@@ -478,14 +509,29 @@ def urdf_description(
         kinematic,
         gravity_direction=gravity_direction,
         task_axes=axes,
-        summary=f"URDF {Path(path).name}: {len(joints)} revolute joints"
-        + (
-            "; massless, with no <inertial> (as URDF and Pinocchio read them): "
-            + ", ".join(str(n) for n in ch.without_inertial)
-            if ch.without_inertial
-            else ""
-        ),
+        summary=_urdf_summary(Path(path).name, ch),
     )
+    return dataclasses.replace(
+        desc,
+        key=f"{desc.key}|tip={ch.tip!r}",
+        joint_limits=tuple(JointLimits(*v) for v in zip(ch.lower, ch.upper, ch.effort, ch.velocity, strict=True)),
+        joint_friction=tuple(JointFriction(*v) for v in zip(ch.damping, ch.friction, strict=True)),
+    )
+
+
+def _urdf_summary(file: str, ch) -> str:
+    """One line on what was read of a URDF: joints, tip, merged and locked links, massless links."""
+    out = f"URDF {file}: {len(ch.joints)} revolute joints to tip '{ch.tip}'"
+    if ch.locked:
+        out += "; joints off the chain locked at zero: " + ", ".join(map(str, ch.locked))
+    if ch.merged:
+        out += "; links merged rigidly into the chain link they are fixed or locked to (the root's: the world): "
+        out += ", ".join(map(str, ch.merged))
+    if ch.without_inertial:
+        out += "; massless, with no <inertial> (as URDF and Pinocchio read them): " + ", ".join(
+            str(n) for n in ch.without_inertial
+        )
+    return out
 
 
 def _uncertain_labels(
