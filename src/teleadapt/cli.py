@@ -42,6 +42,7 @@ def _check_model(args) -> int:
             gravity=args.gravity,
             parameterization=args.parameterization,
             task_axes=axes,
+            tip=args.tip,
         )
     except (DescriptionError, URDFError, ParameterizationError, ValueError) as exc:
         print(f"teleadapt check-model: {exc}", file=sys.stderr)
@@ -79,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="AXES",
         help="tool coordinates forming the task of a URDF, e.g. xy (default: xyz)",
+    )
+    chk.add_argument(
+        "--tip",
+        default=None,
+        metavar="LINK",
+        help="URDF link whose origin is the tool point; the chain runs from the root to it (default: the "
+        "end of the longest chain of revolute joints)",
     )
     chk.add_argument("--gravity", type=float, default=9.81, help="[m/s^2] along the robot's gravity direction")
     chk.add_argument("--parameterization", default="base", choices=("base", "grouped", "paper"))

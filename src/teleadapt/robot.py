@@ -25,13 +25,17 @@ from .models.model import ROBOTS, SideModel, side_model
 __all__ = ["RobotModel", "load_description", "load_model"]
 
 
-def load_description(spec: str | Path | RobotDescription, uncertain=None, task_axes=None) -> RobotDescription:
+def load_description(
+    spec: str | Path | RobotDescription, uncertain=None, task_axes=None, tip: str | None = None
+) -> RobotDescription:
     """The :class:`RobotDescription` for a built-in robot name, a URDF path (with ``uncertain`` value
-    names and ``task_axes``, as in :func:`load_model`), or a description (returned as is)."""
+    names, ``task_axes`` and ``tip``, as in :func:`load_model`), or a description (returned as is)."""
     if isinstance(spec, RobotDescription):
         return spec
     spec = str(spec)
     if spec in ROBOTS:
+        if tip is not None:
+            raise DescriptionError("tip", f"{spec} is a built-in robot with its own tool point; --tip is for URDFs")
         if uncertain:
             raise DescriptionError(
                 "uncertain",
@@ -43,7 +47,7 @@ def load_description(spec: str | Path | RobotDescription, uncertain=None, task_a
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.exists():
             raise DescriptionError("description", f"file not found: {path}")
-        return urdf_description(path, uncertain, task_axes=task_axes)
+        return urdf_description(path, uncertain, task_axes=task_axes, tip=tip)
     raise DescriptionError("description", f"{spec!r} is neither a built-in robot ({sorted(ROBOTS)}) nor a URDF file")
 
 
@@ -153,6 +157,7 @@ def load_model(
     parameterization: str = "base",
     values: dict[str, float] | None = None,
     task_axes=None,
+    tip: str | None = None,
 ) -> RobotModel:
     """Compile a robot into NumPy functions of ``q`` [rad] and ``qd`` [rad/s] (``teleadapt.load_robot``).
 
@@ -177,6 +182,9 @@ def load_model(
         Parameter values in SI units (m, kg, kg m^2, ...); missing ones are the datasheet's nominal values.
     task_axes : sequence of int, optional
         URDF only: tool coordinates forming the task space (0, 1, 2 for x, y, z); default all three.
+    tip : str, optional
+        URDF only: the link whose frame origin is the tool point (the chain runs from the root to it);
+        default: the end of the longest chain of revolute joints.
 
     Returns
     -------
@@ -195,7 +203,7 @@ def load_model(
     >>> robot.M([0.3, 1.2]).shape
     (2, 2)
     """
-    desc = load_description(spec, uncertain, task_axes)
+    desc = load_description(spec, uncertain, task_axes, tip)
     if not desc.gravity_direction:
         gravity = 0.0  # a horizontal robot
     side = side_model(desc, kind, gravity=gravity, active=active, parameterization=parameterization)

@@ -12,7 +12,10 @@ A scenario names its robot once for both sides (``robot = ...`` at the top) or p
 A URDF or DH robot may add ``uncertain = ["link2.mass", "joint3.x", "tool.x", ...]`` (which values the
 controllers estimate; default: every link's inertial values and every non-zero joint and tool offset,
 see :func:`teleadapt.models.description.urdf_description`) and ``task_axes = [0, 1]`` (tool coordinates
-forming the task; default x, y, z).  DH rows are written as a URDF (``link0 .. linkn``, ``joint1 ..
+forming the task; default x, y, z).  A URDF robot may add ``tip = "LINK"``: the link whose origin is the
+tool point, the chain running from the root to it (default: the end of the longest chain of revolute
+joints; fixed joints are merged and branches off the chain locked, see
+:func:`teleadapt.models.urdf.load_urdf`).  DH rows are written as a URDF (``link0 .. linkn``, ``joint1 ..
 jointn``, ``tool``) and read back, so their values have the same names as a URDF's: ``link2_mass``,
 ``joint3_x``.  Reading a robot parses its file; nothing is derived here.
 """
@@ -36,19 +39,30 @@ DH_ROW_FIELDS = ("d", "a", "alpha", "mass", "com", "inertia")
 
 
 def robot_description(
-    value: Any, field: str, base_dir: Path | None, uncertain: Any = None, task_axes: Any = None, side: str = ""
+    value: Any,
+    field: str,
+    base_dir: Path | None,
+    uncertain: Any = None,
+    task_axes: Any = None,
+    side: str = "",
+    *,
+    tip: Any = None,
 ) -> RobotDescription:
     """The description of a side's ``robot`` entry (``field`` is its dotted path, e.g. ``master.robot``).
 
     ``base_dir`` is the scenario file's folder (relative URDF paths are read from there; None: the
     current folder).  ``uncertain`` and ``task_axes`` are the side's entries of the same names (None when
-    absent), ``side`` the table holding them (``master``).  Every problem is a :class:`ScenarioError`
-    naming the field.
+    absent), ``side`` the table holding them (``master``); ``tip`` the side's ``tip`` (a URDF link name).
+    Every problem is a :class:`ScenarioError` naming the field.
     """
     side = side or field.rpartition(".")[0]
     where = f"{side}." if side else ""
     unc = None if uncertain is None else _names(uncertain, f"{where}uncertain")
     axes = None if task_axes is None else _axes(task_axes, f"{where}task_axes")
+    if tip is not None and not isinstance(tip, str):
+        raise ScenarioError(f"{where}tip", f"must be the name of a URDF link, got {tip!r}")
+    if tip is not None and not (isinstance(value, str) and value not in ROBOTS):
+        raise ScenarioError(f"{where}tip", 'is for URDF robots (robot = "my_arm.urdf"), whose tool point is a link')
     if isinstance(value, str) and value in ROBOTS:
         for name, given in (("uncertain", unc), ("task_axes", axes)):
             if given is not None:
@@ -74,7 +88,7 @@ def robot_description(
                     field, f"URDF file not found: {path} (a relative path is read from the scenario's folder)"
                 )
             stat = path.stat()
-            return _urdf(str(path.resolve()), stat.st_mtime_ns, stat.st_size, unc, axes)
+            return _urdf(str(path.resolve()), stat.st_mtime_ns, stat.st_size, unc, axes, tip)
         if isinstance(value, dict):
             return _dh(value, field, unc, axes)
     except ScenarioError:
@@ -82,8 +96,10 @@ def robot_description(
     except DescriptionError as exc:
         target = _field(exc.field, field, where)
         raise ScenarioError(target, str(exc) if target == field else str(exc).partition(": ")[2]) from None
-    except ValueError as exc:  # URDFError: a file that is not a serial chain
-        raise ScenarioError(field, str(exc)) from None
+    except ValueError as exc:  # URDFError: a file that is not a serial chain (or a tip that is not a link)
+        raise ScenarioError(
+            f"{where}tip" if tip is not None and str(exc).startswith("tip link") else field, str(exc)
+        ) from None
     raise ScenarioError(
         field,
         f"must be a built-in robot name ({', '.join(sorted(ROBOTS))}), a URDF path or a table of DH rows "
@@ -113,9 +129,9 @@ def _axes(value: Any, field: str) -> tuple[int, ...]:
 
 
 @lru_cache(maxsize=64)
-def _urdf(path: str, mtime_ns: int, size: int, uncertain, task_axes) -> RobotDescription:
+def _urdf(path: str, mtime_ns: int, size: int, uncertain, task_axes, tip=None) -> RobotDescription:
     """A URDF description, cached per file version (``mtime_ns``, ``size``) and options."""
-    return urdf_description(path, uncertain, task_axes=task_axes)
+    return urdf_description(path, uncertain, task_axes=task_axes, tip=tip)
 
 
 def _number(row: dict, key: str, field: str, *, positive: bool = False) -> float:

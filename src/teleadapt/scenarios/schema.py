@@ -311,6 +311,7 @@ _SIDE_FIELDS = {
     "robot",
     "uncertain",
     "task_axes",
+    "tip",
     "parameters",
     "x0",
     "q0",
@@ -332,10 +333,17 @@ def _side(table: Any, tag: str, robot: Any, base_dir: Path | None) -> SideSpec:
     _no_extra(table, _SIDE_FIELDS | {contact}, tag)
     if "robot" in table:
         desc = robot_description(
-            table["robot"], f"{tag}.robot", base_dir, table.get("uncertain"), table.get("task_axes")
+            table["robot"],
+            f"{tag}.robot",
+            base_dir,
+            table.get("uncertain"),
+            table.get("task_axes"),
+            tip=table.get("tip"),
         )
     elif robot is not None:
-        desc = robot_description(robot, "robot", base_dir, table.get("uncertain"), table.get("task_axes"), tag)
+        desc = robot_description(
+            robot, "robot", base_dir, table.get("uncertain"), table.get("task_axes"), tag, tip=table.get("tip")
+        )
     else:
         raise ScenarioError("robot", f"is required (or {tag}.robot): a built-in name, a URDF path or DH rows")
     params_t = _take(table, "parameters", tag, {})
