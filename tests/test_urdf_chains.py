@@ -290,3 +290,20 @@ def test_limits_and_dynamics_are_read_per_chain_joint(tmp_path):
         load_urdf("x.urdf", FIXED.replace('damping="0.5"', 'damping="-1"'))
     with pytest.raises(URDFError, match=r"^joint 'j1' limit: lower 3.0 is above upper 2.9"):
         load_urdf("x.urdf", FIXED.replace('lower="-2.9"', 'lower="3.0"', 1))
+
+
+def test_check_model_runs_a_chosen_tip_end_to_end(tmp_path, capsys):
+    """check-model --tip: the merged chain passes every identity and Pinocchio's agreement."""
+    path = tmp_path / "gripper.urdf"
+    path.write_text(GRIPPER)
+    assert main(["check-model", str(path), "--tip", "hand", "--samples", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "all checks passed" in out and "locked at zero: finger_joint1, finger_joint2" in out
+
+
+@pytest.mark.parametrize("rpy", ["0.3 1.5707963267948966 0.2", "0.3 -1.5707963267948966 -0.7", "3.0 0.1 -3.1"])
+def test_fixed_rotations_at_gimbal_lock_compose_exactly(tmp_path, rpy):
+    """A mid-chain fixed joint at pitch +-pi/2: the composed origin's rpy still reproduces the rotation."""
+    text = FIXED.replace('"0.2 0 0.05" rpy="0.3 -0.4 0.2"', f'"0.2 0 0.05" rpy="{rpy}"')
+    assert rpy in text
+    _agree(_desc(tmp_path, text, "gimbal", ["l1.mass", "l2.mass", "j2.x"]), _reference(text, "tool"), states=3)
