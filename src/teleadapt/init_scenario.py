@@ -69,6 +69,7 @@ def add_parser(sub) -> None:
     p.add_argument("--name", default=None, help="the scenario's name (default: from the file name)")
     p.add_argument("--uncertain", nargs="+", default=None, metavar="NAME", help="URDF values the controllers estimate")
     p.add_argument("--task-axes", default=None, metavar="AXES", help="tool coordinates of the task, e.g. xy")
+    p.add_argument("--tip", default=None, metavar="LINK", help="URDF only: the link that ends the chain (the tool)")
     p.add_argument("--margin", type=float, default=0.2, help="relative error of every believed value (default 0.2)")
     p.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
     p.add_argument("--gravity", type=float, default=9.81, help="[m/s^2] (default 9.81; 0 for a horizontal robot)")
@@ -117,6 +118,7 @@ def handle(args) -> int:
             name=name,
             uncertain=args.uncertain,
             task_axes=axes,
+            tip=args.tip,
             margin=args.margin,
             duration=args.duration,
             gravity=args.gravity,
@@ -337,6 +339,7 @@ def scenario_text(
     name: str = "my_scenario",
     uncertain=None,
     task_axes=None,
+    tip: str | None = None,
     margin: float = 0.2,
     duration: float = 20.0,
     gravity: float = 9.81,
@@ -359,7 +362,13 @@ def scenario_text(
     entries = {tag: _robot_entry(spec, folder) for tag, spec in (("master", master), ("slave", slave))}
     descs = {
         tag: robot_description(
-            spec, f"{tag}.robot", Path("."), uncertain if spec not in _builtin() else None, task_axes
+            spec,
+            f"{tag}.robot",
+            Path("."),
+            uncertain if spec not in _builtin() else None,
+            task_axes if spec not in _builtin() else None,
+            tag,
+            tip=tip if spec not in _builtin() else None,
         )
         for tag, spec in (("master", master), ("slave", slave))
     }
@@ -398,6 +407,8 @@ def scenario_text(
             add("uncertain = [" + ", ".join(f'"{u}"' for u in uncertain) + "]")
         if task_axes is not None and entries[tag] not in _builtin():
             add(f"task_axes = {list(task_axes)}")
+        if tip is not None and entries[tag] not in _builtin():
+            add(f'tip = "{tip}"                     # the link whose origin is the tool point')
         add(f"x0 = {_vec(x0)}          # start [{desc.task_unit}], by inverse kinematics from ik_seed")
         add(f"ik_seed = {_vec(q0)}     # rad")
         add(f"# what the controller believes: every uncertain value {margin:.0%} off its true (file) value, above or")
