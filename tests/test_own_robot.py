@@ -14,6 +14,8 @@ goes ``teleadapt init-scenario`` -> ``teleadapt reproduce`` with no hand edits.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import tomllib
 
 import numpy as np
@@ -239,8 +241,13 @@ def test_reproduce_with_the_compiled_engine_and_a_sweep_run_the_written_scenario
     m = _metrics(out)["arm3_sampled/proposed"]
     assert m["status"] == "ok" and m["final_position_error"] < 1e-3
     sweep = root / "sweep"
-    code = main(
+    # in a process of its own, as a user runs it: the Dask client's threads must not outlive the test in
+    # this one (tests/test_redundant_control.py measures allocations with tracemalloc, which sees every thread)
+    done = subprocess.run(
         [
+            sys.executable,
+            "-m",
+            "teleadapt.cli",
             "sweep",
             str(files["sampled"]),
             "--vary",
@@ -254,9 +261,13 @@ def test_reproduce_with_the_compiled_engine_and_a_sweep_run_the_written_scenario
             "--out",
             str(sweep),
             "--quiet",
-        ]
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
     )
-    assert code == 0, capsys.readouterr().err
+    assert done.returncode == 0, done.stderr
     table = pq.read_table(sweep / "results.parquet")
     assert table.num_rows == 4 and sum(table.column("diverged").to_pylist()) == 0
     rms = table.column("rms_position_error").to_pylist()
