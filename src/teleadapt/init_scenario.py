@@ -221,12 +221,11 @@ def _start_pose(model, p, n: int, seed: int) -> np.ndarray:
     """The best-conditioned of 400 seeded configurations whose tool is at least 0.3 reach from the base."""
     rng = np.random.default_rng(seed)
     qs = rng.uniform(-math.pi, math.pi, (400, n))
-    base = model.h(np.zeros(n), p) * 0.0
     xs = np.array([model.h(q, p) for q in qs])
-    reach = float(np.max(np.linalg.norm(xs - base, axis=1)))
+    reach = float(np.max(np.linalg.norm(xs, axis=1)))
     best, best_c = None, math.inf
     for q, x in zip(qs, xs, strict=True):
-        if np.linalg.norm(x - base) < 0.3 * reach:
+        if np.linalg.norm(x) < 0.3 * reach:
             continue
         s = np.linalg.svd(model.J(q, p), compute_uv=False)
         c = s[0] / s[-1] if s[-1] > 0 else math.inf

@@ -36,6 +36,7 @@ __all__ = [
     "TIMING_POLICIES",
     "read_scenario_text",
     "gain_matrix",
+    "IMPEDANCE_NAMES",
     "absolute_robot_paths",
     "check_bounds",
     "whole_samples",
@@ -411,14 +412,15 @@ def _check_derived(desc: RobotDescription, params: dict, field: str) -> None:
             raise ScenarioError(field, f"the derived quantity {name} is not finite with these values")
 
 
-_IMPEDANCE_NAMES = {"operator": ("m_h", "b_h", "k_h"), "environment": ("m_e", "b_e", "k_e")}
+#: Parameter names of the operator's (7) and the environment's (8) mass, damping and stiffness.
+IMPEDANCE_NAMES = {"operator": ("m_h", "b_h", "k_h"), "environment": ("m_e", "b_e", "k_e")}
 
 
 def _believed(table: Any, field: str, desc: RobotDescription, contact: str) -> dict[str, float]:
     """Believed values: robot parameters (checked as true values are) and the operator or environment terms."""
     if not isinstance(table, dict):
         raise ScenarioError(field, "must be a table of values, e.g. { link2_mass = 0.8 }")
-    _no_extra(table, set(desc.parameter_names) | set(_IMPEDANCE_NAMES[contact]), field)
+    _no_extra(table, set(desc.parameter_names) | set(IMPEDANCE_NAMES[contact]), field)
     out = {}
     by_name = {p.name: p for p in desc.parameters}
     for name, value in table.items():

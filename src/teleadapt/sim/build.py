@@ -19,7 +19,7 @@ from ..control.robust import BoxProjection, DampedInverse
 from ..control.sampled import SampledPEB
 from ..models.model import SideModel, numeric_inverse_kinematics, side_model
 from ..models.regressor import ParameterizationError
-from ..scenarios.schema import ScenarioError, check_bounds, gain_matrix
+from ..scenarios.schema import IMPEDANCE_NAMES, ScenarioError, check_bounds, gain_matrix
 from .closed_loop import ClosedLoop, Side
 from .diagnosis import condition_number
 from .friction import Friction
@@ -34,8 +34,6 @@ __all__ = [
     "resolve_scenario",
     "START_JACOBIAN_CONDITION",
 ]
-
-_IMPEDANCE_NAMES = {"operator": ("m_h", "b_h", "k_h"), "environment": ("m_e", "b_e", "k_e")}
 
 #: Largest condition number of the Jacobian at the start pose, true ``J(q0)`` or estimated
 #: ``J(q0, theta_hat_k0)``: 1e8 ~ 1/sqrt(machine epsilon), beyond which the controller's ``J_hat^-1``
@@ -84,7 +82,7 @@ def resolve_scenario(sc):
             th_k = tuple(float(v) for v in spec.robot.theta_k_values(_robot_given(spec, spec.believed)))
         th_d = spec.theta_hat_d0
         if th_d is None:
-            p_hat = model.parameter_vector(_side_values(spec, spec.believed))
+            p_hat = model.parameter_vector(_side_values(spec, _robot_values(spec, spec.believed), spec.believed))
             f0 = spec.force(0.0)  # the exogenous force f*(0) (a grip's anchor included): believed as it is
             for axis, idx in enumerate(model.force_index):
                 if idx >= 0:
@@ -116,14 +114,15 @@ def _robot_values(spec, given: dict | None) -> dict:
     return spec.robot.values(_robot_given(spec, given))
 
 
-def _side_values(spec, believed: dict | None) -> dict:
-    """Every value of the side model's ``p``: robot parameters and the interaction terms present
-    (believed ones where given, else the scenario's own)."""
+def _side_values(spec, robot: dict, interaction: dict | None = None) -> dict:
+    """Every value of the side model's ``p``: the ``robot`` values and the operator or environment terms
+    present (terms that are zero in the scenario are not parameters of the model at all), from
+    ``interaction`` where it names them, else the scenario's own."""
     it = spec.interaction
-    values = _robot_values(spec, believed)
-    for key, v in zip(_IMPEDANCE_NAMES[spec.kind], (it.m, it.b, it.k), strict=True):
+    values = dict(robot)
+    for key, v in zip(IMPEDANCE_NAMES[spec.kind], (it.m, it.b, it.k), strict=True):
         if v != 0.0:
-            values[key] = (believed or {}).get(key, v)
+            values[key] = (interaction or {}).get(key, v)
     return values
 
 
@@ -194,9 +193,7 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
     sides = []
     for spec, model, tag in zip((sc.master, sc.slave), side_models(sc), ("m", "s"), strict=True):
         it = spec.interaction
-        values = dict(spec.parameters)
-        # terms that are zero in the scenario are not parameters of the model at all
-        values.update({k: v for k, v in zip(_IMPEDANCE_NAMES[model.kind], (it.m, it.b, it.k), strict=True) if v != 0.0})
+        values = _side_values(spec, spec.parameters)
         gains = PEBGains(alpha=g[f"alpha_{tag}"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
         null = {"joint_damping": g["joint_damping"]}
         if model.m < model.n:
