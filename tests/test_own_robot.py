@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import teleadapt as ta
+from teleadapt.init_scenario import _reach
 from checks import raw_scenario
 from teleadapt.cli import main
 from teleadapt.scenarios.schema import ScenarioError, parse_scenario
@@ -75,10 +76,16 @@ def test_init_scenario_writes_a_commented_file_that_names_the_urdf_relative_to_i
     assert "believed" in doc["master"] and "theta_hat_d0" not in doc["master"]
     sc = ta.load_scenario(files["continuous"])
     assert sc.master.robot.n == 3 and sc.task_labels == ("x", "y", "z")
-    # believed values: inertial ones 20 % low, lengths 20 % long, as the file's comment says
+    # believed values 20 % off, as the file's comment says; a tool coordinate the URDF gives as zero 20 % of
+    # a tenth of the reach off (a tool of uncertain length)
     true, believed = sc.master.robot.nominal(), sc.master.believed
+    assert sc.master.robot.kinematic == ("tool_x", "tool_y", "tool_z")
+    tenth = 0.1 * _reach(sc.master.robot)
+    assert tenth > 0.0
+    assert any(true[k] == 0.0 for k in sc.master.robot.kinematic)
     for name in sc.master.robot.kinematic:
-        assert believed[name] == pytest.approx(1.2 * true[name], rel=1e-5)
+        scale = abs(true[name]) or tenth
+        assert abs(believed[name] - true[name]) == pytest.approx(0.2 * scale, rel=1e-5)
     assert believed["link2_mass"] == pytest.approx(0.8 * 0.25, rel=1e-5)
 
 

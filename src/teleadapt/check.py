@@ -126,10 +126,21 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
     lines.append(
         _line("Y_d theta_d = M qddr + C qdr + G", _rel([a - b for a, b in zip(lhs, rhs, strict=True)], rhs), EXACT_TOL)
     )
-    # Property 3
-    lhs = [model.Y_k(q, qd) @ model.theta_k for q, qd, *_ in states]
+    # Property 3; where J also has a known part J_0 (a tool offset on a known chain), J qd = J_0 qd + Y_k theta_k
+    th_k = model.theta_k
+    known = [model.jacobian(q) - model.side.J_k(q, np.zeros_like(th_k)).reshape(m, n) for q, *_ in states]
+    lhs = [model.Y_k(q, qd) @ th_k for q, qd, *_ in states]
     rhs = [model.jacobian(q) @ qd for q, qd, *_ in states]
-    lines.append(_line("Y_k theta_k = J qd", _rel([a - b for a, b in zip(lhs, rhs, strict=True)], rhs), EXACT_TOL))
+    affine = any(np.any(model.jacobian(q) - k) for (q, *_), k in zip(states, known, strict=True))
+    if affine:
+        part = [k @ qd for (_q, qd, *_), k in zip(states, known, strict=True)]
+        err = [a - b for a, b in zip(lhs, part, strict=True)]
+        lines.append(_line("Y_k theta_k = J qd - J_0 qd (J_0: the known part)", _rel(err, rhs), EXACT_TOL))
+    else:
+        lines.append(_line("Y_k theta_k = J qd", _rel([a - b for a, b in zip(lhs, rhs, strict=True)], rhs), EXACT_TOL))
+    dJ = [model.side.dJ_k(q, th_k).reshape(m, n) for q, *_ in states]
+    lines.append(_line("dJ_k(theta_k) = J - J_0 (J's share of theta_k)", _rel(
+        [a - b for a, b in zip(dJ, known, strict=True)], [model.jacobian(q) for q, *_ in states]), EXACT_TOL))
     # Property 2 (robot) / 4 (combined): M_dot - 2C skew-symmetric; on a combined model with damping b
     # its symmetric part is -2 b J^T J (docs/paper-errata.md, entry 8), which is taken out first
     b = next((model.values[k] for k in ("b_e", "b_h") if k in model.side.parameter_names), 0.0)

@@ -72,7 +72,14 @@ def add_parser(sub) -> None:
     p.add_argument("--tip", default=None, metavar="LINK", help="URDF only: the link that ends the chain (the tool)")
     p.add_argument("--margin", type=float, default=0.2, help="relative error of every believed value (default 0.2)")
     p.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
-    p.add_argument("--gravity", type=float, default=9.81, help="[m/s^2] (default 9.81; 0 for a horizontal robot)")
+    p.add_argument(
+        "--gravity",
+        type=float,
+        default=0.0,
+        help="[m/s^2] gravity the adaptive law compensates (default 0: the robots' own controllers compensate it, "
+        "as torque-controlled arms do; with gravity and no operator holding the master, free motion has no "
+        "restoring term for the arms' common motion)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the start-pose search (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite FILE.toml if it exists")
     p.add_argument(
@@ -286,12 +293,20 @@ def _believed(sides, margin: float) -> list[dict[str, float]]:
         groups.append((ds, (_loop_gain(ds, qs), None)))
     out = []
     for desc, gains in groups:
-        nominal = {prm.name: prm.nominal for prm in desc.parameters if prm.nominal != 0.0}
+        # a kinematic value that is zero (a tool offset the URDF does not give) is believed a tenth of the
+        # robot's reach times the margin off: a tool of uncertain length on a flange
+        tenth = 0.1 * _reach(desc)
+        nominal = {
+            prm.name: prm.nominal
+            for prm in desc.parameters
+            if prm.nominal != 0.0 or (prm.name in desc.kinematic and tenth > 0.0)
+        }
+        scale = {k: v if v != 0.0 else tenth for k, v in nominal.items()}
         names = list(nominal)
         theta_k0 = desc.theta_k_values()
 
-        def values(signs, nominal=nominal, names=names):
-            return {k: nominal[k] * (1.0 + sg * margin) for k, sg in zip(names, signs, strict=True)}
+        def values(signs, nominal=nominal, names=names, scale=scale):
+            return {k: nominal[k] + sg * margin * scale[k] for k, sg in zip(names, signs, strict=True)}
 
         def cost(signs, gains=gains, values=values) -> float:
             given = values(signs)
@@ -301,7 +316,7 @@ def _believed(sides, margin: float) -> list[dict[str, float]]:
             return max(float(np.max(np.abs(np.linalg.eigvals(a @ b)))) for a, b in zip(Pm, Ps, strict=True))
 
         start = [
-            1.0 if not np.allclose(desc.theta_k_values({k: nominal[k] * (1.0 + margin)}), theta_k0) else -1.0
+            1.0 if not np.allclose(desc.theta_k_values({k: nominal[k] + margin * scale[k]}), theta_k0) else -1.0
             for k in names
         ]
         if len(names) <= EXHAUSTIVE_SIGNS:
@@ -319,6 +334,19 @@ def _believed(sides, margin: float) -> list[dict[str, float]]:
             raise ValueError(f"{desc.name}: no believed values {margin:.0%} off keep the estimated inertia positive")
         out.append(values(best))
     return out * 2 if same else out
+
+
+def _reach(desc) -> float:
+    """Sum of the joint translations [m] of a chain (0 for a robot that is not one)."""
+    if desc.chain is None:
+        return 0.0
+    total = 0.0
+    for jt in desc.chain.joints[1:]:
+        try:
+            total += math.sqrt(sum(float(v) ** 2 for v in jt.xyz))
+        except TypeError:  # an uncertain translation: a symbol
+            continue
+    return total
 
 
 def _fmt(v: float) -> str:
@@ -341,7 +369,7 @@ def scenario_text(
     tip: str | None = None,
     margin: float = 0.2,
     duration: float = 20.0,
-    gravity: float = 9.81,
+    gravity: float = 0.0,
     seed: int = 0,
     folder: Path = Path("."),
 ) -> str:
@@ -393,6 +421,11 @@ def scenario_text(
     add(f"duration = {_fmt(duration)}                     # s")
     add('controllers = ["proposed", "baseline"]')
     add(f"gravity = {_fmt(gravity)}                      # m/s^2 along the robot's gravity direction")
+    if gravity == 0.0 and dm.gravity_direction:
+        add("# 0: the robots' own controllers compensate gravity (torque mode, as Panda and UR arms provide). With")
+        add("# gravity the adaptive law compensates it, and in free motion with nobody holding the master nothing in")
+        add("# (17)-(29) restores the arms' common motion: the estimate's gravity error accelerates both arms alike")
+        add("# (docs/architecture.md, 'Gravity and the common motion').")
     add('parameterization = "base"           # the identifiable combinations of the uncertain inertial values')
     sides = {}
     believed_all = _believed(((dm, q_m), (ds, q_s)), margin)

@@ -88,7 +88,7 @@ def parameter_table(sc) -> list[str]:
     ]
     for side in (master, slave):
         mdl = side.model
-        motion = "free" if mdl.symbolic.interaction.is_free else "contact"
+        motion = "free" if mdl.is_free else "contact"
         printed = printed_by_case.get((mdl.kind, motion))
         static = mdl.theta_d(side.p)  # f* = 0
         moving, omega = None, 0.0

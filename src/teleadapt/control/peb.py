@@ -19,8 +19,8 @@ error is the *estimated* one, ``J_hat qd - xd_peer`` (the paper prints ``x_hat_m
 derivative (35) exact.
 
 The reference acceleration ``qdd_r = J_hat^-1 (xdd_peer - alpha dxd - d/dt(J_hat) qd_r)`` needs the
-peer's task acceleration ``xdd_peer`` and ``d/dt J_hat = J_dot_k(q, qd, theta_hat_k) + J_k(q,
-theta_hat_k_dot)`` (``J`` is linear in ``theta_k``).  The torque is affine in ``xdd_peer``::
+peer's task acceleration ``xdd_peer`` and ``d/dt J_hat = J_dot_k(q, qd, theta_hat_k) + dJ_k(q,
+theta_hat_k_dot)`` (``dJ_k(q, v) = sum_j v_j dJ/dtheta_kj``: ``J`` is affine in ``theta_k``).  The torque is affine in ``xdd_peer``::
 
     tau = A xdd_peer + tau_0,    A = M_hat J_hat^-1
 
@@ -319,8 +319,8 @@ class AdaptivePEB:
             np.matmul(ws.N, ws.z, out=ws.tmp_n)
             ws.qd_r += ws.tmp_n
         np.subtract(qd, ws.qd_r, out=ws.s)  # (19)
-        mdl.J_dot_k(q, qd, theta_hat_k, out=ws.J_hat_dot)  # d/dt J_hat = J_dot_k + J_k(theta_hat_k_dot)
-        mdl.J_k(q, ws.theta_hat_k_dot, out=ws.J_tmp)
+        mdl.J_dot_k(q, qd, theta_hat_k, out=ws.J_hat_dot)  # d/dt J_hat = J_dot_k + dJ_k(theta_hat_k_dot)
+        mdl.dJ_k(q, ws.theta_hat_k_dot, out=ws.J_tmp)
         ws.J_hat_dot += ws.J_tmp
         np.matmul(ws.J_hat_dot, ws.qd_r, out=ws.tmp_m)
         np.multiply(ws.dxd, -alpha, out=ws.tmp_m2)

@@ -30,13 +30,30 @@ import tempfile
 from pathlib import Path
 
 import numba
+import numpy as np
 
 from ..models import cache as kernel_cache
 
 __all__ = ["KERNELS", "load_module", "loop_module_source", "module_dir", "numba_kernel", "side_module_source"]
 
 #: Kernels a side module needs, with the argument names of their generated Python form.
-KERNELS = ("h", "J", "J_dot", "M", "C", "G", "Y_d", "Y_M", "Y_k", "J_k", "J_dot_k", "h_k", "theta_d", "theta_k")
+KERNELS = (
+    "h",
+    "J",
+    "J_dot",
+    "M",
+    "C",
+    "G",
+    "Y_d",
+    "Y_M",
+    "Y_k",
+    "J_k",
+    "J_dot_k",
+    "dJ_k",
+    "h_k",
+    "theta_d",
+    "theta_k",
+)
 
 _DEF = re.compile(r"^def (\w+)\((.*), out=None\):$")
 _UNPACK = re.compile(r"^    (.+), = (\w+)$")
@@ -82,6 +99,32 @@ def numba_kernel(source: str, prefix: str = "k_") -> str:
     return "\n".join([f"def {prefix}{name}({params}):"] + (body or ["    pass"])) + "\n"
 
 
+def chain_kernels(side) -> str:
+    """The kernels of a side built by recursive Newton-Euler (:mod:`teleadapt.models.numeric_chain`): its
+    arrays as module constants and one call of :mod:`teleadapt.models.rnea` per kernel, on buffer slices."""
+    from ..models.numeric_chain import kernel_shapes
+    from ..models.rnea import ENTRY_POINTS
+
+    arrays = side.chain_arrays
+    sizes = {"q": "N", "qd": "N", "qdr": "N", "qddr": "N", "p": "NP", "theta_k": "W"}
+    lines = ["from teleadapt.models import rnea as _rnea", ""]
+    for name, value in arrays._asdict().items():
+        a = np.asarray(value)
+        dtype = "np.int64" if a.dtype.kind == "i" else "np.float64"
+        lines.append(f"_A_{name} = np.array({a.ravel().tolist()!r}, dtype={dtype}).reshape({a.shape})")
+    shapes = kernel_shapes(side.n, side.m, side.p_d, side.w)
+    for kernel in KERNELS:
+        fn, fields, inputs = ENTRY_POINTS[kernel]
+        names = [a for a in inputs if isinstance(a, str)]
+        size = int(np.prod(shapes[kernel]))
+        call = [f"_A_{f}" for f in fields]
+        call += [f"_b[_o_{a}:_o_{a} + {sizes[a]}]" if isinstance(a, str) else str(a) for a in inputs]
+        call.append(f"_b[_o_out:_o_out + {size}]")
+        params = ", ".join(["_b"] + [f"_o_{a}" for a in names] + ["_o_out"])
+        lines += ["", "", f"def k_{kernel}({params}):", f"    _rnea.{fn.__name__}({', '.join(call)})"]
+    return "\n".join(lines) + "\n"
+
+
 def _template(name: str) -> str:
     """A template's text from its first ``# --- template ---`` marker on (imports above it are for readers)."""
     text = (Path(__file__).parent / name).read_text(encoding="utf-8")
@@ -104,7 +147,10 @@ def side_module_source(side) -> str:
         f"N = {side.n}\nMT = {side.m}\nPD = {side.p_d}\nW = {side.w}\nNP = {len(side.parameter_names)}\n"
         f"ROBOT = {side.robot!r}\nKIND = {side.kind!r}\n\n"
     )
-    kernels = "\n\n".join(numba_kernel(getattr(side, k).source) for k in KERNELS)
+    if side.method == "rnea":
+        kernels = chain_kernels(side)
+    else:
+        kernels = "\n\n".join(numba_kernel(getattr(side, k).source) for k in KERNELS)
     return (
         _HEADER.format(what=f"the {side.kind} model of {side.robot}")
         + dims

@@ -313,8 +313,8 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
             b[QD_R + i] += b[TN + i]
     for i in range(N):  # (19)
         b[S + i] = b[o_qd + i] - b[QD_R + i]
-    k_J_dot_k(b, o_q, o_qd, o_thk, J_HAT_DOT)  # d/dt J_hat = J_dot_k + J_k(theta_hat_k_dot)
-    k_J_k(b, o_q, THK_DOT, J_TMP)
+    k_J_dot_k(b, o_q, o_qd, o_thk, J_HAT_DOT)  # d/dt J_hat = J_dot_k + dJ_k(theta_hat_k_dot)
+    k_dJ_k(b, o_q, THK_DOT, J_TMP)
     for i in range(MT * N):
         b[J_HAT_DOT + i] += b[J_TMP + i]
     mat_vec(b, J_HAT_DOT, MT, N, QD_R, TM)

@@ -408,6 +408,14 @@ def _identifier(text: str) -> str:
 #: ``m c`` [kg m] and the inertia about the joint-frame origin [kg m^2] (standard parameters).
 URDF_FIELDS = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
+#: Names ``uncertain`` accepts for groups of values: every link's ten inertial values, every non-zero joint
+#: translation after the first joint (kinematic parameters inside the chain: a symbolic derivation, whose
+#: cost grows steeply with the joint count), and the three coordinates of the tool offset.
+UNCERTAIN_GROUPS = ("inertial", "translations", "tool")
+#: The default: what users are unsure of (masses, centres of mass, inertias, payload; the tool held),
+#: with the geometry of the drawing known — modelled numerically (:mod:`teleadapt.models.numeric_chain`).
+UNCERTAIN_DEFAULT = ("inertial", "tool")
+
 
 def urdf_description(
     path: str | Path,
@@ -428,8 +436,12 @@ def urdf_description(
     moving link (``link2.mass``); a joint by its URDF name (``elbow.x``).  Either way the parameter is
     called ``link2_mass`` (``elbow_x``).  A name that could mean two values (a URDF link called
     ``link2`` that is not the second moving link) is refused, with the names that are not ambiguous.
-    ``None`` (the default) makes every link's ten inertial parameters uncertain and every non-zero
-    translation after the first joint a kinematic parameter.  Values not named stay the URDF's numbers;
+    Groups of :data:`UNCERTAIN_GROUPS` may be named too: ``inertial`` (every link's ten values),
+    ``translations`` (every non-zero joint translation after the first joint, as kinematic parameters)
+    and ``tool`` (the tool offset's three coordinates, kinematic parameters).  ``None`` (the default) is
+    :data:`UNCERTAIN_DEFAULT`, ``("inertial", "tool")``: the geometry known, so that the model is built
+    numerically in milliseconds (:mod:`~teleadapt.models.numeric_chain`) where uncertain translations
+    need a symbolic derivation that takes minutes at six joints.  Values not named stay the URDF's numbers;
     the dynamics must still be covered by uncertain values (a term no parameter multiplies is reported).
     ``task_axes`` picks tool coordinates (0, 1, 2 for x, y, z); the default is all three, which needs
     ``n >= 3``.  ``text``: the URDF document itself (``path`` then only names it).  ``tip``: the link whose
@@ -456,15 +468,18 @@ def urdf_description(
             names.setdefault(f"{jname}.{c}", set()).add(f"joint:{jname}.{c}")
     for c in "xyz":
         names.setdefault(f"tool.{c}", set()).add(f"tool:tool.{c}")
-    requested = (
-        None
-        if uncertain is None
-        else _uncertain_labels(uncertain, names, link_names, own_names, ch.joint_names, Path(path).name)
+    groups = {g for g in (UNCERTAIN_DEFAULT if uncertain is None else uncertain) if g in UNCERTAIN_GROUPS}
+    requested = _uncertain_labels(
+        [u for u in (uncertain or ()) if u not in UNCERTAIN_GROUPS],
+        names,
+        link_names,
+        own_names,
+        ch.joint_names,
+        Path(path).name,
     )
 
-    def maybe(label: str, value: float, unit: str, meaning: str, kin: bool, default: bool):
-        want = default if requested is None else label in requested
-        if not want:
+    def maybe(label: str, value: float, unit: str, meaning: str, kin: bool, group: str):
+        if not (group in groups or label in requested):
             return sp.Float(value) if value != int(value) else sp.Integer(int(value))
         sym = _identifier(label.split(":")[-1].replace(".", "_"))
         params.append(Parameter(sym, value, unit, meaning))
@@ -475,7 +490,14 @@ def urdf_description(
     joints, links = [], []
     for i, (jt, ln, jname) in enumerate(zip(ch.joints, ch.links, ch.joint_names, strict=True)):
         xyz = tuple(
-            maybe(f"joint:{jname}.{c}", v, "m", f"origin of joint {jname} along {c}", True, i > 0 and v != 0.0)
+            maybe(
+                f"joint:{jname}.{c}",
+                v,
+                "m",
+                f"origin of joint {jname} along {c}",
+                True,
+                "translations" if i > 0 and v != 0.0 else "",
+            )
             for c, v in zip("xyz", jt.xyz, strict=True)
         )
         joints.append(RevoluteJoint(xyz, jt.rpy, jt.axis))
@@ -484,12 +506,12 @@ def urdf_description(
         vals = link_values(InertialLink.from_rigid(ln))
         units = ("kg",) + ("kg m",) * 3 + ("kg m^2",) * 6
         entries = [
-            maybe(f"{lname}.{f}", float(v), u, f"{f} of link {which}", False, True)
+            maybe(f"{lname}.{f}", float(v), u, f"{f} of link {which}", False, "inertial")
             for f, v, u in zip(URDF_FIELDS, vals, units, strict=True)
         ]
         links.append(InertialLink(entries[0], tuple(entries[1:4]), tuple(entries[4:])))
     tool = tuple(
-        maybe(f"tool:tool.{c}", v, "m", f"tool offset along {c}", True, v != 0.0)
+        maybe(f"tool:tool.{c}", v, "m", f"tool offset along {c}", True, "tool")
         for c, v in zip("xyz", ch.tool_xyz, strict=True)
     )
     axes = (0, 1, 2) if task_axes is None else tuple(task_axes)

@@ -21,7 +21,9 @@ from ..options import PARAMETERIZATIONS  # re-exported: the names live in telead
 from . import cache as kernel_cache
 from .catalog import ROBOTS  # the built-in robots (lazy): name -> RobotDescription
 from .codegen import compile_function, load_function
+from .chain import link_values
 from .description import RobotDescription
+from .numeric_chain import kernel_function, kernel_shapes, numeric_chain_arrays, numeric_chain_reason
 from .regressor import (
     DynamicParameterization,
     KinematicParameterization,
@@ -58,6 +60,7 @@ _KERNELS = (
     "Y_k",
     "J_k",
     "J_dot_k",
+    "dJ_k",
     "h_k",
     "theta_d",
     "theta_k",
@@ -114,6 +117,7 @@ class SideModel:
     Y_k: Callable = field(repr=False)
     J_k: Callable = field(repr=False)
     J_dot_k: Callable = field(repr=False)
+    dJ_k: Callable = field(repr=False)  # dJ_k(q, v) = sum_j v_j dJ/dtheta_kj: J's change for a change v of theta_k
     h_k: Callable = field(repr=False)  # h_k(q, theta_k): the task map at a kinematic estimate
     theta_d: Callable = field(repr=False)  # theta_d(p) -> (p_d,)
     theta_k: Callable = field(repr=False)  # theta_k(p) -> (w,)
@@ -121,8 +125,19 @@ class SideModel:
     derivation: Callable | None = field(default=None, repr=False, compare=False)  # () -> (model, dyn, kin)
     from_cache: bool = False
     build_seconds: float = 0.0  # derivation + code generation, or cache load [s]
+    method: str = "symbolic"  # "symbolic" (SymPy, generated code) or "rnea" (teleadapt.models.numeric_chain)
+    chain_arrays: object = field(default=None, repr=False, compare=False)  # the rnea model's ChainArrays
+
+    interaction_names: tuple[str, ...] = ()  # the operator's or environment's terms in p (m_h, b_h, ...)
+
+    @property
+    def is_free(self) -> bool:
+        """True when no operator or environment term is modelled (free motion)."""
+        return not self.interaction_names
 
     def _derivation(self) -> tuple:
+        if self.method == "rnea":
+            raise TypeError(f"{self.robot}: no symbolic model: it was built numerically (recursive Newton-Euler)")
         if self.derivation is None:
             raise TypeError("'NoneType' object is not callable")  # as calling the missing derivation would
         return self.derivation()
@@ -179,6 +194,7 @@ class SideModel:
             "theta_k_names": list(self.theta_k_names),
             "force_index": list(self.force_index),
             "derived": [list(d) for d in self.derived],
+            "interaction_names": list(self.interaction_names),
             "sources": {k: getattr(self, k).source for k in _KERNELS},
         }
 
@@ -195,6 +211,7 @@ class SideModel:
             theta_k_names=tuple(entry["theta_k_names"]),
             force_index=tuple(entry["force_index"]),
             derived=tuple(tuple(d) for d in entry["derived"]),
+            interaction_names=tuple(entry["interaction_names"]),
             derivation=derivation,
             from_cache=True,
             build_seconds=time.perf_counter() - t0,
@@ -247,6 +264,8 @@ def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force
             f"{desc.name}: the paper prints no parameter vector for this robot; "
             "use parameterization 'base' or 'grouped'"
         )
+    if parameterization == "base" and numeric_chain_reason(desc) is None:
+        return _numeric_side(desc, kind, gravity, active, force_axes)
     config = (kind, gravity, active, force_axes, parameterization)
     derivation = lru_cache(maxsize=1)(lambda: _derive(desc, *config)[1:])
     key = kernel_cache.entry_key(desc.key, config)
@@ -261,6 +280,37 @@ def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force
     side = _compile(desc.name, kind, arm, model, dyn, kin, derived=desc.derived, seconds=time.perf_counter() - t0)
     kernel_cache.store(key, side.cache_entry())
     return side
+
+
+def _numeric_side(desc: RobotDescription, kind: str, gravity: float, active, force_axes) -> SideModel:
+    """A chain with known geometry by recursive Newton-Euler (:mod:`teleadapt.models.numeric_chain`)."""
+    t0 = time.perf_counter()
+    it = _interaction(kind, desc.m, active, force_axes)
+    ch = desc.chain
+    assert ch is not None
+    used = {str(v) for ln in ch.links for v in link_values(ln)} | {str(v) for v in ch.tool_xyz}
+    robot_names = tuple(k for k in desc.parameter_names if k in used)
+    names = robot_names + tuple(str(p) for p in it.parameters)
+    arrays, theta_d_names = numeric_chain_arrays(desc, names, it, gravity)
+    theta_k_names = tuple(k for k in desc.kinematic if k in used)
+    shapes = kernel_shapes(desc.n, desc.m, len(theta_d_names), len(theta_k_names))
+    kernels = {k: kernel_function(k, shapes[k], arrays) for k in _KERNELS}
+    f_index = tuple(names.index(str(f)) if isinstance(f, sp.Symbol) else -1 for f in it.f_star)
+    return SideModel(
+        robot=desc.name,
+        kind=kind,
+        n=desc.n,
+        m=desc.m,
+        parameter_names=names,
+        theta_d_names=theta_d_names,
+        theta_k_names=theta_k_names,
+        force_index=f_index,
+        interaction_names=tuple(str(p) for p in it.parameters),
+        method="rnea",
+        chain_arrays=arrays,
+        build_seconds=time.perf_counter() - t0,
+        **kernels,
+    )
 
 
 def _derive(desc: RobotDescription, kind, gravity, active, force_axes, parameterization):
@@ -328,10 +378,12 @@ def _compile(
         Y_k=cf("Y_k", [a_q, a_qd], kin.Y),
         J_k=cf("J_k", [a_q, a_tk], arm.J),
         J_dot_k=cf("J_dot_k", [a_q, a_qd, a_tk], arm.J_dot),
+        dJ_k=cf("dJ_k", [a_q, a_tk], arm.J),  # J is linear in theta_k (kinematic_parameterization checks it)
         h_k=cf("h_k", [a_q, a_tk], arm.h),
         theta_d=cf("theta_d", [a_p], sp.Matrix(dyn.theta)),
         theta_k=cf("theta_k", [a_p], sp.Matrix(kin.theta)),
         derived=tuple((n_, str(e)) for n_, e in derived if n_ in names),
+        interaction_names=tuple(str(p) for p in model.interaction.parameters),
         derivation=derivation or (lambda: (model, dyn, kin)),
         build_seconds=(seconds or 0.0) + time.perf_counter() - t0,
     )

@@ -184,13 +184,27 @@ def _moving_count(tree: _Tree, link: str | None) -> int:
     return count
 
 
+def _only_revolute_or_fixed(tree: _Tree, link: str | None) -> bool:
+    while link in tree.parent_joint:
+        j = tree.parent_joint[link]
+        if j.get("type") not in (*_MOVING, "fixed"):
+            return False
+        link = _link_of(j, "parent")
+    return True
+
+
 def _default_tip(tree: _Tree) -> str | None:
-    """The leaf link with the most revolute and continuous joints from the root; a one-line
-    :class:`URDFError` listing the candidates when several tie."""
+    """The leaf link with the most revolute and continuous joints from the root (of several, the only one
+    reached through revolute and fixed joints alone: a hand rather than its prismatic fingers); a one-line
+    :class:`URDFError` listing the candidates when several still tie."""
     leaves = [name for name in tree.links if not tree.children.get(name)]
     counts = {name: _moving_count(tree, name) for name in leaves}
     best = max(counts.values())
     tips = [name for name in leaves if counts[name] == best]
+    if len(tips) > 1:  # a tie: the one reached through revolute and fixed joints only (a hand, not a finger)
+        rigid = [name for name in tips if _only_revolute_or_fixed(tree, name)]
+        if len(rigid) == 1:
+            return rigid[0]
     if len(tips) > 1:
         raise URDFError(
             f"the tip link is ambiguous: links {', '.join(repr(t) for t in tips)} each end a chain of {best} "

@@ -253,7 +253,7 @@ class ClosedLoop:
                 e.J_c, e.J_dot_c = e.J, e.J_dot
             else:
                 e.J_c = mdl.J_k(e.q, e.theta_hat_k)
-                e.J_dot_c = mdl.J_dot_k(e.q, e.qd, e.theta_hat_k) + mdl.J_k(e.q, e.prep.theta_hat_k_dot)
+                e.J_dot_c = mdl.J_dot_k(e.q, e.qd, e.theta_hat_k) + mdl.dJ_k(e.q, e.prep.theta_hat_k_dot)
         mm, ss = sides
         n = mm.q.size
         loop_cond = np.nan

@@ -1,0 +1,721 @@
+"""Numeric dynamics of a serial chain with known geometry: recursive Newton-Euler, its regressor, Jacobians.
+
+Where a chain's geometry is known and only its inertial values (and the tool offset) are uncertain, the
+dynamic regressor is the classical inertial one (Atkeson, An, Hollerbach 1986) and is computed here in
+O(n^2) floating-point operations, with nothing derived symbolically: a 7-joint arm costs no compile time
+of its own (these functions are compiled once, for every robot, and cached by Numba).
+
+Conventions (as :mod:`teleadapt.models.chain`): joint ``i``'s frame is ``T_i = T_{i-1} Trans(trans_i)
+Rot(rot_i) Rot(axis_i, q_i)``; link ``i``'s ten standard inertial values ``pi_i = (m, m c_x, m c_y, m c_z,
+I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)`` are in that frame, the inertia about its origin [kg, kg m, kg m^2].
+Spatial vectors are (angular; linear) in body coordinates.
+
+Slotine-Li form.  With body velocities ``v_i`` (from ``qd``) and reference velocities ``vr_i`` (from ``qdr``),
+the reference accelerations ``ar_i = X_i ar_{i-1} + S_i qddr_i - (S_i qd_i) x vr_i`` and the body-level
+factorization ``B(I, v) vr = 1/2 [v x* (I vr) + vr x* (I v) + I (v x vr)]`` give
+``tau = M qddr + C(q, qd) qdr + G``.  ``B(I, v)`` is skew-symmetric (``(v x*) I + I (v x)`` is, and so is
+``f`` mapped to ``v x* f`` as a matrix in ``v``) and ``B(I, v) v = v x* I v``; with ``M = sum J_i^T I_i J_i``
+and ``C = sum J_i^T (B_i J_i + I_i J_dot_i)``, ``M_dot - 2 C = sum (J_dot_i^T I_i J_i - J_i^T I_i J_dot_i)
+- 2 J_i^T B_i J_i`` is skew (Property 2).  It is also the Christoffel ``C`` of
+:mod:`teleadapt.models.symbolic` (Echeandia and Wensing 2021), the one with ``C(q, a) b = C(q, b) a``;
+tests check both on random states, and Pinocchio's regressor.
+
+Every entry point takes the chain's constants first (:class:`ChainArrays`, unpacked), then its inputs,
+then a flat ``out`` array it writes (row-major), and returns nothing.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+__all__ = ["ChainArrays", "ENTRY_POINTS"]
+
+
+class ChainArrays(NamedTuple):
+    """The numbers that define one side's chain model (see the module docstring), as arrays.
+
+    ``rot`` (n, 3, 3), ``trans`` (n, 3) [m], ``axis`` (n, 3): the joints.  ``gvec`` (3,): gravitational
+    acceleration [m/s^2] in the base frame.  ``task`` (m,): tool coordinates forming the task.  ``tool0``
+    (3,) [m]: the known part of the tool offset in the last link's frame; ``tool_k`` / ``tool_p`` (3,):
+    where each uncertain offset coordinate sits in ``theta_k`` / ``p`` (-1: known).  ``pi_p`` (n, 10):
+    where each inertial value sits in ``p``.  ``inter`` (3 + m,): where ``m, b, k, f*_1..f*_m`` of the
+    operator or environment sit in ``p`` (-1: absent); ``sigma`` (1,): -1 operator, +1 environment.
+    ``mono`` (r, 3): the interaction monomials ``(term, alpha, beta)``, term 0, 1, 2 for m, b, k and
+    ``3 + i`` for ``f*_i``, alpha and beta 0 for the constant one or ``1 + c`` for tool coordinate ``c``
+    (beta -1 for a force term).  ``cols`` (p_d,): the regressor columns kept; ``P`` (p_d, 10 n + r): the
+    base parameters ``theta_d = P theta_full``.
+    """
+
+    rot: np.ndarray
+    trans: np.ndarray
+    axis: np.ndarray
+    gvec: np.ndarray
+    task: np.ndarray
+    tool0: np.ndarray
+    tool_k: np.ndarray
+    tool_p: np.ndarray
+    pi_p: np.ndarray
+    inter: np.ndarray
+    sigma: np.ndarray
+    mono: np.ndarray
+    cols: np.ndarray
+    P: np.ndarray
+
+    def to_lists(self) -> dict:
+        return {k: np.asarray(v).tolist() for k, v in self._asdict().items()}
+
+    @classmethod
+    def from_lists(cls, d: dict) -> ChainArrays:
+        ints = {"task", "tool_k", "tool_p", "pi_p", "inter", "mono", "cols"}
+        out = {}
+        for k in cls._fields:
+            a = np.array(d[k], dtype=np.int64 if k in ints else np.float64)
+            out[k] = a
+        out["rot"] = out["rot"].reshape(-1, 3, 3)
+        out["trans"] = out["trans"].reshape(-1, 3)
+        out["axis"] = out["axis"].reshape(-1, 3)
+        out["pi_p"] = out["pi_p"].reshape(-1, 10)
+        out["mono"] = out["mono"].reshape(-1, 3)
+        out["P"] = out["P"].reshape(len(out["cols"]), -1)
+        return cls(**out)
+
+    @property
+    def n(self) -> int:
+        return self.rot.shape[0]
+
+    @property
+    def n_full(self) -> int:
+        return 10 * self.n + self.mono.shape[0]
+
+
+# -- small vector helpers ---------------------------------------------------------------------------------
+@njit(cache=True)
+def _cross(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True)
+def _joint_rotation(rot, axis, q):
+    """``rot @ Rot(axis, q)`` (Rodrigues), the joint frame's orientation in its parent frame."""
+    s, c = np.sin(q), np.cos(q)
+    kx, ky, kz = axis[0], axis[1], axis[2]
+    v = 1.0 - c
+    Ra = np.empty((3, 3))
+    Ra[0, 0] = c + kx * kx * v
+    Ra[0, 1] = kx * ky * v - kz * s
+    Ra[0, 2] = kx * kz * v + ky * s
+    Ra[1, 0] = ky * kx * v + kz * s
+    Ra[1, 1] = c + ky * ky * v
+    Ra[1, 2] = ky * kz * v - kx * s
+    Ra[2, 0] = kz * kx * v - ky * s
+    Ra[2, 1] = kz * ky * v + kx * s
+    Ra[2, 2] = c + kz * kz * v
+    return rot @ Ra
+
+
+# -- kinematics in the base frame -------------------------------------------------------------------------
+@njit(cache=True)
+def _kinematics(rot, trans, axis, q, qd):
+    """World axes ``z`` (n, 3), joint origins ``o`` (n, 3), their rates ``zd``, ``od``, and the last link's
+    orientation ``R`` (3, 3), origin ``p`` (3,), angular velocity ``w`` (3,) and origin velocity ``pd``."""
+    n = rot.shape[0]
+    z = np.empty((n, 3))
+    o = np.empty((n, 3))
+    zd = np.empty((n, 3))
+    od = np.empty((n, 3))
+    R = np.eye(3)
+    p = np.zeros(3)
+    w = np.zeros(3)
+    pd = np.zeros(3)
+    tmp = np.empty(3)
+    for k in range(n):
+        step = R @ trans[k]
+        _cross(w, step, tmp)
+        for r in range(3):
+            o[k, r] = p[r] + step[r]
+            od[k, r] = pd[r] + tmp[r]
+        Rf = R @ rot[k]
+        zk = Rf @ axis[k]
+        _cross(w, zk, tmp)
+        for r in range(3):
+            z[k, r] = zk[r]
+            zd[k, r] = tmp[r]
+            p[r] = o[k, r]
+            pd[r] = od[k, r]
+            w[r] += zk[r] * qd[k]
+        R = R @ _joint_rotation(rot[k], axis[k], q[k])
+    return z, o, zd, od, R, p, w, pd
+
+
+@njit(cache=True)
+def _point_jacobian(z, o, zd, od, P, Pd):
+    """``J`` (3, n) of a point ``P`` rigidly attached to the last link (velocity ``Pd``) and ``J_dot``."""
+    n = z.shape[0]
+    J = np.empty((3, n))
+    Jd = np.empty((3, n))
+    a = np.empty(3)
+    b = np.empty(3)
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    for k in range(n):
+        for r in range(3):
+            a[r] = P[r] - o[k, r]
+            b[r] = Pd[r] - od[k, r]
+        _cross(z[k], a, t1)
+        for r in range(3):
+            J[r, k] = t1[r]
+        _cross(zd[k], a, t1)
+        _cross(z[k], b, t2)
+        for r in range(3):
+            Jd[r, k] = t1[r] + t2[r]
+    return J, Jd
+
+
+@njit(cache=True)
+def _tool_offset(tool0, tool_idx, vec):
+    a = tool0.copy()
+    for c in range(3):
+        if tool_idx[c] >= 0:
+            a[c] = vec[tool_idx[c]]
+    return a
+
+
+@njit(cache=True)
+def _tool_terms(rot, trans, axis, q, qd, a):
+    """Task-frame-free tool quantities at offset ``a``: position (3,), J (3, n), J_dot (3, n), and the
+    offset basis: ``b`` (3, 3) with column c = R e_c, ``B`` (3, 3, n) = d b_c / dq, ``Bd`` its rate."""
+    n = rot.shape[0]
+    z, o, zd, od, R, p, w, pd = _kinematics(rot, trans, axis, q, qd)
+    Ra = R @ a
+    tmp = np.empty(3)
+    _cross(w, Ra, tmp)
+    P = p + Ra
+    Pd = pd + tmp
+    J, Jd = _point_jacobian(z, o, zd, od, P, Pd)
+    b = R.copy()
+    B = np.empty((3, 3, n))
+    Bd = np.empty((3, 3, n))
+    bc = np.empty(3)
+    bcd = np.empty(3)
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    for c in range(3):
+        for r in range(3):
+            bc[r] = R[r, c]
+        _cross(w, bc, bcd)
+        for k in range(n):
+            _cross(z[k], bc, t1)
+            for r in range(3):
+                B[c, r, k] = t1[r]
+            _cross(zd[k], bc, t1)
+            _cross(z[k], bcd, t2)
+            for r in range(3):
+                Bd[c, r, k] = t1[r] + t2[r]
+    return P, J, Jd, b, B, Bd
+
+
+# -- recursive Newton-Euler (Slotine-Li form) -------------------------------------------------------------
+@njit(cache=True)
+def _forward(rot, trans, axis, q, qd, qdr, qddr, g):
+    """Body velocities, reference velocities and reference accelerations of every link: (n, 6) each,
+    and the parent-to-child rotations ``E`` (n, 3, 3)."""
+    n = rot.shape[0]
+    V = np.empty((n, 6))
+    VR = np.empty((n, 6))
+    AR = np.empty((n, 6))
+    E = np.empty((n, 3, 3))
+    w = np.zeros(3)
+    v = np.zeros(3)
+    wr = np.zeros(3)
+    vr = np.zeros(3)
+    aw = np.zeros(3)
+    al = np.empty(3)
+    for r in range(3):
+        al[r] = -g[r]
+    t = np.empty(3)
+    s = np.empty(3)
+    for i in range(n):
+        Ei = _joint_rotation(rot[i], axis[i], q[i]).T
+        E[i] = Ei
+        r_ = trans[i]
+        _cross(r_, w, t)
+        v = Ei @ (v - t)
+        _cross(r_, wr, t)
+        vr = Ei @ (vr - t)
+        _cross(r_, aw, t)
+        al = Ei @ (al - t)
+        w = Ei @ w
+        wr = Ei @ wr
+        aw = Ei @ aw
+        for c in range(3):
+            w[c] += axis[i, c] * qd[i]
+            wr[c] += axis[i, c] * qdr[i]
+            aw[c] += axis[i, c] * qddr[i]
+            s[c] = axis[i, c] * qd[i]
+        # ar -= (S qd) x vr   (motion cross product; S qd has no linear part)
+        _cross(s, wr, t)
+        for c in range(3):
+            aw[c] -= t[c]
+        _cross(s, vr, t)
+        for c in range(3):
+            al[c] -= t[c]
+        for c in range(3):
+            V[i, c], V[i, 3 + c] = w[c], v[c]
+            VR[i, c], VR[i, 3 + c] = wr[c], vr[c]
+            AR[i, c], AR[i, 3 + c] = aw[c], al[c]
+    return V, VR, AR, E
+
+
+@njit(cache=True)
+def _inertia_times(pi, x, out):
+    """``out = I(pi) x`` for a spatial motion vector ``x`` (angular; linear)."""
+    m, hx, hy, hz = pi[0], pi[1], pi[2], pi[3]
+    ixx, ixy, ixz, iyy, iyz, izz = pi[4], pi[5], pi[6], pi[7], pi[8], pi[9]
+    w0, w1, w2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    out[0] = ixx * w0 + ixy * w1 + ixz * w2 + hy * v2 - hz * v1
+    out[1] = ixy * w0 + iyy * w1 + iyz * w2 + hz * v0 - hx * v2
+    out[2] = ixz * w0 + iyz * w1 + izz * w2 + hx * v1 - hy * v0
+    out[3] = m * v0 + w1 * hz - w2 * hy
+    out[4] = m * v1 + w2 * hx - w0 * hz
+    out[5] = m * v2 + w0 * hy - w1 * hx
+
+
+@njit(cache=True)
+def _inertia_regressor(x, K):
+    """``K`` (6, 10) with ``I(pi) x = K pi``."""
+    w0, w1, w2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    K[:, :] = 0.0
+    K[0, 2], K[0, 3], K[0, 4], K[0, 5], K[0, 6] = v2, -v1, w0, w1, w2
+    K[1, 3], K[1, 1], K[1, 5], K[1, 7], K[1, 8] = v0, -v2, w0, w1, w2
+    K[2, 1], K[2, 2], K[2, 6], K[2, 8], K[2, 9] = v1, -v0, w0, w1, w2
+    K[3, 0], K[3, 3], K[3, 2] = v0, w1, -w2
+    K[4, 0], K[4, 1], K[4, 3] = v1, w2, -w0
+    K[5, 0], K[5, 2], K[5, 1] = v2, w0, -w1
+
+
+@njit(cache=True)
+def _force_cross(x, F, out):
+    """``out = x x* F`` (spatial force cross product): (w x n + v x f; w x f)."""
+    w0, w1, w2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    n0, n1, n2, f0, f1, f2 = F[0], F[1], F[2], F[3], F[4], F[5]
+    out[0] = w1 * n2 - w2 * n1 + v1 * f2 - v2 * f1
+    out[1] = w2 * n0 - w0 * n2 + v2 * f0 - v0 * f2
+    out[2] = w0 * n1 - w1 * n0 + v0 * f1 - v1 * f0
+    out[3] = w1 * f2 - w2 * f1
+    out[4] = w2 * f0 - w0 * f2
+    out[5] = w0 * f1 - w1 * f0
+
+
+@njit(cache=True)
+def _motion_cross(x, y, out):
+    """``out = x x y`` (spatial motion cross product): (w x wy; w x vy + v x wy)."""
+    w0, w1, w2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    a0, a1, a2, b0, b1, b2 = y[0], y[1], y[2], y[3], y[4], y[5]
+    out[0] = w1 * a2 - w2 * a1
+    out[1] = w2 * a0 - w0 * a2
+    out[2] = w0 * a1 - w1 * a0
+    out[3] = w1 * b2 - w2 * b1 + v1 * a2 - v2 * a1
+    out[4] = w2 * b0 - w0 * b2 + v2 * a0 - v0 * a2
+    out[5] = w0 * b1 - w1 * b0 + v0 * a1 - v1 * a0
+
+
+@njit(cache=True)
+def _to_parent(E, r, F, out):
+    """A spatial force from child to parent coordinates: ``f_p = E^T f``, ``n_p = E^T n + r x f_p``."""
+    for a in range(3):
+        out[a] = E[0, a] * F[0] + E[1, a] * F[1] + E[2, a] * F[2]
+        out[3 + a] = E[0, a] * F[3] + E[1, a] * F[4] + E[2, a] * F[5]
+    f0, f1, f2 = out[3], out[4], out[5]
+    out[0] += r[1] * f2 - r[2] * f1
+    out[1] += r[2] * f0 - r[0] * f2
+    out[2] += r[0] * f1 - r[1] * f0
+
+
+@njit(cache=True)
+def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau):
+    """``tau = M qddr + C(q, qd) qdr + G`` of the chain with inertial values ``pi`` (n, 10); gravity ``g``."""
+    n = rot.shape[0]
+    V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, g)
+    F = np.zeros((n, 6))
+    a = np.empty(6)
+    b = np.empty(6)
+    c = np.empty(6)
+    vxv = np.empty(6)
+    for i in range(n):
+        _inertia_times(pi[i], AR[i], a)
+        _inertia_times(pi[i], VR[i], b)
+        _force_cross(V[i], b, c)
+        for k in range(6):
+            F[i, k] = a[k] + 0.5 * c[k]
+        _inertia_times(pi[i], V[i], b)
+        _force_cross(VR[i], b, c)
+        _motion_cross(V[i], VR[i], vxv)
+        _inertia_times(pi[i], vxv, a)
+        for k in range(6):
+            F[i, k] += 0.5 * (c[k] + a[k])
+    up = np.empty(6)
+    for i in range(n - 1, -1, -1):
+        tau[i] = axis[i, 0] * F[i, 0] + axis[i, 1] * F[i, 1] + axis[i, 2] * F[i, 2]
+        if i > 0:
+            _to_parent(E[i], trans[i], F[i], up)
+            for k in range(6):
+                F[i - 1, k] += up[k]
+
+
+@njit(cache=True)
+def _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y):
+    """``Y`` (n, 10 n): ``Y pi = M qddr + C qdr + G`` for the stacked inertial values ``pi``."""
+    n = rot.shape[0]
+    V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, g)
+    Phi = np.empty((6, 10))
+    K1 = np.empty((6, 10))
+    K2 = np.empty((6, 10))
+    col = np.empty(6)
+    tmp = np.empty(6)
+    vxv = np.empty(6)
+    U = np.empty((6, 10))
+    Y[:, :] = 0.0
+    for j in range(n):
+        _inertia_regressor(AR[j], Phi)
+        _inertia_regressor(VR[j], K1)
+        _inertia_regressor(V[j], K2)
+        _motion_cross(V[j], VR[j], vxv)
+        for c in range(10):
+            for k in range(6):
+                col[k] = K1[k, c]
+            _force_cross(V[j], col, tmp)
+            for k in range(6):
+                Phi[k, c] += 0.5 * tmp[k]
+            for k in range(6):
+                col[k] = K2[k, c]
+            _force_cross(VR[j], col, tmp)
+            for k in range(6):
+                Phi[k, c] += 0.5 * tmp[k]
+        _inertia_regressor(vxv, K1)
+        for k in range(6):
+            for c in range(10):
+                U[k, c] = Phi[k, c] + 0.5 * K1[k, c]
+        for i in range(j, -1, -1):
+            for c in range(10):
+                Y[i, 10 * j + c] = axis[i, 0] * U[0, c] + axis[i, 1] * U[1, c] + axis[i, 2] * U[2, c]
+            if i > 0:
+                for c in range(10):
+                    for k in range(6):
+                        col[k] = U[k, c]
+                    _to_parent(E[i], trans[i], col, tmp)
+                    for k in range(6):
+                        U[k, c] = tmp[k]
+
+
+@njit(cache=True)
+def _inertial_values(pi_p, p):
+    n = pi_p.shape[0]
+    pi = np.empty((n, 10))
+    for i in range(n):
+        for k in range(10):
+            pi[i, k] = p[pi_p[i, k]]
+    return pi
+
+
+# -- the task: tool point, its Jacobians and the interaction terms ----------------------------------------
+@njit(cache=True)
+def _task_rows(task, x):
+    """Rows ``task`` of a (3, ...) array, as a new (m, ...) array."""
+    m = task.shape[0]
+    out = np.empty((m,) + x.shape[1:])
+    for r in range(m):
+        out[r] = x[task[r]]
+    return out
+
+
+@njit(cache=True)
+def _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd):
+    """Task-row bases of the interaction terms: ``Bs`` (1 + 3, m, n) with ``Bs[0]`` the Jacobian at the
+    known offset ``tool0`` and ``Bs[1 + c]`` its derivative in tool coordinate ``c``; ``Bds`` their rates;
+    ``hs`` (1 + 3, m) the matching task positions (``hs[0]`` at ``tool0``, ``hs[1 + c] = R e_c``)."""
+    P, J, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, tool0)
+    n = rot.shape[0]
+    m = task.shape[0]
+    Bs = np.zeros((4, m, n))
+    Bds = np.zeros((4, m, n))
+    hs = np.zeros((4, m))
+    for r in range(m):
+        a = task[r]
+        Bs[0, r] = J[a]
+        Bds[0, r] = Jd[a]
+        hs[0, r] = P[a]
+        for c in range(3):
+            if tool_k[c] >= 0:
+                Bs[1 + c, r] = B[c, a]
+                Bds[1 + c, r] = Bd[c, a]
+                hs[1 + c, r] = b[a, c]
+    return Bs, Bds, hs
+
+
+@njit(cache=True)
+def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static, out):
+    """The interaction monomials' regressor columns ``out`` (n, r); ``static`` 0 leaves out k and f*."""
+    n = rot.shape[0]
+    m = task.shape[0]
+    Bs, Bds, hs = _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd)
+    wm = np.empty((4, m))  # B qddr + Bd qdr
+    wb = np.empty((4, m))  # B qdr
+    for a in range(4):
+        wm[a] = Bs[a] @ qddr + Bds[a] @ qdr
+        wb[a] = Bs[a] @ qdr
+    out[:, :] = 0.0
+    for j in range(mono.shape[0]):
+        term, al, be = mono[j, 0], mono[j, 1], mono[j, 2]
+        if term >= 3:
+            if static != 0:
+                for i in range(n):
+                    out[i, j] = sigma[0] * Bs[al, term - 3, i]
+            continue
+        if term == 2 and static == 0:
+            continue
+        if term == 0:
+            u, v = wm[be], wm[al]
+        elif term == 1:
+            u, v = wb[be], wb[al]
+        else:
+            u, v = hs[be], hs[al]
+        for i in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += Bs[al, r, i] * u[r]
+                if al != be:
+                    acc += Bs[be, r, i] * v[r]
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def _full_theta(pi_p, tool_p, inter, mono, p):
+    """``theta_full = (pi_1, ..., pi_n, interaction monomials)`` at physical values ``p``."""
+    n = pi_p.shape[0]
+    th = np.empty(10 * n + mono.shape[0])
+    for i in range(n):
+        for k in range(10):
+            th[10 * i + k] = p[pi_p[i, k]]
+    one_a = np.ones(4)
+    for c in range(3):
+        if tool_p[c] >= 0:
+            one_a[1 + c] = p[tool_p[c]]
+    for j in range(mono.shape[0]):
+        term, al, be = mono[j, 0], mono[j, 1], mono[j, 2]
+        v = p[inter[term]] * one_a[al]
+        if be >= 0:
+            v *= one_a[be]
+        th[10 * n + j] = v
+    return th
+
+
+@njit(cache=True)
+def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static):
+    n = rot.shape[0]
+    Y = np.empty((n, 10 * n + mono.shape[0]))
+    g = gvec * (1.0 if static != 0 else 0.0)
+    _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y[:, : 10 * n])
+    if mono.shape[0] > 0:
+        _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static, Y[:, 10 * n :])
+    return Y
+
+
+# -- entry points (the kernels of a side model) -----------------------------------------------------------
+@njit(cache=True)
+def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, out):
+    """Every column, before the base-parameter reduction: (n, 10 n + r)."""
+    Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
+    out[:] = Y.ravel()
+
+
+@njit(cache=True)
+def Y_d(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, q, qd, qdr, qddr, out):
+    Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
+    n, pd = Y.shape[0], cols.shape[0]
+    for i in range(n):
+        for j in range(pd):
+            out[i * pd + j] = Y[i, cols[j]]
+
+
+@njit(cache=True)
+def Y_M(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, q, out):
+    n, pd = rot.shape[0], cols.shape[0]
+    z = np.zeros(n)
+    e = np.zeros(n)
+    for j in range(n):
+        e[:] = 0.0
+        e[j] = 1.0
+        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, z, z, e, 0)
+        for i in range(n):
+            for c in range(pd):
+                out[(j * n + i) * pd + c] = Y[i, cols[c]]
+
+
+@njit(cache=True)
+def theta_d(pi_p, tool_p, inter, mono, P, p, out):
+    th = _full_theta(pi_p, tool_p, inter, mono, p)
+    out[:] = P @ th
+
+
+@njit(cache=True)
+def theta_k(tool_k, tool_p, p, out):
+    for c in range(3):
+        if tool_k[c] >= 0:
+            out[tool_k[c]] = p[tool_p[c]]
+
+
+@njit(cache=True)
+def h(rot, trans, axis, task, tool0, tool_idx, q, vec, out):
+    """Task position at the tool offset whose uncertain coordinates are ``vec[tool_idx]``."""
+    a = _tool_offset(tool0, tool_idx, vec)
+    P, J, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, np.zeros(rot.shape[0]), a)
+    for r in range(task.shape[0]):
+        out[r] = P[task[r]]
+
+
+@njit(cache=True)
+def J(rot, trans, axis, task, tool0, tool_idx, q, vec, out):
+    a = _tool_offset(tool0, tool_idx, vec)
+    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, np.zeros(rot.shape[0]), a)
+    out[:] = _task_rows(task, Jt).ravel()
+
+
+@njit(cache=True)
+def J_dot(rot, trans, axis, task, tool0, tool_idx, q, qd, vec, out):
+    a = _tool_offset(tool0, tool_idx, vec)
+    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, a)
+    out[:] = _task_rows(task, Jd).ravel()
+
+
+@njit(cache=True)
+def dJ_k(rot, trans, axis, task, tool_k, q, v, out):
+    """``sum_c v[tool_k[c]] dJ/da_c``: the Jacobian's change for a change ``v`` of ``theta_k``."""
+    n, m = rot.shape[0], task.shape[0]
+    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, np.zeros(n), np.zeros(3))
+    acc = np.zeros((3, n))
+    for c in range(3):
+        if tool_k[c] >= 0:
+            acc += v[tool_k[c]] * B[c]
+    out[: m * n] = _task_rows(task, acc).ravel()
+
+
+@njit(cache=True)
+def Y_k(rot, trans, axis, task, tool_k, q, qd, out):
+    """``Y_k`` (m, w): column ``tool_k[c]`` is ``dJ/da_c qd`` (the tool offset's share of ``J qd``)."""
+    n, m = rot.shape[0], task.shape[0]
+    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, np.zeros(3))
+    w = 0
+    for c in range(3):
+        if tool_k[c] >= 0:
+            w += 1
+    out[: m * w] = 0.0
+    for c in range(3):
+        j = tool_k[c]
+        if j >= 0:
+            col = B[c] @ qd
+            for r in range(m):
+                out[r * w + j] = col[task[r]]
+
+
+@njit(cache=True)
+def _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, qd, p, n):
+    """``J`` (m, n), ``J_dot``, ``h`` (m,) at the true offset and ``m, b, k`` and ``f*`` (m,) from ``p``."""
+    a = _tool_offset(tool0, tool_p, p)
+    P, Jt, Jdt, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, a)
+    m = task.shape[0]
+    Jm = _task_rows(task, Jt)
+    Jdm = _task_rows(task, Jdt)
+    hm = np.empty(m)
+    f = np.zeros(m)
+    for r in range(m):
+        hm[r] = P[task[r]]
+        if inter[3 + r] >= 0:
+            f[r] = p[inter[3 + r]]
+    coef = np.zeros(3)
+    for t in range(3):
+        if inter[t] >= 0:
+            coef[t] = p[inter[t]]
+    return Jm, Jdm, hm, coef, f
+
+
+@njit(cache=True)
+def M(rot, trans, axis, task, tool0, tool_p, pi_p, inter, sigma, q, p, robot_only, out):
+    n = rot.shape[0]
+    pi = _inertial_values(pi_p, p)
+    z = np.zeros(n)
+    e = np.zeros(n)
+    tau = np.empty(n)
+    Mq = np.empty((n, n))
+    for j in range(n):
+        e[:] = 0.0
+        e[j] = 1.0
+        _rnea(rot, trans, axis, pi, q, z, z, e, np.zeros(3), tau)
+        Mq[:, j] = tau
+    if robot_only == 0:
+        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n)
+        Mq += coef[0] * (Jm.T @ Jm)
+    out[:] = Mq.ravel()
+
+
+@njit(cache=True)
+def C(rot, trans, axis, task, tool0, tool_p, pi_p, inter, sigma, q, qd, p, robot_only, out):
+    n = rot.shape[0]
+    pi = _inertial_values(pi_p, p)
+    z = np.zeros(n)
+    e = np.zeros(n)
+    tau = np.empty(n)
+    Cq = np.empty((n, n))
+    for j in range(n):
+        e[:] = 0.0
+        e[j] = 1.0
+        _rnea(rot, trans, axis, pi, q, qd, e, z, np.zeros(3), tau)
+        Cq[:, j] = tau
+    if robot_only == 0:
+        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, qd, p, n)
+        Cq += coef[1] * (Jm.T @ Jm) + coef[0] * (Jm.T @ Jdm)
+    out[:] = Cq.ravel()
+
+
+@njit(cache=True)
+def G(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, q, p, robot_only, out):
+    n = rot.shape[0]
+    pi = _inertial_values(pi_p, p)
+    z = np.zeros(n)
+    tau = np.empty(n)
+    _rnea(rot, trans, axis, pi, q, z, z, z, gvec, tau)
+    if robot_only == 0:
+        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n)
+        tau += Jm.T @ (coef[2] * hm + sigma[0] * f)
+    out[:] = tau
+
+
+#: The kernels of a side model and the :class:`ChainArrays` fields and inputs each takes, in call order.
+ENTRY_POINTS = {
+    "h": (h, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "p")),
+    "J": (J, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "p")),
+    "J_dot": (J_dot, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "qd", "p")),
+    "h_k": (h, ("rot", "trans", "axis", "task", "tool0", "tool_k"), ("q", "theta_k")),
+    "J_k": (J, ("rot", "trans", "axis", "task", "tool0", "tool_k"), ("q", "theta_k")),
+    "J_dot_k": (J_dot, ("rot", "trans", "axis", "task", "tool0", "tool_k"), ("q", "qd", "theta_k")),
+    "dJ_k": (dJ_k, ("rot", "trans", "axis", "task", "tool_k"), ("q", "theta_k")),
+    "Y_k": (Y_k, ("rot", "trans", "axis", "task", "tool_k"), ("q", "qd")),
+    "Y_d": (
+        Y_d,
+        ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_k", "sigma", "mono", "cols"),
+        ("q", "qd", "qdr", "qddr"),
+    ),
+    "Y_M": (Y_M, ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_k", "sigma", "mono", "cols"), ("q",)),
+    "theta_d": (theta_d, ("pi_p", "tool_p", "inter", "mono", "P"), ("p",)),
+    "theta_k": (theta_k, ("tool_k", "tool_p"), ("p",)),
+    "M": (M, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 0)),
+    "C": (C, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "qd", "p", 0)),
+    "G": (G, ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 0)),
+    "M_q": (M, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 1)),
+    "C_q": (C, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "qd", "p", 1)),
+    "G_q": (G, ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 1)),
+}
