@@ -264,6 +264,7 @@ def kernel_inputs(side, rng):
         "Y_k": (q, qd),
         "J_k": (q, tk),
         "J_dot_k": (q, qd, tk),
+        "dJ_k": (q, tk),
         "h_k": (q, tk),
         "theta_d": (p,),
         "theta_k": (p,),
@@ -352,16 +353,20 @@ def test_urdf_default_uncertain_set(spatial_urdf):
     assert (d.n, d.m) == (3, 3)
     inertial = {f"link{i}_{f}" for i in (1, 2, 3) for f in URDF_FIELDS}
     assert len(inertial) == 30
-    # the non-zero translations after the first joint: d0 (joint2 z), a1 (joint3 x), a2 (tool x)
-    assert set(d.parameter_names) == inertial | {"joint2_z", "joint3_x", "tool_x"}
-    assert d.kinematic == ("joint2_z", "joint3_x", "tool_x")
+    # the geometry known, the tool offset uncertain: a2 (tool x), and y, z (zero in the file)
+    assert set(d.parameter_names) == inertial | {"tool_x", "tool_y", "tool_z"}
+    assert d.kinematic == ("tool_x", "tool_y", "tool_z")
+    # the translations on request: the non-zero ones after the first joint, d0 (joint2 z) and a1 (joint3 x)
+    t = urdf_description(spatial_urdf, uncertain=["inertial", "translations", "tool"])
+    assert t.kinematic == ("joint2_z", "joint3_x", "tool_x", "tool_y", "tool_z")
+    assert t.nominal()["joint2_z"] == ROBOTS["spatial_three_dof"].values()["d0"]
     assert all(isinstance(ln, InertialLink) for ln in d.chain.links)
     # nominal values are the URDF's numbers: mass, first moment m c and the inertia about the joint
     # origin, I_c + m (c^T c 1 - c c^T), computed here from the built-in chain the URDF was written from
     src = ROBOTS["spatial_three_dof"]
     vals = src.values()
     nom = d.nominal()
-    assert (nom["joint2_z"], nom["joint3_x"], nom["tool_x"]) == (vals["d0"], vals["a1"], vals["a2"])
+    assert (nom["tool_x"], nom["tool_y"], nom["tool_z"]) == (vals["a2"], 0.0, 0.0)
     env = {sp.Symbol(k, real=True): v for k, v in vals.items()}
     for i, ln in enumerate(src.chain.links, start=1):
         m = float(sp.sympify(ln.mass).xreplace(env))
@@ -406,10 +411,13 @@ def test_urdf_chosen_uncertain_values(spatial_urdf):
     assert sp.sympify(d.chain.joints[2].xyz[0]) == sp.Symbol("joint3_x", real=True)
 
 
-def test_urdf_model_is_the_built_in_robot(spatial_urdf):
-    """chain -> URDF -> description -> model gives the built-in robot's M, G, h back."""
-    u = urdf_description(spatial_urdf)
+@pytest.mark.parametrize("uncertain", [None, ["inertial", "translations", "tool"]])
+def test_urdf_model_is_the_built_in_robot(spatial_urdf, uncertain):
+    """chain -> URDF -> description -> model gives the built-in robot's M, G, h back: numerically (the default,
+    recursive Newton-Euler) and symbolically (uncertain translations), each against the built-in's derivation."""
+    u = urdf_description(spatial_urdf, uncertain)
     ours = side_model(u, "environment", **CONFIG)
+    assert ours.method == ("rnea" if uncertain is None else "symbolic")
     ref = side_model("spatial_three_dof", "environment", **CONFIG)
     pu, pr = ours.parameter_vector(u.values()), ref.parameter_vector(ROBOTS["spatial_three_dof"].values())
     rng = np.random.default_rng(4)
@@ -423,7 +431,8 @@ def test_urdf_model_is_the_built_in_robot(spatial_urdf):
         ):
             a, b = getattr(ours, name)(*args_u), getattr(ref, name)(*args_r)
             assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), name
-    assert np.allclose(ours.theta_k(pu), ref.theta_k(pr), rtol=1e-14)
+    d0, a1, a2 = ref.theta_k(pr)
+    assert np.allclose(ours.theta_k(pu), (a2, 0, 0) if uncertain is None else (d0, a1, a2, 0, 0), rtol=1e-14)
 
 
 def test_urdf_combined_model_has_no_vanishing_regressor_column(spatial_urdf):

@@ -145,14 +145,14 @@ def _urdf_doc(workspace, **master):
 
 
 def test_believed_values_are_the_initial_estimates_through_the_models_own_theta(workspace):
-    doc, base = _urdf_doc(workspace, believed={"link2_mass": 0.3, "elbow_x": 0.3})
+    doc, base = _urdf_doc(workspace, believed={"link2_mass": 0.3, "tool_y": 0.05})
     sc = resolve_scenario(parse_scenario(doc, base_dir=base))
     model_m, _ = side_models(sc)
-    values = sc.master.robot.values({"link2_mass": 0.3, "elbow_x": 0.3})  # the rest at the file's values
+    values = sc.master.robot.values({"link2_mass": 0.3, "tool_y": 0.05})  # the rest at the file's values
     np.testing.assert_allclose(sc.master.theta_hat_d0, model_m.theta_d(model_m.parameter_vector(values)), rtol=1e-14)
-    given = {"link2_mass": 0.3, "elbow_x": 0.3}
+    given = {"link2_mass": 0.3, "tool_y": 0.05}
     np.testing.assert_allclose(sc.master.theta_hat_k0, sc.master.robot.theta_k_values(given), rtol=1e-14)
-    assert sc.master.theta_hat_k0 == pytest.approx((0.1, 0.3, 0.2))
+    assert sc.master.theta_hat_k0 == pytest.approx((0.2, 0.05, 0.0))
 
 
 def test_vectors_override_believed_and_a_wrong_count_names_the_field(workspace):
@@ -213,13 +213,13 @@ def test_inline_dh_rows_are_the_same_robot_as_the_written_urdf(tmp_path):
             "robot": {"name": "dh2", "dh": rows},
             "task_axes": [0, 1],
             "x0": [0.4, 0.3] if tag == "master" else [0.45, 0.25],
-            "believed": {"joint2_x": 0.48, "tool_x": 0.36, "link1_mass": 0.8, "link2_mass": 0.64},
+            "believed": {"tool_x": 0.36, "link1_mass": 0.8, "link2_mass": 0.64},
         }
     d["parameterization"] = "base"
     d["gains"] = {"alpha": 1.0, "K_m": 5.0, "K_s": 5.0, "L_md": 0.05, "L_sd": 0.05, "L_mk": 0.1, "L_sk": 0.1}
     sc = resolve_scenario(parse_scenario(d))
     desc = sc.master.robot
-    assert desc.n == 2 and desc.m == 2 and set(desc.kinematic) == {"joint2_x", "tool_x"}
+    assert desc.n == 2 and desc.m == 2 and desc.kinematic == ("tool_x", "tool_y", "tool_z")
     model, _ = side_models(sc)
     p = model.parameter_vector(desc.values())
     q = np.array([0.3, 0.9])

@@ -37,6 +37,8 @@ __all__ = ["numeric_chain_reason", "numeric_chain_arrays", "kernel_source", "ker
 
 #: A unit-norm column whose residual after projection on the kept ones is below this is dependent.
 RANK_TOLERANCE = 1e-9
+#: A column whose norm is below this fraction of the largest one vanishes identically (round-off only).
+_VANISHING = 1e-12
 #: Fold coefficients (scaled to unit-norm columns) below this are round-off.
 _ZERO_TOLERANCE = 1e-10
 #: ``Y_base theta_base`` must reproduce ``Y_full theta_full`` to this relative residual.
@@ -160,7 +162,7 @@ def numeric_chain_arrays(
     kept: list[int] = []
     basis = np.zeros((Y.shape[0], 0))
     for j in range(n_full):
-        if norms[j] == 0.0:
+        if norms[j] <= _VANISHING * norms.max():  # identically zero up to round-off (|R e_c|^2 = 1 ...)
             continue
         c = Y[:, j] / norms[j]
         r = c - basis @ (basis.T @ c)
