@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 
 import teleadapt as ta
-from teleadapt.init_scenario import _reach
 from checks import raw_scenario
 from teleadapt.cli import main
+from teleadapt.init_scenario import _reach
 from teleadapt.scenarios.schema import ScenarioError, parse_scenario
 from teleadapt.sim.build import initial_state, resolve_scenario, side_models
 
@@ -299,7 +299,8 @@ def test_reproduce_refuses_a_scenario_whose_start_is_out_of_reach_before_writing
 
 # -- init-scenario over the catalog (issue 11, item 7) -------------------------------------------------------
 @pytest.mark.parametrize(
-    "robot", ["two_link_planar", "two_link_tool", "two_link_camera", "spatial_three_dof", "rehab_quanser"]
+    "robot",
+    ["two_link_planar", "two_link_tool", "two_link_camera", "spatial_three_dof", "rehab_quanser", "planar_three_link"],
 )
 def test_init_scenario_writes_a_scenario_that_converges_for_every_built_in_robot(robot, tmp_path, capsys):
     """The check init-scenario runs before it writes: the proposed scheme on the file, in continuous time and
@@ -316,11 +317,14 @@ def test_init_scenario_writes_a_scenario_that_converges_for_every_built_in_robot
     resolve_scenario(ta.load_scenario(out))
 
 
-def test_init_scenario_refuses_what_it_cannot_make_converge(tmp_path, capsys):
-    """The redundant planar 3R arm: the chosen scenario's common motion carries both arms into a singular
-    loop; init-scenario says so and writes nothing (a known limit, see docs/architecture.md)."""
-    out = tmp_path / "p3.toml"
-    assert main(["init-scenario", "planar_three_link", "--duration", "10", "--out", str(out)]) == 1
+def test_init_scenario_refuses_what_it_cannot_make_converge(workspace, tmp_path, capsys):
+    """The URDF arm hanging in gravity that the adaptive law is to compensate, in free motion with nobody
+    holding the master: the gravity estimate's error accelerates both arms alike and nothing in (17)-(29)
+    restores their common motion (docs/architecture.md); init-scenario says so and writes nothing."""
+    root, _ = workspace
+    out = tmp_path / "hanging.toml"
+    urdf = str(root / "arms" / "arm3.urdf")
+    assert main(["init-scenario", urdf, "--gravity", "9.81", "--duration", "10", "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert "does not converge, so it was not written" in err and "continuous time: failed at t =" in err
     assert not out.exists()

@@ -139,8 +139,13 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
     else:
         lines.append(_line("Y_k theta_k = J qd", _rel([a - b for a, b in zip(lhs, rhs, strict=True)], rhs), EXACT_TOL))
     dJ = [model.side.dJ_k(q, th_k).reshape(m, n) for q, *_ in states]
-    lines.append(_line("dJ_k(theta_k) = J - J_0 (J's share of theta_k)", _rel(
-        [a - b for a, b in zip(dJ, known, strict=True)], [model.jacobian(q) for q, *_ in states]), EXACT_TOL))
+    lines.append(
+        _line(
+            "dJ_k(theta_k) = J - J_0 (J's share of theta_k)",
+            _rel([a - b for a, b in zip(dJ, known, strict=True)], [model.jacobian(q) for q, *_ in states]),
+            EXACT_TOL,
+        )
+    )
     # Property 2 (robot) / 4 (combined): M_dot - 2C skew-symmetric; on a combined model with damping b
     # its symmetric part is -2 b J^T J (docs/paper-errata.md, entry 8), which is taken out first
     b = next((model.values[k] for k in ("b_e", "b_h") if k in model.side.parameter_names), 0.0)

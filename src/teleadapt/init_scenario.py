@@ -70,6 +70,9 @@ def add_parser(sub) -> None:
     p.add_argument("--uncertain", nargs="+", default=None, metavar="NAME", help="URDF values the controllers estimate")
     p.add_argument("--task-axes", default=None, metavar="AXES", help="tool coordinates of the task, e.g. xy")
     p.add_argument("--tip", default=None, metavar="LINK", help="URDF only: the link that ends the chain (the tool)")
+    p.add_argument(
+        "--slave-tip", default=None, metavar="LINK", help="URDF only: the slave's tip, where it differs (default --tip)"
+    )
     p.add_argument("--margin", type=float, default=0.2, help="relative error of every believed value (default 0.2)")
     p.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
     p.add_argument(
@@ -126,6 +129,7 @@ def handle(args) -> int:
             uncertain=args.uncertain,
             task_axes=axes,
             tip=args.tip,
+            slave_tip=args.slave_tip,
             margin=args.margin,
             duration=args.duration,
             gravity=args.gravity,
@@ -240,6 +244,31 @@ def _start_pose(model, p, n: int, seed: int) -> np.ndarray:
             best, best_c = q, c
     if best is None:
         raise ValueError("no well-conditioned start pose found: the robot's task map does not move the tool")
+    return best
+
+
+def _slave_start(desc, x_s, seed_q, seed: int) -> np.ndarray:
+    """The slave's joint angles at ``x_s``: from the master's pose where the joint counts agree, else the
+    best-conditioned solution from the slave's own seeded poses (its arm may be built quite differently)."""
+    from .models.model import numeric_inverse_kinematics, side_model
+
+    if seed_q is not None:
+        return np.array(numeric_inverse_kinematics(desc, x_s, desc.nominal(), seed=seed_q))
+    bare = side_model(desc, "environment", active=(False, False, False))
+    p = bare.parameter_vector(desc.values())
+    rng = np.random.default_rng(seed + 1)
+    best, best_c = None, math.inf
+    for q in rng.uniform(-math.pi, math.pi, (60, desc.n)):
+        try:
+            sol = np.array(numeric_inverse_kinematics(desc, x_s, desc.nominal(), seed=q))
+        except ValueError:
+            continue
+        sv = np.linalg.svd(bare.J(sol, p), compute_uv=False)
+        c = sv[0] / sv[-1] if sv[-1] > 0 else math.inf
+        if c < best_c:
+            best, best_c = sol, c
+    if best is None:
+        raise ValueError(f"{desc.name} cannot reach the master's start {np.round(x_s, 4).tolist()} {desc.task_unit}")
     return best
 
 
@@ -367,6 +396,7 @@ def scenario_text(
     uncertain=None,
     task_axes=None,
     tip: str | None = None,
+    slave_tip: str | None = None,
     margin: float = 0.2,
     duration: float = 20.0,
     gravity: float = 0.0,
@@ -379,7 +409,7 @@ def scenario_text(
     import tomllib
 
     from .control.tuning import velocity_loop_rate
-    from .models.model import numeric_inverse_kinematics, side_model
+    from .models.model import side_model
     from .scenarios.robots import robot_description
     from .scenarios.schema import parse_scenario
     from .sim.build import build_sides, resolve_scenario
@@ -395,7 +425,7 @@ def scenario_text(
             uncertain if spec not in _builtin() else None,
             task_axes if spec not in _builtin() else None,
             tag,
-            tip=tip if spec not in _builtin() else None,
+            tip=(slave_tip or tip if tag == "slave" else tip) if spec not in _builtin() else None,
         )
         for tag, spec in (("master", master), ("slave", slave))
     }
@@ -409,7 +439,7 @@ def scenario_text(
     reach = max(float(np.linalg.norm(x_m)), 1e-3)
     offset = 0.02 * reach if dm.task_unit == "m" else 20.0
     x_s = x_m + offset
-    q_s = np.array(numeric_inverse_kinematics(ds, x_s, ds.nominal(), seed=q_m))
+    q_s = _slave_start(ds, x_s, q_m if ds.n == dm.n else None, seed)
     lines: list[str] = []
     add = lines.append
     what = dm.name if dm == ds else f"{dm.name} (master) and {ds.name} (slave)"
@@ -439,8 +469,9 @@ def scenario_text(
             add("uncertain = [" + ", ".join(f'"{u}"' for u in uncertain) + "]")
         if task_axes is not None and entries[tag] not in _builtin():
             add(f"task_axes = {list(task_axes)}")
-        if tip is not None and entries[tag] not in _builtin():
-            add(f'tip = "{tip}"                     # the link whose origin is the tool point')
+        side_tip = (slave_tip or tip) if tag == "slave" else tip
+        if side_tip is not None and entries[tag] not in _builtin():
+            add(f'tip = "{side_tip}"                     # the link whose origin is the tool point')
         add(f"x0 = {_vec(x0)}          # start [{desc.task_unit}], by inverse kinematics from ik_seed")
         add(f"ik_seed = {_vec(q0)}     # rad")
         add(f"# what the controller believes: every uncertain value {margin:.0%} off its true (file) value, above or")
@@ -454,7 +485,7 @@ def scenario_text(
     sc = resolve_scenario(parse_scenario(doc, base_dir=folder))
     ms = build_sides(sc, "proposed")
     gains = {}
-    redundant = dm.m < dm.n
+    redundant = dm.m < dm.n or ds.m < ds.n
     # a redundant arm: its null-space motion is held by a null-space term towards the start posture and
     # damped by -k_D s (the law's task feedback does not see it), k_D making those modes decay at
     # NULL_RATE; K then fills the rest of the rate budget
@@ -484,8 +515,12 @@ def scenario_text(
     add("# rate [1/s]; L_*d, L_*k: adaptation gains, 1/|Y|^2 of the regressors at the start (unit rates)")
     add("alpha = 1.0")
     if redundant:
-        add(f"null_space_gain = 1.0                # 1/s: the {dm.n - dm.m} redundant joint(s) pulled towards q_null")
-        add(f"q_null = {_vec(q_m)}   # rad: the master's start posture")
+        add("null_space_gain = 1.0                # 1/s: a redundant arm's null-space motion pulled towards q_null")
+        if dm.n == ds.n:
+            add(f"q_null = {_vec(q_m)}   # rad: the master's start posture")
+        else:
+            add(f"q_null_m = {_vec(q_m)}   # rad: the master's start posture")
+            add(f"q_null_s = {_vec(q_s)}   # rad: the slave's start posture")
         add(f"joint_damping = {k_D:.4g}             # N m s/rad: null-space modes decay at {NULL_RATE:g} 1/s")
     for key in ("K_m", "K_s", "L_md", "L_sd", "L_mk", "L_sk"):
         add(f"{key} = {gains[key]:.4g}")

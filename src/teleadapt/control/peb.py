@@ -20,7 +20,8 @@ derivative (35) exact.
 
 The reference acceleration ``qdd_r = J_hat^-1 (xdd_peer - alpha dxd - d/dt(J_hat) qd_r)`` needs the
 peer's task acceleration ``xdd_peer`` and ``d/dt J_hat = J_dot_k(q, qd, theta_hat_k) + dJ_k(q,
-theta_hat_k_dot)`` (``dJ_k(q, v) = sum_j v_j dJ/dtheta_kj``: ``J`` is affine in ``theta_k``).  The torque is affine in ``xdd_peer``::
+theta_hat_k_dot)`` (``dJ_k(q, v) = sum_j v_j dJ/dtheta_kj``: ``J`` is affine in ``theta_k``).  The torque
+is affine in ``xdd_peer``::
 
     tau = A xdd_peer + tau_0,    A = M_hat J_hat^-1
 

@@ -121,7 +121,12 @@ def chain_kernels(side) -> str:
         call += [f"_b[_o_{a}:_o_{a} + {sizes[a]}]" if isinstance(a, str) else str(a) for a in inputs]
         call.append(f"_b[_o_out:_o_out + {size}]")
         params = ", ".join(["_b"] + [f"_o_{a}" for a in names] + ["_o_out"])
-        lines += ["", "", f"def k_{kernel}({params}):", f"    _rnea.{fn.__name__}({', '.join(call)})"]
+        lines += [
+            "",
+            "",
+            f"def k_{kernel}({params}):",
+            f"    _rnea.{getattr(fn, '__name__', kernel)}({', '.join(call)})",
+        ]
     return "\n".join(lines) + "\n"
 
 

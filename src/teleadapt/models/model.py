@@ -20,8 +20,8 @@ import sympy as sp
 from ..options import PARAMETERIZATIONS  # re-exported: the names live in teleadapt.options
 from . import cache as kernel_cache
 from .catalog import ROBOTS  # the built-in robots (lazy): name -> RobotDescription
-from .codegen import compile_function, load_function
 from .chain import link_values
+from .codegen import compile_function, load_function
 from .description import RobotDescription
 from .numeric_chain import kernel_function, kernel_shapes, numeric_chain_arrays, numeric_chain_reason
 from .regressor import (

@@ -26,10 +26,12 @@ to build once the Numba functions of :mod:`teleadapt.models.rnea` are compiled (
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import sympy as sp
 
-from .chain import InertialLink, rotation_rpy
+from .chain import InertialLink, link_values, rotation_rpy
 from .description import RobotDescription
 from .rnea import ENTRY_POINTS, ChainArrays, full_regressor
 
@@ -109,7 +111,7 @@ def numeric_chain_arrays(
     """
     ch = desc.chain
     assert ch is not None
-    n, m = desc.n, desc.m
+    n = desc.n
     index = {k: i for i, k in enumerate(parameter_names)}
     rot = np.array([_snap(np.array(rotation_rpy(jt.rpy).evalf(), float)) for jt in ch.joints]).reshape(n, 3, 3)
     trans = np.array([[float(v) for v in jt.xyz] for jt in ch.joints]).reshape(n, 3)
@@ -128,9 +130,7 @@ def numeric_chain_arrays(
             tool_names[c] = str(v)
         else:
             tool0[c] = float(v)
-    pi_p = np.array(
-        [[index[str(v)] for v in (ln.mass, *ln.first_moment, *ln.inertia)] for ln in ch.links], dtype=np.int64
-    )
+    pi_p = np.array([[index[str(v)] for v in link_values(ln)] for ln in ch.links], dtype=np.int64)
     it = interaction
     terms = (it.m, it.b, it.k)
     inter_syms = [*terms, *it.f_star]
@@ -141,7 +141,7 @@ def numeric_chain_arrays(
     uncertain_tool = [c for c in range(3) if tool_k[c] >= 0]
     mono = np.array(_monomials(active, forces, uncertain_tool), dtype=np.int64).reshape(-1, 3)
     sigma = np.array([float(it.sigma)])
-    full_names = [str(v) for ln in ch.links for v in (ln.mass, *ln.first_moment, *ln.inertia)] + [
+    full_names = [str(v) for ln in ch.links for v in link_values(ln)] + [
         _monomial_name(tuple(mo), inter_names, tool_names) for mo in mono
     ]
     n_full = len(full_names)
@@ -181,7 +181,7 @@ def numeric_chain_arrays(
     Y2 = stack(np.random.default_rng(seed + 1), 6)
     th = np.random.default_rng(seed + 2).uniform(0.5, 2.0, n_full)
     lhs, rhs = Y2[:, kept] @ (coeff @ th), Y2 @ th
-    err = np.linalg.norm(lhs - rhs) / max(np.linalg.norm(rhs), 1e-300)
+    err = float(np.linalg.norm(lhs - rhs)) / max(float(np.linalg.norm(rhs)), 1e-300)
     if not err <= _CHECK_TOLERANCE:
         raise ArithmeticError(
             f"{desc.name}: the base parameters do not reproduce the full regressor (relative residual {err:.2g})"
@@ -239,13 +239,14 @@ def kernel_shapes(n: int, m: int, p_d: int, w: int) -> dict[str, tuple[int, ...]
 def kernel_source(name: str, shape: tuple[int, ...]) -> str:
     """The Python text of kernel ``name``: a call of :mod:`teleadapt.models.rnea` on the side's arrays ``_A``."""
     fn, fields, inputs = ENTRY_POINTS[name]
+    fn_name = getattr(fn, "__name__", name)
     args = [a for a in inputs if isinstance(a, str)]
     call = [f"_A.{f}" for f in fields] + [a if isinstance(a, str) else str(a) for a in inputs] + ["out.reshape(-1)"]
     return (
         f"def {name}({', '.join(args)}, out=None):\n"
         f"    if out is None:\n"
         f"        out = np.empty({shape})\n"
-        f"    _rnea.{fn.__name__}({', '.join(call)})\n"
+        f"    _rnea.{fn_name}({', '.join(call)})\n"
         f"    return out\n"
     )
 
@@ -257,6 +258,6 @@ def kernel_function(name: str, shape: tuple[int, ...], arrays: ChainArrays):
     source = kernel_source(name, shape)
     namespace = {"np": np, "_rnea": rnea, "_A": arrays}
     exec(compile(source, f"<teleadapt chain kernel {name}>", "exec"), namespace)
-    fn = namespace[name]
+    fn: Any = namespace[name]
     fn.source = source
     return fn

@@ -26,7 +26,7 @@ then a flat ``out`` array it writes (row-major), and returns nothing.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -521,7 +521,9 @@ def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q,
     g = gvec * (1.0 if static != 0 else 0.0)
     _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y[:, : 10 * n])
     if mono.shape[0] > 0:
-        _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static, Y[:, 10 * n :])
+        _interaction_columns(
+            rot, trans, axis, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static, Y[:, 10 * n :]
+        )
     return Y
 
 
@@ -607,7 +609,7 @@ def dJ_k(rot, trans, axis, task, tool_k, q, v, out):
 @njit(cache=True)
 def Y_k(rot, trans, axis, task, tool_k, q, qd, out):
     """``Y_k`` (m, w): column ``tool_k[c]`` is ``dJ/da_c qd`` (the tool offset's share of ``J qd``)."""
-    n, m = rot.shape[0], task.shape[0]
+    m = task.shape[0]
     P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, np.zeros(3))
     w = 0
     for c in range(3):
@@ -695,7 +697,7 @@ def G(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, q, p, rob
 
 
 #: The kernels of a side model and the :class:`ChainArrays` fields and inputs each takes, in call order.
-ENTRY_POINTS = {
+ENTRY_POINTS: dict[str, tuple[Any, tuple[str, ...], tuple[str | int, ...]]] = {
     "h": (h, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "p")),
     "J": (J, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "p")),
     "J_dot": (J_dot, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "qd", "p")),

@@ -5,7 +5,15 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["builtin_scenarios", "builtin_path", "resolve", "PAPER_SCENARIOS", "ROBOT_SCENARIOS", "BUILTIN_SCENARIOS"]
+__all__ = [
+    "builtin_scenarios",
+    "builtin_path",
+    "resolve",
+    "PAPER_SCENARIOS",
+    "ROBOT_SCENARIOS",
+    "URDF_SCENARIOS",
+    "BUILTIN_SCENARIOS",
+]
 
 #: The paper's studies, in the order ``teleadapt reproduce`` runs them by default.
 PAPER_SCENARIOS = ("contact_motion", "free_motion", "rehab_experiment", "rehab_experiment_frictionless")
@@ -13,7 +21,9 @@ PAPER_SCENARIOS = ("contact_motion", "free_motion", "rehab_experiment", "rehab_e
 #: modelled), plus variants under the other reading of an ambiguity.
 #: Short studies of the other built-in robots (Section 4's examples and robots beyond the paper).
 ROBOT_SCENARIOS = ("tool_free_motion", "camera_free_motion", "planar3_free_motion", "spatial3_free_motion")
-BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENARIOS
+#: Robots from real URDF files (shipped in ``data/urdf``): a Panda master and a UR5 slave, 7 and 6 joints.
+URDF_SCENARIOS = ("panda_ur5",)
+BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENARIOS + URDF_SCENARIOS
 
 
 def builtin_path(name: str) -> Path:

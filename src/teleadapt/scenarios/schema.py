@@ -455,18 +455,12 @@ def _parameter(p, value: Any, field: str, signed: bool = False) -> float:
 
 
 def _check_pair(master: RobotDescription, slave: RobotDescription) -> None:
-    """Master and slave share one task space (dimension, unit) and, for now, the number of joints."""
+    """Master and slave share one task space (dimension, unit); their joint counts may differ."""
     if master.m != slave.m or master.task_unit != slave.task_unit:
         raise ScenarioError(
             "slave.robot",
             f"{slave.name}'s task ({slave.m} axes in {slave.task_unit}) differs from the master {master.name}'s "
             f"({master.m} in {master.task_unit}): both sides must share one task space (choose task_axes)",
-        )
-    if master.n != slave.n:
-        raise ScenarioError(
-            "slave.robot",
-            f"{slave.name} has {slave.n} joints and the master {master.name} {master.n}: master and slave "
-            "with different joint counts are not supported yet",
         )
 
 
@@ -620,13 +614,14 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec) -> dict[str, Any]:
     The Table 4 form is ``K_v dxd + K_p dx = K_v (dxd + alpha dx)`` with ``alpha = K_p / K_v`` per side
     (Section 5.2), so ``K_p`` must be a scalar multiple of ``K_v``.  ``K`` gains are (m, m), ``L_*k``
     (w, w), ``L_*d`` one per dynamic parameter.  A redundant robot (m < n) may add ``null_space_gain``
-    [1/s] (>= 0) and ``q_null`` (n joint angles [rad]): ``qd_r`` gains ``-k_N (I - J^+ J)(q - q_null)``;
+    [1/s] (>= 0) and ``q_null`` (n joint angles [rad]; ``q_null_m`` / ``q_null_s`` per side when the robots'
+    joint counts differ): ``qd_r`` gains ``-k_N (I - J^+ J)(q - q_null)``;
     ``joint_damping`` [N m s/rad] (>= 0, any robot) adds ``-k_D s`` to the torque.
     """
     if not isinstance(g, dict):
         raise ScenarioError("gains", "must be a table")
     m, n = master.robot.m, master.robot.n
-    common = {"L_md", "L_sd", "L_mk", "L_sk", "null_space_gain", "q_null", "joint_damping"}
+    common = {"L_md", "L_sd", "L_mk", "L_sk", "null_space_gain", "q_null", "q_null_m", "q_null_s", "joint_damping"}
     table4 = any(k in g for k in ("K_mv", "K_mp", "K_sv", "K_sp"))
     out: dict[str, Any] = {}
     if table4:
@@ -650,11 +645,22 @@ def _gains(g: Any, master: SideSpec, slave: SideSpec) -> dict[str, Any]:
     for key, side in (("L_mk", master), ("L_sk", slave)):
         out[key] = _spd(_take(g, key, "gains"), f"gains.{key}", len(side.robot.kinematic))
     out["null_space_gain"] = _number(g.get("null_space_gain", 0.0), "gains.null_space_gain", low=0.0)
-    if out["null_space_gain"] > 0.0 and m == n:
+    n_s = slave.robot.n
+    if out["null_space_gain"] > 0.0 and m == n and m == n_s:
         raise ScenarioError(
             "gains.null_space_gain", f"needs a redundant robot (task dimension m < n); here m = n = {n}"
         )
-    out["q_null"] = _vector(g.get("q_null", [0.0] * n), "gains.q_null", n)
+    # q_null: one vector for two robots of one joint count, or q_null_m / q_null_s, one per side
+    if "q_null" in g and n != n_s:
+        raise ScenarioError(
+            "gains.q_null",
+            f"master and slave have {n} and {n_s} joints: give q_null_m ({n} angles) and q_null_s ({n_s}) instead",
+        )
+    for tag, side in (("m", master), ("s", slave)):
+        joints = side.robot.n
+        key = f"q_null_{tag}"
+        default = g["q_null"] if "q_null" in g else [0.0] * joints
+        out[key] = _vector(g.get(key, default), f"gains.{key}" if key in g else "gains.q_null", joints)
     out["joint_damping"] = _number(g.get("joint_damping", 0.0), "gains.joint_damping", low=0.0)
     for key, side in (("L_md", master), ("L_sd", slave)):
         # with `believed` the length of theta_d is known only once the model is derived: a scalar gain
@@ -786,12 +792,13 @@ def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
             ),
         )
     tau = {}
+    side_n = {"m": master.robot.n, "s": slave.robot.n}
     for tag in ("m", "s"):
         v = t.get(f"tau_max_{tag}")
         if v is not None:
             v = tuple(
                 _number(x, f"protection.tau_max_{tag}[{j}]", low=0.0, low_open=True)
-                for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", master.robot.n))
+                for j, x in enumerate(_vector(v, f"protection.tau_max_{tag}", side_n[tag]))
             )
         tau[tag] = v
     return ProtectionSpec(bounds=bounds, damped_inverse=dls, tau_max_m=tau["m"], tau_max_s=tau["s"])

@@ -197,7 +197,7 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
         gains = PEBGains(alpha=g[f"alpha_{tag}"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
         null = {"joint_damping": g["joint_damping"]}
         if model.m < model.n:
-            null.update(null_space_gain=g["null_space_gain"], q_null=np.array(g["q_null"]))
+            null.update(null_space_gain=g["null_space_gain"], q_null=np.array(g[f"q_null_{tag}"]))
         law = make_controller(
             controller,
             model,

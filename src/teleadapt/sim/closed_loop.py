@@ -115,8 +115,9 @@ class SideSlices:
 class StateLayout:
     """The typed layout of ``X``: :class:`SideSlices` per side tag and the flat names of :meth:`names`."""
 
-    def __init__(self, n: int, m: int, p_d: tuple[int, int], w: tuple[int, int], filtered: bool):
-        sizes = [("q_m", n), ("qd_m", n), ("q_s", n), ("qd_s", n)]
+    def __init__(self, n: tuple[int, int], m: int, p_d: tuple[int, int], w: tuple[int, int], filtered: bool):
+        n_m, n_s = n
+        sizes = [("q_m", n_m), ("qd_m", n_m), ("q_s", n_s), ("qd_s", n_s)]
         for tag, pd_i, w_i in zip(("m", "s"), p_d, w, strict=True):
             sizes += [(f"theta_hat_{tag}d", pd_i), (f"theta_hat_{tag}k", w_i)]
         if filtered:
@@ -185,14 +186,14 @@ class ClosedLoop:
     ):
         if peer_acceleration not in PEER_ACCELERATION:
             raise ValueError(f"peer_acceleration must be one of {PEER_ACCELERATION}, got {peer_acceleration!r}")
-        if master.model.n != slave.model.n or master.model.m != slave.model.m:
-            raise ValueError("master and slave must have the same joint and task dimensions")
+        if master.model.m != slave.model.m:
+            raise ValueError("master and slave must have the same task dimension (their joint counts may differ)")
         self.master, self.slave = master, slave
         self.peer_acceleration = peer_acceleration
         self.tau_f = tau_f
         self.max_loop_condition = max_loop_condition
         self.layout = StateLayout(
-            master.model.n,
+            (master.model.n, slave.model.n),
             master.model.m,
             (master.model.p_d, slave.model.p_d),
             (master.model.w, slave.model.w),

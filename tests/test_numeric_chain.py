@@ -1,0 +1,168 @@
+"""Known-geometry chains by recursive Newton-Euler (teleadapt.models.rnea, teleadapt.models.numeric_chain).
+
+The URDFs of the ``example-robot-data`` package (a dependency of the test extra: the real files users have)
+against Pinocchio built from the same file, and the numeric regressor against identities that could fail:
+
+* ``teleadapt check-model`` passes on UR3, UR5, UR10, Panda (fingers locked), SO-100, SO-101, TwoDofs and
+  the double pendulum: Y_d theta_d = M qddr + C qdr + G, Y_k theta_k = J qd - J_0 qd, skew-symmetry,
+  and Pinocchio's M, C qd + G, G, h and J to 1e-9 (the compile time is printed);
+* the full regressor is Pinocchio's joint-torque regressor column for column (its own ordering of the
+  inertia entries), and the base-parameter count is the rank of Pinocchio's stacked regressors;
+* ``C`` is the Christoffel one: ``C(q, a) b = C(q, b) a`` and ``M_dot - 2 C`` skew-symmetric;
+* with an operator and a tool offset, ``Y_d theta_d(p) = M qddr + C qdr + G`` for random values ``p``
+  (random offsets and inertial values), so every interaction monomial is right, not only at the nominal.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import teleadapt as ta
+from teleadapt.cli import main
+from teleadapt.models.model import side_model
+from teleadapt.models.rnea import full_regressor
+from teleadapt.robot import load_description
+
+ROBOTS_DIR = Path(
+    importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")
+)
+
+#: (file, extra check-model arguments, base parameters of the robot alone under gravity)
+CASES = {
+    "ur3": ("ur_description/urdf/ur3_robot.urdf", ["--tip", "tool0"], 36),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", ["--tip", "tool0"], 36),
+    "ur10": ("ur_description/urdf/ur10_robot.urdf", ["--tip", "tool0"], 36),
+    "panda": ("panda_description/urdf/panda.urdf", [], 43),
+    "so100": ("so_arm_description/urdf/so100.urdf", [], 38),
+    "so101": ("so_arm_description/urdf/so101.urdf", [], 38),
+    "twodofs": ("asr_twodof_description/urdf/TwoDofs.urdf", ["--task-axes", "xy"], 4),
+    "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", ["--task-axes", "yz"], 6),
+}
+
+
+def _path(name: str) -> Path:
+    return ROBOTS_DIR / CASES[name][0]
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_check_model_passes_on_the_example_robot_data_urdfs(name, capsys):
+    file, extra, p_d = CASES[name]
+    t0 = time.perf_counter()
+    rc = main(["check-model", str(ROBOTS_DIR / file), *extra])
+    seconds = time.perf_counter() - t0
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "all checks passed" in out and "Pinocchio: M" in out and "Pinocchio: J" in out
+    assert f"{p_d} dynamic and" in out
+    with capsys.disabled():
+        print(f"\n  check-model {name}: {seconds:.2f} s ({out.splitlines()[2].strip()})")
+
+
+def _pinocchio_regressor(model, data, q, v, a):
+    Y = pin.computeJointTorqueRegressor(model, data, q, v, a)
+    # Pinocchio orders each body's inertia entries xx, xy, yy, xz, yz, zz; ours xx, xy, xz, yy, yz, zz
+    perm = [0, 1, 2, 3, 4, 5, 7, 6, 8, 9]
+    return np.hstack([Y[:, 10 * j : 10 * j + 10][:, perm] for j in range(Y.shape[1] // 10)])
+
+
+@pytest.mark.parametrize("name", ["ur5", "so100", "double_pendulum"])
+def test_the_regressor_is_pinocchios_and_the_base_count_its_rank(name):
+    file, extra, p_d = CASES[name]
+    tip = extra[1] if extra[:1] == ["--tip"] else None
+    axes = [("xyz".index(c)) for c in extra[1]] if extra[:1] == ["--task-axes"] else None
+    desc = load_description(_path(name), task_axes=axes, tip=tip)
+    side = side_model(desc, "environment", gravity=9.81, active=(False, False, False))
+    assert side.method == "rnea" and side.p_d == p_d
+    A = side.chain_arrays
+    model = pin.buildModelFromUrdf(str(_path(name)))
+    assert model.nv == desc.n
+    data = model.createData()
+    rng = np.random.default_rng(3)
+    ours, theirs = [], []
+    for _ in range(12):
+        q, v, a = (rng.uniform(-np.pi, np.pi, desc.n), *(rng.uniform(-1.5, 1.5, desc.n) for _ in range(2)))
+        out = np.empty(desc.n * 10 * desc.n)
+        full_regressor(A.rot, A.trans, A.axis, A.gvec, A.task, A.tool0, A.tool_k, A.sigma, A.mono, q, v, v, a, out)
+        ours.append(out.reshape(desc.n, -1))
+        theirs.append(_pinocchio_regressor(model, data, q, v, a))
+    ours, theirs = np.vstack(ours), np.vstack(theirs)
+    assert np.max(np.abs(ours - theirs)) <= 1e-10 * np.max(np.abs(theirs))
+    sv = np.linalg.svd(theirs / np.maximum(np.linalg.norm(theirs, axis=0), 1e-300), compute_uv=False)
+    assert int(np.sum(sv > 1e-9 * sv[0])) == side.p_d
+
+
+def test_coriolis_is_christoffel_and_skew_on_a_seven_joint_arm():
+    r = ta.load_robot(_path("panda"))
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, a, b, qd = (rng.uniform(-2, 2, 7) for _ in range(4))
+        C = r.C(q, a) @ b
+        assert np.max(np.abs(C - r.C(q, b) @ a)) <= 1e-12 * max(1.0, np.max(np.abs(C)))
+        eps = 1e-5
+        M_dot = (r.M(q + eps * qd) - r.M(q - eps * qd)) / (2 * eps)
+        S = M_dot - 2 * r.C(q, qd)
+        assert np.max(np.abs(S + S.T)) <= 1e-7 * np.max(np.abs(M_dot))
+
+
+def test_the_interaction_monomials_hold_at_random_values_and_tool_offsets():
+    desc = load_description(_path("ur5"), tip="tool0")
+    side = side_model(desc, "operator", gravity=9.81, active=(True, True, True), force_axes=(0, 2))
+    assert {"b_h*tool_x*tool_y", "k_h*tool_z", "f_h1_star*tool_x"} <= {n.split(" ")[0] for n in side.theta_d_names}
+    rng = np.random.default_rng(9)
+    n = desc.n
+    for _ in range(5):
+        p = rng.uniform(-1.0, 1.0, len(side.parameter_names))
+        q, qd, qdr, qddr = (rng.uniform(-np.pi, np.pi, n), *(rng.uniform(-1, 1, n) for _ in range(3)))
+        lhs = side.Y_d(q, qd, qdr, qddr) @ side.theta_d(p)
+        rhs = side.M(q, p) @ qddr + side.C(q, qd, p) @ qdr + side.G(q, p)
+        assert np.max(np.abs(lhs - rhs)) <= 1e-10 * np.max(np.abs(rhs))
+        # and the combined model is the robot's plus the operator's, J^T (m J qddr + ...) at that offset
+        J = side.J(q, p)
+        m_h = p[side.parameter_names.index("m_h")]
+        np.testing.assert_allclose(side.M(q, p), side.M_q(q, p) + m_h * J.T @ J, atol=1e-12)
+        # Y_M is the regressor of M: M_hat[:, j] = Y_M[j] theta
+        Y_M = side.Y_M(q)
+        M_hat = np.stack([Y_M[j] @ side.theta_d(p) for j in range(n)], axis=1)
+        np.testing.assert_allclose(M_hat, side.M(q, p), atol=1e-12)
+
+
+def test_the_kinematic_estimate_is_affine_in_the_tool_offset():
+    desc = load_description(_path("panda"))
+    side = side_model(desc, "environment", gravity=0.0, active=(False, False, False))
+    assert side.theta_k_names == ("tool_x", "tool_y", "tool_z")
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        q, qd = rng.uniform(-2, 2, 7), rng.uniform(-1, 1, 7)
+        t1, t2 = rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.2, 0.2, 3)
+        dJ = side.J_k(q, t1) - side.J_k(q, t2)
+        np.testing.assert_allclose(side.dJ_k(q, t1 - t2), dJ, atol=1e-14)
+        np.testing.assert_allclose(side.Y_k(q, qd) @ (t1 - t2), dJ @ qd, atol=1e-14)
+        eps = 1e-6
+        fd = (side.h_k(q + eps * qd, t1) - side.h_k(q - eps * qd, t1)) / (2 * eps)
+        np.testing.assert_allclose(side.J_k(q, t1) @ qd, fd, atol=1e-8)
+
+
+# -- the built-in Panda master / UR5 slave (7 and 6 joints, one 3-D position task) --------------------------
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_the_panda_ur5_scenario_converges_below_1_mm_at_1_khz(engine):
+    from teleadapt.scenarios.catalog import builtin_path
+
+    sc = ta.load_scenario(builtin_path("panda_ur5"))
+    assert (sc.master.robot.n, sc.slave.robot.n, sc.master.robot.m) == (7, 6, 3)
+    assert sc.timing.policy == "sampled" and sc.timing.dt == pytest.approx(1e-3)
+    # the NumPy engine steps 7 + 6 joints in Python: the proposed scheme over the first 5 s (16 mm to ~0.1 mm)
+    runs = [("proposed", 5.0)] if engine == "numpy" else [("proposed", None), ("baseline", None)]
+    for controller, duration in runs:
+        r = ta.simulate(sc, controller, engine=engine, duration=duration)
+        e = r.position_error
+        assert np.all(np.isfinite(e)) and e[0] > 0.01, controller
+        with_tail = e[r.t >= 0.8 * r.t[-1]]
+        if controller == "proposed":
+            assert e[-1] < 1e-3 and with_tail.max() < 1e-3, (controller, e[-1])
+        print(f"panda_ur5 {engine} {controller}: |x_m - x_s| {e[0]:.3g} -> {e[-1]:.3g} m")
