@@ -115,7 +115,7 @@ def chain_kernels(side) -> str:
     shapes = kernel_shapes(side.n, side.m, side.p_d, side.w)
     for kernel in KERNELS:
         fn, fields, inputs = ENTRY_POINTS[kernel]
-        names = [a for a in inputs if isinstance(a, str)]
+        names = list(dict.fromkeys(a for a in inputs if isinstance(a, str)))
         size = int(np.prod(shapes[kernel]))
         call = [f"_A_{f}" for f in fields]
         call += [f"_b[_o_{a}:_o_{a} + {sizes[a]}]" if isinstance(a, str) else str(a) for a in inputs]

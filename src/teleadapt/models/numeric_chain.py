@@ -240,7 +240,7 @@ def kernel_source(name: str, shape: tuple[int, ...]) -> str:
     """The Python text of kernel ``name``: a call of :mod:`teleadapt.models.rnea` on the side's arrays ``_A``."""
     fn, fields, inputs = ENTRY_POINTS[name]
     fn_name = getattr(fn, "__name__", name)
-    args = [a for a in inputs if isinstance(a, str)]
+    args = list(dict.fromkeys(a for a in inputs if isinstance(a, str)))
     call = [f"_A.{f}" for f in fields] + [a if isinstance(a, str) else str(a) for a in inputs] + ["out.reshape(-1)"]
     return (
         f"def {name}({', '.join(args)}, out=None):\n"

@@ -528,34 +528,37 @@ def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q,
 
 
 # -- entry points (the kernels of a side model) -----------------------------------------------------------
+# Five compiled functions serve every kernel (a mode argument picks the quantity): each compiled entry
+# point carries its own optimised copy of the recursions, so fewer of them compile several times faster.
 @njit(cache=True)
-def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, out):
-    """Every column, before the base-parameter reduction: (n, 10 n + r)."""
-    Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
-    out[:] = Y.ravel()
-
-
-@njit(cache=True)
-def Y_d(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, q, qd, qdr, qddr, out):
-    Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
-    n, pd = Y.shape[0], cols.shape[0]
-    for i in range(n):
-        for j in range(pd):
-            out[i * pd + j] = Y[i, cols[j]]
-
-
-@njit(cache=True)
-def Y_M(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, q, out):
+def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, mode, q, qd, qdr, qddr, out):
+    """mode 0: ``Y_d`` (n, p_d); 1: ``Y_M`` (n, n, p_d), ``Y_M[j]`` the regressor of ``M e_j`` (``qd``,
+    ``qdr``, ``qddr`` unused); 2: the full regressor before the base reduction, (n, 10 n + r)."""
     n, pd = rot.shape[0], cols.shape[0]
-    z = np.zeros(n)
-    e = np.zeros(n)
-    for j in range(n):
-        e[:] = 0.0
-        e[j] = 1.0
-        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, z, z, e, 0)
+    if mode == 2:
+        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
+        out[:] = Y.ravel()
+    elif mode == 0:
+        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
         for i in range(n):
-            for c in range(pd):
-                out[(j * n + i) * pd + c] = Y[i, cols[c]]
+            for j in range(pd):
+                out[i * pd + j] = Y[i, cols[j]]
+    else:
+        z = np.zeros(n)
+        e = np.zeros(n)
+        for j in range(n):
+            e[:] = 0.0
+            e[j] = 1.0
+            Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, z, z, e, 0)
+            for i in range(n):
+                for c in range(pd):
+                    out[(j * n + i) * pd + c] = Y[i, cols[c]]
+
+
+def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, out):
+    """Every column, before the base-parameter reduction: (n, 10 n + r), flat in ``out``."""
+    cols = np.zeros(0, dtype=np.int64)
+    regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, 2, q, qd, qdr, qddr, out)
 
 
 @njit(cache=True)
@@ -572,56 +575,39 @@ def theta_k(tool_k, tool_p, p, out):
 
 
 @njit(cache=True)
-def h(rot, trans, axis, task, tool0, tool_idx, q, vec, out):
-    """Task position at the tool offset whose uncertain coordinates are ``vec[tool_idx]``."""
-    a = _tool_offset(tool0, tool_idx, vec)
-    P, J, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, np.zeros(rot.shape[0]), a)
-    for r in range(task.shape[0]):
-        out[r] = P[task[r]]
-
-
-@njit(cache=True)
-def J(rot, trans, axis, task, tool0, tool_idx, q, vec, out):
-    a = _tool_offset(tool0, tool_idx, vec)
-    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, np.zeros(rot.shape[0]), a)
-    out[:] = _task_rows(task, Jt).ravel()
-
-
-@njit(cache=True)
-def J_dot(rot, trans, axis, task, tool0, tool_idx, q, qd, vec, out):
-    a = _tool_offset(tool0, tool_idx, vec)
+def task(rot, trans, axis, task_axes, tool0, tool_idx, mode, q, qd, vec, out):
+    """The task map at the tool offset whose uncertain coordinates are ``vec[tool_idx]``: mode 0 ``h``
+    (m,), 1 ``J`` (m, n), 2 ``J_dot`` (m, n); with ``tool_idx`` the places in ``theta_k``: mode 3
+    ``dJ_k`` (m, n), the change of ``J`` for a change ``vec`` of ``theta_k``, and mode 4 ``Y_k`` (m, w), whose
+    column ``tool_idx[c]`` is ``dJ/da_c qd`` (``vec`` unused).  ``qd`` is unused in modes 0, 1 and 3."""
+    n, m = rot.shape[0], task_axes.shape[0]
+    a = _tool_offset(tool0, tool_idx, vec) if mode <= 2 else np.zeros(3)
     P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, a)
-    out[:] = _task_rows(task, Jd).ravel()
-
-
-@njit(cache=True)
-def dJ_k(rot, trans, axis, task, tool_k, q, v, out):
-    """``sum_c v[tool_k[c]] dJ/da_c``: the Jacobian's change for a change ``v`` of ``theta_k``."""
-    n, m = rot.shape[0], task.shape[0]
-    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, np.zeros(n), np.zeros(3))
-    acc = np.zeros((3, n))
-    for c in range(3):
-        if tool_k[c] >= 0:
-            acc += v[tool_k[c]] * B[c]
-    out[: m * n] = _task_rows(task, acc).ravel()
-
-
-@njit(cache=True)
-def Y_k(rot, trans, axis, task, tool_k, q, qd, out):
-    """``Y_k`` (m, w): column ``tool_k[c]`` is ``dJ/da_c qd`` (the tool offset's share of ``J qd``)."""
-    m = task.shape[0]
-    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, np.zeros(3))
-    w = 0
-    for c in range(3):
-        if tool_k[c] >= 0:
-            w += 1
-    out[: m * w] = 0.0
-    for c in range(3):
-        j = tool_k[c]
-        if j >= 0:
-            col = B[c] @ qd
-            for r in range(m):
-                out[r * w + j] = col[task[r]]
+    if mode == 0:
+        for r in range(m):
+            out[r] = P[task_axes[r]]
+    elif mode == 1:
+        out[:] = _task_rows(task_axes, Jt).ravel()
+    elif mode == 2:
+        out[:] = _task_rows(task_axes, Jd).ravel()
+    elif mode == 3:
+        acc = np.zeros((3, n))
+        for c in range(3):
+            if tool_idx[c] >= 0:
+                acc += vec[tool_idx[c]] * B[c]
+        out[: m * n] = _task_rows(task_axes, acc).ravel()
+    else:
+        w = 0
+        for c in range(3):
+            if tool_idx[c] >= 0:
+                w += 1
+        out[: m * w] = 0.0
+        for c in range(3):
+            j = tool_idx[c]
+            if j >= 0:
+                col = B[c] @ qd
+                for r in range(m):
+                    out[r * w + j] = col[task_axes[r]]
 
 
 @njit(cache=True)
@@ -646,78 +632,67 @@ def _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q
 
 
 @njit(cache=True)
-def M(rot, trans, axis, task, tool0, tool_p, pi_p, inter, sigma, q, p, robot_only, out):
+def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, mode, robot_only, q, qd, p, out):
+    """The plant at true values ``p``: mode 0 ``M`` (n, n), 1 ``C(q, qd)`` (n, n), 2 ``G`` (n,); of the robot
+    alone where ``robot_only`` is 1, else with the operator's or environment's terms.  ``qd`` is unused in
+    modes 0 and 2."""
     n = rot.shape[0]
     pi = _inertial_values(pi_p, p)
     z = np.zeros(n)
-    e = np.zeros(n)
     tau = np.empty(n)
-    Mq = np.empty((n, n))
+    if mode == 2:
+        _rnea(rot, trans, axis, pi, q, z, z, z, gvec, tau)
+        if robot_only == 0:
+            Jm, Jdm, hm, coef, f = _interaction_matrices(
+                rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n
+            )
+            tau += Jm.T @ (coef[2] * hm + sigma[0] * f)
+        out[:] = tau
+        return
+    e = np.zeros(n)
+    A = np.empty((n, n))
+    vel = z if mode == 0 else qd
     for j in range(n):
         e[:] = 0.0
         e[j] = 1.0
-        _rnea(rot, trans, axis, pi, q, z, z, e, np.zeros(3), tau)
-        Mq[:, j] = tau
+        if mode == 0:
+            _rnea(rot, trans, axis, pi, q, z, z, e, np.zeros(3), tau)
+        else:
+            _rnea(rot, trans, axis, pi, q, qd, e, z, np.zeros(3), tau)
+        A[:, j] = tau
     if robot_only == 0:
-        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n)
-        Mq += coef[0] * (Jm.T @ Jm)
-    out[:] = Mq.ravel()
+        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, vel, p, n)
+        if mode == 0:
+            A += coef[0] * (Jm.T @ Jm)
+        else:
+            A += coef[1] * (Jm.T @ Jm) + coef[0] * (Jm.T @ Jdm)
+    out[:] = A.ravel()
 
 
-@njit(cache=True)
-def C(rot, trans, axis, task, tool0, tool_p, pi_p, inter, sigma, q, qd, p, robot_only, out):
-    n = rot.shape[0]
-    pi = _inertial_values(pi_p, p)
-    z = np.zeros(n)
-    e = np.zeros(n)
-    tau = np.empty(n)
-    Cq = np.empty((n, n))
-    for j in range(n):
-        e[:] = 0.0
-        e[j] = 1.0
-        _rnea(rot, trans, axis, pi, q, qd, e, z, np.zeros(3), tau)
-        Cq[:, j] = tau
-    if robot_only == 0:
-        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, qd, p, n)
-        Cq += coef[1] * (Jm.T @ Jm) + coef[0] * (Jm.T @ Jdm)
-    out[:] = Cq.ravel()
+_GEOMETRY = ("rot", "trans", "axis")
+_TASK = (*_GEOMETRY, "task", "tool0")
+_REGRESSOR = (*_GEOMETRY, "gvec", "task", "tool0", "tool_k", "sigma", "mono", "cols")
+_PLANT = (*_GEOMETRY, "gvec", "task", "tool0", "tool_p", "pi_p", "inter", "sigma")
 
-
-@njit(cache=True)
-def G(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, q, p, robot_only, out):
-    n = rot.shape[0]
-    pi = _inertial_values(pi_p, p)
-    z = np.zeros(n)
-    tau = np.empty(n)
-    _rnea(rot, trans, axis, pi, q, z, z, z, gvec, tau)
-    if robot_only == 0:
-        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n)
-        tau += Jm.T @ (coef[2] * hm + sigma[0] * f)
-    out[:] = tau
-
-
-#: The kernels of a side model and the :class:`ChainArrays` fields and inputs each takes, in call order.
+#: The kernels of a side model: the function, the :class:`ChainArrays` fields it takes first, then its
+#: inputs (a name: the kernel's argument; a number: a constant; ``q`` standing in for an unused argument).
 ENTRY_POINTS: dict[str, tuple[Any, tuple[str, ...], tuple[str | int, ...]]] = {
-    "h": (h, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "p")),
-    "J": (J, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "p")),
-    "J_dot": (J_dot, ("rot", "trans", "axis", "task", "tool0", "tool_p"), ("q", "qd", "p")),
-    "h_k": (h, ("rot", "trans", "axis", "task", "tool0", "tool_k"), ("q", "theta_k")),
-    "J_k": (J, ("rot", "trans", "axis", "task", "tool0", "tool_k"), ("q", "theta_k")),
-    "J_dot_k": (J_dot, ("rot", "trans", "axis", "task", "tool0", "tool_k"), ("q", "qd", "theta_k")),
-    "dJ_k": (dJ_k, ("rot", "trans", "axis", "task", "tool_k"), ("q", "theta_k")),
-    "Y_k": (Y_k, ("rot", "trans", "axis", "task", "tool_k"), ("q", "qd")),
-    "Y_d": (
-        Y_d,
-        ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_k", "sigma", "mono", "cols"),
-        ("q", "qd", "qdr", "qddr"),
-    ),
-    "Y_M": (Y_M, ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_k", "sigma", "mono", "cols"), ("q",)),
+    "h": (task, (*_TASK, "tool_p"), (0, "q", "q", "p")),
+    "J": (task, (*_TASK, "tool_p"), (1, "q", "q", "p")),
+    "J_dot": (task, (*_TASK, "tool_p"), (2, "q", "qd", "p")),
+    "h_k": (task, (*_TASK, "tool_k"), (0, "q", "q", "theta_k")),
+    "J_k": (task, (*_TASK, "tool_k"), (1, "q", "q", "theta_k")),
+    "J_dot_k": (task, (*_TASK, "tool_k"), (2, "q", "qd", "theta_k")),
+    "dJ_k": (task, (*_TASK, "tool_k"), (3, "q", "q", "theta_k")),
+    "Y_k": (task, (*_TASK, "tool_k"), (4, "q", "qd", "q")),
+    "Y_d": (regressor, _REGRESSOR, (0, "q", "qd", "qdr", "qddr")),
+    "Y_M": (regressor, _REGRESSOR, (1, "q", "q", "q", "q")),
     "theta_d": (theta_d, ("pi_p", "tool_p", "inter", "mono", "P"), ("p",)),
     "theta_k": (theta_k, ("tool_k", "tool_p"), ("p",)),
-    "M": (M, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 0)),
-    "C": (C, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "qd", "p", 0)),
-    "G": (G, ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 0)),
-    "M_q": (M, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 1)),
-    "C_q": (C, ("rot", "trans", "axis", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "qd", "p", 1)),
-    "G_q": (G, ("rot", "trans", "axis", "gvec", "task", "tool0", "tool_p", "pi_p", "inter", "sigma"), ("q", "p", 1)),
+    "M": (dynamics, _PLANT, (0, 0, "q", "q", "p")),
+    "C": (dynamics, _PLANT, (1, 0, "q", "qd", "p")),
+    "G": (dynamics, _PLANT, (2, 0, "q", "q", "p")),
+    "M_q": (dynamics, _PLANT, (0, 1, "q", "q", "p")),
+    "C_q": (dynamics, _PLANT, (1, 1, "q", "qd", "p")),
+    "G_q": (dynamics, _PLANT, (2, 1, "q", "q", "p")),
 }
