@@ -166,3 +166,12 @@ def test_the_panda_ur5_scenario_converges_below_1_mm_at_1_khz(engine):
         if controller == "proposed":
             assert e[-1] < 1e-3 and with_tail.max() < 1e-3, (controller, e[-1])
         print(f"panda_ur5 {engine} {controller}: |x_m - x_s| {e[0]:.3g} -> {e[-1]:.3g} m")
+
+
+def test_a_symbolic_derivation_of_a_large_chain_is_announced_with_its_cost():
+    from teleadapt.models.numeric_chain import symbolic_cost_note
+
+    assert symbolic_cost_note(load_description(_path("ur5"), tip="tool0")) is None  # numeric: seconds
+    slow = load_description(_path("ur5"), ["inertial", "translations", "tool"], tip="tool0")
+    note = symbolic_cost_note(slow)
+    assert note is not None and "6 joints" in note and "uncertain joint translations" in note

@@ -34,18 +34,26 @@ def _check_model(args) -> int:
         if bad:
             print(f"teleadapt check-model: {text}", file=sys.stderr)
             return 2
+    from .models.numeric_chain import symbolic_cost_note
+    from .robot import load_description
+
     try:
         axes = None if args.task_axes is None else tuple("xyz".index(c) for c in args.task_axes)
-        model = load_model(
-            args.description,
-            args.uncertain or None,
-            gravity=args.gravity,
-            parameterization=args.parameterization,
-            task_axes=axes,
-            tip=args.tip,
-        )
+        desc = load_description(args.description, args.uncertain or None, axes, args.tip)
+        note = symbolic_cost_note(desc, args.parameterization)
+        if note:
+            print(f"teleadapt check-model: {note}", file=sys.stderr, flush=True)
+        model = load_model(desc, gravity=args.gravity, parameterization=args.parameterization)
     except (DescriptionError, URDFError, ParameterizationError, ValueError) as exc:
         print(f"teleadapt check-model: {exc}", file=sys.stderr)
+        return 2
+    except (RecursionError, MemoryError) as exc:
+        print(
+            f"teleadapt check-model: the symbolic model of {args.description} is too large to compile "
+            f"({type(exc).__name__}); keep the geometry known (the default uncertainty, 'inertial' and 'tool') "
+            "for a numeric model",
+            file=sys.stderr,
+        )
         return 2
     report = check_model(model, samples=args.samples, seed=args.seed, pinocchio=not args.no_pinocchio)
     print(report.format())

@@ -28,6 +28,27 @@ class _Printer(PythonCodePrinter):
         return super()._print_Pow(expr, rational=rational)
 
 
+#: Sums longer than this are written as partial sums on lines of their own: Python's compiler recurses once
+#: per ``+`` of a line, and the symbolic model of a 6-joint chain with uncertain translations has sums of
+#: thousands of terms (a RecursionError at compile time, measured on a UR5).
+_CHUNK = 64
+
+
+def _split_sums(expr, new_temp):
+    """``expr`` with every sum of more than :data:`_CHUNK` terms split into partial sums (``new_temp(e)``
+    writes ``e`` to a temporary and returns its symbol)."""
+    if not expr.args:
+        return expr
+    args = [_split_sums(a, new_temp) for a in expr.args]
+    if expr.is_Add and len(args) > _CHUNK:
+        while len(args) > _CHUNK:
+            args = [new_temp(sp.Add(*args[i : i + _CHUNK], evaluate=False)) for i in range(0, len(args), _CHUNK)]
+        return sp.Add(*args, evaluate=False)
+    if any(a is not b for a, b in zip(args, expr.args, strict=True)):
+        return expr.func(*args, evaluate=False)
+    return expr
+
+
 def compile_function(
     name: str,
     args: Sequence[tuple[str, Sequence[sp.Symbol]]],
@@ -67,8 +88,17 @@ def compile_function(
             names = ", ".join(str(s) for s in syms)
             lines.append(f"    {names}, = {arg}")
     lines.append(f"    if out is None:\n        out = np.empty({shape})")
+    temps = iter(sp.numbered_symbols("_xs"))
+
+    def new_temp(e: sp.Expr) -> sp.Symbol:
+        t = next(temps)
+        lines.append(f"    {t} = {printer.doprint(e)}")
+        return t
+
     for sym, expr in replacements:
+        expr = _split_sums(expr, new_temp)
         lines.append(f"    {sym} = {printer.doprint(expr)}")
+    reduced = [_split_sums(e, new_temp) for e in reduced]
     for idx, expr in zip(index, reduced, strict=True):
         if stacked:
             target = f"out[{idx[0]}, {idx[1]}, {idx[2]}]"

@@ -35,7 +35,14 @@ from .chain import InertialLink, link_values, rotation_rpy
 from .description import RobotDescription
 from .rnea import ENTRY_POINTS, ChainArrays, full_regressor
 
-__all__ = ["numeric_chain_reason", "numeric_chain_arrays", "kernel_source", "kernel_function", "RANK_TOLERANCE"]
+__all__ = [
+    "numeric_chain_reason",
+    "numeric_chain_arrays",
+    "kernel_source",
+    "kernel_function",
+    "symbolic_cost_note",
+    "RANK_TOLERANCE",
+]
 
 #: A unit-norm column whose residual after projection on the kept ones is below this is dependent.
 RANK_TOLERANCE = 1e-9
@@ -73,6 +80,20 @@ def numeric_chain_reason(desc: RobotDescription) -> str | None:
         if _number(v) is None and not (isinstance(v, sp.Symbol) and str(v) in desc.kinematic):
             return f"the tool offset's {c} is an expression, not a number or a kinematic parameter"
     return None
+
+
+def symbolic_cost_note(desc: RobotDescription, parameterization: str = "base") -> str | None:
+    """A warning before a chain is derived symbolically at a cost of minutes (None when it is cheap)."""
+    if desc.chain is None or numeric_chain_reason(desc) is None and parameterization == "base":
+        return None
+    moved = [k for k in desc.kinematic if not k.startswith("tool_")]
+    if desc.n < 5 or not moved:
+        return None
+    return (
+        f"{desc.name}: {desc.n} joints with {len(moved)} uncertain joint translations need a symbolic "
+        "derivation, which takes many minutes at six joints (a UR5 ran 7 min before its generated code "
+        "proved too large to compile) where the default, geometry known, takes seconds"
+    )
 
 
 def _snap(R: np.ndarray) -> np.ndarray:
