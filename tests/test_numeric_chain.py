@@ -175,3 +175,19 @@ def test_a_symbolic_derivation_of_a_large_chain_is_announced_with_its_cost():
     slow = load_description(_path("ur5"), ["inertial", "translations", "tool"], tip="tool0")
     note = symbolic_cost_note(slow)
     assert note is not None and "6 joints" in note and "uncertain joint translations" in note
+
+
+def test_init_scenario_writes_a_converging_scenario_for_a_published_urdf(tmp_path, capsys):
+    """A UR5 as published, master and slave, with its tool flange as the tip: the check init-scenario runs
+    (continuous, and 1 kHz with encoders) converges, and the start lies within the URDF's joint limits."""
+    out = tmp_path / "ur5.toml"
+    args = ["init-scenario", str(_path("ur5")), "--tip", "tool0", "--duration", "8", "--out", str(out)]
+    assert main(args) == 0, capsys.readouterr().err
+    checked = [ln for ln in out.read_text().splitlines() if ln.startswith("# checked: ")]
+    assert len(checked) == 2
+    for line in checked:
+        assert float(line.split(" to ")[1].split(" m in ")[0]) < 1e-3, line
+    sc = ta.resolve_scenario(ta.load_scenario(out))
+    for spec in (sc.master, sc.slave):
+        for q, lim in zip(spec.q0, spec.robot.joint_limits, strict=True):
+            assert lim.lower - 1e-9 <= q <= lim.upper + 1e-9

@@ -73,6 +73,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--slave-tip", default=None, metavar="LINK", help="URDF only: the slave's tip, where it differs (default --tip)"
     )
+    p.add_argument(
+        "--tries",
+        type=int,
+        default=3,
+        help="start poses (seeds --seed, --seed + 1, ...) to check before giving up (default 3)",
+    )
     p.add_argument("--margin", type=float, default=0.2, help="relative error of every believed value (default 0.2)")
     p.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
     p.add_argument(
@@ -102,6 +108,7 @@ def handle(args) -> int:
         (out.suffix.lower() != ".toml", f"--out must name a .toml file, got {args.out!r}"),
         (out.exists() and not args.force, f"--out: {out} exists; choose another file or add --force"),
         (not (0.0 < args.margin < 0.9), f"--margin must lie in (0, 0.9), got {args.margin}"),
+        (args.tries < 1, f"--tries must be an integer >= 1, got {args.tries}"),
         (not (math.isfinite(args.duration) and args.duration > 0), f"--duration must be > 0 s, got {args.duration}"),
         (not (math.isfinite(args.gravity) and args.gravity >= 0), f"--gravity must be >= 0, got {args.gravity}"),
     ]
@@ -119,38 +126,49 @@ def handle(args) -> int:
     name = args.name or "".join(c if c.isalnum() else "_" for c in out.stem)
     if not name.isidentifier():
         name = f"s_{name}"
-    try:
-        text = scenario_text(
-            args.master,
-            args.slave,
-            motion=args.motion,
-            timing=args.timing,
-            name=name,
-            uncertain=args.uncertain,
-            task_axes=axes,
-            tip=args.tip,
-            slave_tip=args.slave_tip,
-            margin=args.margin,
-            duration=args.duration,
-            gravity=args.gravity,
-            seed=args.seed,
-            folder=out.parent,
-        )
-    except (ScenarioError, ValueError) as exc:
-        print(f"teleadapt init-scenario: {exc}", file=sys.stderr)
-        return 2
-    if not args.no_check:
-        print("teleadapt init-scenario: running the proposed scheme on it (--no-check skips this) ...", file=sys.stderr)
-        ok, lines = check_scenario_text(text, out.parent)
-        if not ok:
-            print(
-                "teleadapt init-scenario: the scenario chosen for this robot does not converge, so it was not "
-                "written:\n  " + "\n  ".join(lines) + "\n(write it anyway with --no-check and tune it by hand: "
-                "docs/architecture.md, 'What init-scenario chooses')",
-                file=sys.stderr,
+    failures: list[str] = []
+    for attempt in range(1 if args.no_check else args.tries):
+        seed = args.seed + attempt
+        try:
+            text = scenario_text(
+                args.master,
+                args.slave,
+                motion=args.motion,
+                timing=args.timing,
+                name=name,
+                uncertain=args.uncertain,
+                task_axes=axes,
+                tip=args.tip,
+                slave_tip=args.slave_tip,
+                margin=args.margin,
+                duration=args.duration,
+                gravity=args.gravity,
+                seed=seed,
+                folder=out.parent,
             )
-            return 1
-        text = text.replace(_CHECK_MARK, "\n".join(f"# checked: {line}" for line in lines), 1)
+        except (ScenarioError, ValueError) as exc:
+            print(f"teleadapt init-scenario: {exc}", file=sys.stderr)
+            return 2
+        if args.no_check:
+            break
+        print(
+            f"teleadapt init-scenario: running the proposed scheme on it, start pose of seed {seed} "
+            "(--no-check skips this) ...",
+            file=sys.stderr,
+        )
+        ok, lines = check_scenario_text(text, out.parent)
+        if ok:
+            text = text.replace(_CHECK_MARK, "\n".join(f"# checked: {line}" for line in lines), 1)
+            break
+        failures.append(f"start pose of seed {seed}:\n    " + "\n    ".join(lines))
+    else:
+        print(
+            "teleadapt init-scenario: the scenario chosen for this robot does not converge, so it was not "
+            "written:\n  " + "\n  ".join(failures) + "\n(write it anyway with --no-check and tune it by hand: "
+            "docs/architecture.md, 'What init-scenario chooses')",
+            file=sys.stderr,
+        )
+        return 1
     out.write_text(text.replace(_CHECK_MARK + "\n", ""), encoding="utf-8")
     print(f"wrote {out}: run it with  teleadapt reproduce --scenario {out}")
     return 0
@@ -228,10 +246,21 @@ def _robot_entry(spec: str, folder: Path) -> str:
         return os.path.relpath(path, folder.resolve())
 
 
-def _start_pose(model, p, n: int, seed: int) -> np.ndarray:
-    """The best-conditioned of 400 seeded configurations whose tool is at least 0.3 reach from the base."""
+def _joint_box(desc) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint's range [rad]: the URDF's ``<limit>`` where it gives one, else [-pi, pi]."""
+    lo, hi = np.full(desc.n, -math.pi), np.full(desc.n, math.pi)
+    for j, lim in enumerate(desc.joint_limits):
+        if lim.lower is not None and lim.upper is not None and lim.lower < lim.upper:
+            lo[j], hi[j] = max(lim.lower, -math.pi), min(lim.upper, math.pi)
+    return lo, hi
+
+
+def _start_pose(model, p, n: int, seed: int, box=None) -> np.ndarray:
+    """The best-conditioned of 400 seeded configurations (within the joint limits ``box``, default
+    [-pi, pi]) whose tool is at least 0.3 reach from the base."""
     rng = np.random.default_rng(seed)
-    qs = rng.uniform(-math.pi, math.pi, (400, n))
+    lo, hi = box if box is not None else (np.full(n, -math.pi), np.full(n, math.pi))
+    qs = rng.uniform(lo, hi, (400, n))
     xs = np.array([model.h(q, p) for q in qs])
     reach = float(np.max(np.linalg.norm(xs, axis=1)))
     best, best_c = None, math.inf
@@ -257,12 +286,16 @@ def _slave_start(desc, x_s, seed_q, seed: int) -> np.ndarray:
     bare = side_model(desc, "environment", active=(False, False, False))
     p = bare.parameter_vector(desc.values())
     rng = np.random.default_rng(seed + 1)
+    lo, hi = _joint_box(desc)
     best, best_c = None, math.inf
-    for q in rng.uniform(-math.pi, math.pi, (60, desc.n)):
+    for q in rng.uniform(lo, hi, (60, desc.n)):
         try:
             sol = np.array(numeric_inverse_kinematics(desc, x_s, desc.nominal(), seed=q))
         except ValueError:
             continue
+        sol = (sol + math.pi) % (2 * math.pi) - math.pi  # the same pose, angles in [-pi, pi)
+        if np.any(sol < lo - 1e-9) or np.any(sol > hi + 1e-9):
+            continue  # outside the joint limits
         sv = np.linalg.svd(bare.J(sol, p), compute_uv=False)
         c = sv[0] / sv[-1] if sv[-1] > 0 else math.inf
         if c < best_c:
@@ -434,7 +467,7 @@ def scenario_text(
         gravity = 0.0
     bare = side_model(dm, "environment", active=(False, False, False))
     p_m = bare.parameter_vector(dm.values())
-    q_m = _start_pose(bare, p_m, dm.n, seed)
+    q_m = _start_pose(bare, p_m, dm.n, seed, _joint_box(dm))
     x_m = bare.h(q_m, p_m)
     reach = max(float(np.linalg.norm(x_m)), 1e-3)
     offset = 0.02 * reach if dm.task_unit == "m" else 20.0

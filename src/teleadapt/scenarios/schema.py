@@ -392,7 +392,7 @@ def _side(table: Any, tag: str, robot: Any, base_dir: Path | None) -> SideSpec:
         theta_hat_d0=None if th_d is None else _vector(th_d, f"{tag}.theta_hat_d0", len(th_d)),
         theta_hat_k0=th_k,
         interaction=interaction,
-        friction=_friction(table.get("friction"), f"{tag}.friction", desc.n),
+        friction=_friction(table.get("friction"), f"{tag}.friction", desc.n, desc.joint_friction),
         q0=q0,
         ik_seed=seed,
         believed=believed,
@@ -804,8 +804,12 @@ def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
     return ProtectionSpec(bounds=bounds, damped_inverse=dls, tau_max_m=tau["m"], tau_max_s=tau["s"])
 
 
-def _friction(t: Any, field: str, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def _friction(t: Any, field: str, n: int, urdf=()) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The true plant's joint friction: the table's, else the URDF's ``<dynamics>`` (``damping`` viscous
+    [N m s/rad], ``friction`` Coulomb [N m]), else none."""
     if t is None:
+        if urdf:
+            return tuple(float(f.damping) for f in urdf), tuple(float(f.friction) for f in urdf)
         return (0.0,) * n, (0.0,) * n
     if not isinstance(t, dict):
         raise ScenarioError(field, "must be a table with viscous and coulomb")
