@@ -99,6 +99,23 @@ def add_parser(subparsers) -> None:
         help="numpy (default: the reference engines) or compiled (Numba; sampled time: a continuous scenario "
         "runs as its 1 kHz sampled counterpart, and the report says so)",
     )
+    rep.add_argument(
+        "--controllers",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="the controllers every scenario runs (space- or comma-separated; default: each scenario's own)",
+    )
+    rep.add_argument(
+        "--delay",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="one-way communication delay [ms], both directions, overriding each scenario's [channel]; a "
+        "continuous scenario then runs as its 1 kHz sampled counterpart",
+    )
+    rep.add_argument("--jitter", type=float, default=None, metavar="MS", help="jitter [ms] (as --delay)")
+    rep.add_argument("--loss", type=float, default=None, metavar="P", help="packet loss probability (as --delay)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=handle)
 
@@ -138,6 +155,9 @@ def handle(args) -> int:
         return _error(f"--max-hours must be a finite number > 0, got {args.max_hours!r}")
     from .scenarios.catalog import builtin_scenarios
 
+    controllers = _controllers(getattr(args, "controllers", None))
+    if isinstance(controllers, str):
+        return _error(controllers)
     paths = [resolve(p) for p in args.scenario] if args.scenario else builtin_scenarios()
     scenarios = {}
     from .sim.build import resolve_scenario
@@ -147,6 +167,9 @@ def handle(args) -> int:
             sc = load_scenario(path)
             if args.duration is not None:
                 sc = with_duration(sc, args.duration, field="--duration")
+            if controllers:
+                sc = dataclasses.replace(sc, controllers=controllers)
+            sc = _with_channel(sc, args)
             if args.engine == "compiled" and sc.timing.policy == "continuous":
                 from .fast.engine import as_sampled
 
@@ -174,6 +197,58 @@ def handle(args) -> int:
                 f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr
             )
         return _run_all(runs, scenarios, folder, args.quiet, args.engine)
+
+
+def _controllers(given) -> tuple[str, ...] | str | None:
+    """``--controllers`` as a tuple of known names, None when absent, or the message of what is wrong."""
+    from .options import CONTROLLER_NAMES
+
+    if given is None:
+        return None
+    names = [c.strip() for arg in given for c in arg.split(",") if c.strip()]
+    if not names:
+        return "--controllers: give at least one controller"
+    for i, c in enumerate(names):
+        if c not in CONTROLLER_NAMES:
+            return f"--controllers: unknown controller {c!r}; choose from {', '.join(CONTROLLER_NAMES)}"
+        if c in names[:i]:
+            return f"--controllers: {c!r} is given twice; list each controller once"
+    return tuple(names)
+
+
+def _with_channel(sc, args):
+    """``sc`` with ``--delay``, ``--jitter``, ``--loss`` overriding its ``[channel]`` (validated as the section
+    is, the error naming the option); a continuous scenario given a channel runs as its 1 kHz sampled
+    counterpart, and its title says so."""
+    from .scenarios.schema import ScenarioError, parse_channel
+
+    given = {
+        "delay_ms": getattr(args, "delay", None),
+        "jitter_ms": getattr(args, "jitter", None),
+        "loss": getattr(args, "loss", None),
+    }
+    if all(v is None for v in given.values()):
+        return sc
+    table = dataclasses.asdict(sc.channel)
+    if table["burst"] is None:
+        del table["burst"]
+    if given["delay_ms"] is not None:
+        table["delay_ms"] = table["delay_ms_slave_to_master"] = given["delay_ms"]
+        table["variation_ms"] = min(table["variation_ms"], given["delay_ms"])
+    for key in ("jitter_ms", "loss"):
+        if given[key] is not None:
+            table[key] = given[key]
+    option = {"delay_ms": "--delay", "delay_ms_slave_to_master": "--delay", "jitter_ms": "--jitter", "loss": "--loss"}
+    try:
+        channel = parse_channel(table)
+    except ScenarioError as exc:
+        name = option.get(exc.field.removeprefix("channel."), exc.field)
+        raise ScenarioError(name, str(exc).removeprefix(f"{exc.field}: ")) from None
+    if not channel.ideal and sc.timing.policy == "continuous":
+        from .fast.engine import as_sampled
+
+        sc = dataclasses.replace(as_sampled(sc), title=f"{sc.title} (its 1 kHz sampled counterpart)")
+    return dataclasses.replace(sc, channel=channel)
 
 
 def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = "numpy") -> int:

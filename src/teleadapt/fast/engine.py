@@ -264,7 +264,10 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None, cha
         meta.update(status="failed", failure={"time_s": t_fail, "reason": reason})
         partial = Result(t=t[:done], signals=_signals(rec[:done], sm, ss), meta=meta) if done else None
         raise SimulationError(f"{sc.name}/{controller}: {reason}", time=t_fail, result=partial)
-    return Result(t=t, signals=_signals(rec, sm, ss), meta=meta)
+    signals = _signals(rec, sm, ss)
+    for tag in ("m", "s"):  # the one-sample channel: the peer's message of the previous sample (at 0: its first)
+        signals[f"received_age_{tag}"] = np.minimum(t, sc.timing.dt)[:, None]
+    return Result(t=t, signals=signals, meta=meta)
 
 
 def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:

@@ -34,6 +34,8 @@ __all__ = [
     "parse_scenario",
     "INTEGRATORS",
     "TIMING_POLICIES",
+    "ChannelSpec",
+    "parse_channel",
     "read_scenario_text",
     "gain_matrix",
     "IMPEDANCE_NAMES",
@@ -144,6 +146,32 @@ class ProtectionSpec:
 
 
 @dataclass(frozen=True)
+class ChannelSpec:
+    """The ``[channel]`` section: one-way delays [ms] per direction, a sinusoidal variation of both
+    (amplitude [ms], period [s]), jitter [ms] (each packet's delay grows by a uniform draw in
+    ``[0, jitter_ms)``), the loss probability and, for bursty (Gilbert-Elliott) loss, the mean burst
+    length [packets]; ``seed`` seeds jitter and loss (:class:`teleadapt.sim.channel.NetworkChannel`)."""
+
+    delay_ms: float = 0.0  # master -> slave
+    delay_ms_slave_to_master: float = 0.0
+    variation_ms: float = 0.0
+    variation_period_s: float = 10.0
+    jitter_ms: float = 0.0
+    loss: float = 0.0
+    burst: float | None = None
+    seed: int = 0
+
+    @property
+    def ideal(self) -> bool:
+        """True when the channel is the one-sample channel (no delay, jitter or loss)."""
+        return not (self.delay_ms or self.delay_ms_slave_to_master or self.variation_ms or self.jitter_ms or self.loss)
+
+
+#: The largest one-way delay a scenario may ask for [ms].
+MAX_DELAY_MS = 10_000.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario: one robot pair, its operator and environment, gains and solver settings.
 
@@ -196,6 +224,7 @@ class Scenario:
     protection: ProtectionSpec
     claims: dict[str, str]  # what the paper says about this scenario, for the report
     settling_threshold: float | None = None  # [task unit]; None: 1 mm, or 1 px in image space (analysis.metrics)
+    channel: ChannelSpec = ChannelSpec()  # the communication channel (sampled timing only)
     resolved: bool = False  # True once sim.build.resolve_scenario has derived the start and the estimates
 
     @property
@@ -504,6 +533,7 @@ def parse_scenario(data: dict, *, base_dir: str | Path | None = None) -> Scenari
         "protection",
         "claims",
         "settling_threshold",
+        "channel",
     }
     _no_extra(data, top, "")
     name = _take(data, "name", "")
@@ -597,7 +627,14 @@ def parse_scenario(data: dict, *, base_dir: str | Path | None = None) -> Scenari
         settling_threshold=None
         if "settling_threshold" not in data
         else _number(data["settling_threshold"], "settling_threshold", low=0.0, low_open=True),
+        channel=parse_channel(data.get("channel", {})),
     )
+    if not scenario.channel.ideal and timing.policy != "sampled":
+        raise ScenarioError(
+            "channel",
+            "delay, jitter and loss need timing.policy = 'sampled' (the channel delivers whole controller "
+            "samples); teleadapt reproduce --delay runs a continuous scenario as its 1 kHz sampled counterpart",
+        )
     for tag in ("m", "s"):
         if getattr(scenario.protection, f"tau_max_{tag}") is not None and timing.policy != "sampled":
             raise ScenarioError(
@@ -802,6 +839,45 @@ def _protection(t: Any, master: SideSpec, slave: SideSpec) -> ProtectionSpec:
             )
         tau[tag] = v
     return ProtectionSpec(bounds=bounds, damped_inverse=dls, tau_max_m=tau["m"], tau_max_s=tau["s"])
+
+
+def parse_channel(t: Any) -> ChannelSpec:
+    """A ``[channel]`` table validated into a :class:`ChannelSpec` (ScenarioError naming the field)."""
+    if not isinstance(t, dict):
+        raise ScenarioError("channel", "must be a table")
+    _no_extra(t, set(ChannelSpec.__dataclass_fields__), "channel")
+
+    def ms(key: str, default: float) -> float:
+        return _number(t.get(key, default), f"channel.{key}", low=0.0, high=MAX_DELAY_MS)
+
+    delay = ms("delay_ms", 0.0)
+    back = ms("delay_ms_slave_to_master", delay)
+    variation = ms("variation_ms", 0.0)
+    if variation > min(delay, back):
+        raise ScenarioError(
+            "channel.variation_ms",
+            f"must be <= both one-way delays ({delay:g} ms and {back:g} ms): a delay cannot be negative; "
+            f"got {variation:g} ms",
+        )
+    period = _number(t.get("variation_period_s", 10.0), "channel.variation_period_s", low=0.0, low_open=True)
+    rate = 2.0 * math.pi * variation / 1000.0 / period
+    if not rate < 1.0:
+        raise ScenarioError(
+            "channel.variation_period_s",
+            f"the delay's rate 2 pi variation / period = {rate:.3g} must be < 1: lengthen the period "
+            f"(> {2.0 * math.pi * variation / 1000.0:.3g} s) or lower variation_ms",
+        )
+    jitter = ms("jitter_ms", 0.0)
+    loss = _number(t.get("loss", 0.0), "channel.loss", low=0.0)
+    if not loss < 1.0:
+        raise ScenarioError("channel.loss", f"must lie in [0, 1) (a probability; 1 loses everything), got {loss!r}")
+    burst = t.get("burst")
+    if burst is not None:
+        burst = _number(burst, "channel.burst", low=1.0)
+    seed = t.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError("channel.seed", f"must be an integer >= 0, got {seed!r}")
+    return ChannelSpec(delay, back, variation, period, jitter, loss, burst, seed)
 
 
 def _friction(t: Any, field: str, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:

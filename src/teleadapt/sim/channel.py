@@ -12,13 +12,21 @@ None before anything arrived.  A subclass only says when a message sent at ``t``
     delivered at the next sample ``t + dt``: the sampled engines' channel, one sample of transport delay
     as between two computers; before the first delivery the receiver holds the message the peer made at
     initialisation (:meth:`Channel.prime`).
+:class:`NetworkChannel`
+    constant or time-varying one-way delay per direction, jitter, Bernoulli or bursty (Gilbert-Elliott)
+    loss, seeded and whole samples of the controller period (a scenario's ``[channel]`` section,
+    :func:`channel_of`); with everything zero it is the one-sample channel.
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 from .signals import PEER, Message
 
-__all__ = ["Channel", "IdealChannel", "OneSampleChannel"]
+__all__ = ["CHANNEL_FIELDS", "Channel", "IdealChannel", "NetworkChannel", "OneSampleChannel", "channel_of"]
 
 
 class Channel:
@@ -85,3 +93,152 @@ class OneSampleChannel(Channel):
 
     def delivery_time(self, t: float, sender_tag: str) -> float | None:
         return t + self.dt
+
+
+#: Fields of a scenario's ``[channel]`` section and of :class:`NetworkChannel` (see :func:`channel_of`).
+CHANNEL_FIELDS = (
+    "delay_ms",
+    "delay_ms_slave_to_master",
+    "variation_ms",
+    "variation_period_s",
+    "jitter_ms",
+    "loss",
+    "burst",
+    "seed",
+)
+
+
+class NetworkChannel(Channel):
+    """Delay, time-varying delay, jitter and loss, per direction, sample-exact at the controller rate ``dt``.
+
+    A message sent at sample ``k`` (``t = k dt``) by side ``tag`` is delivered at sample ``k + d_k`` with
+
+        d_k = max(1, ceil(T_tag(t_k) / dt)),   T_tag(t) = delay + variation sin(2 pi t / period) + U_k jitter
+
+    (``U_k`` uniform in [0, 1), drawn per packet), or lost.  ``d_k >= 1``: a message never reaches the peer
+    in the sample it was made (the two controllers step in turn), so zero delay is the
+    :class:`OneSampleChannel` exactly, and a delay of a whole number of samples ``T`` hands the receiver
+    exactly the message sent ``T`` earlier.  Delays are in seconds here (``delay_ms`` / 1000 in a
+    scenario).
+
+    Out-of-order packets (jitter, a falling delay): the receiver keeps the newest message by its send
+    time; an older one arriving later never replaces it (the :class:`Channel` policy).  Lost packets: the
+    receiver holds the last message it received.
+
+    Loss: ``loss`` is the probability that a packet is lost, independently (Bernoulli), or, with ``burst``
+    (the mean length of a run of lost packets, >= 1), a Gilbert-Elliott chain: a good state that loses
+    nothing and a bad state that loses everything, with ``P(bad -> good) = 1 / burst`` and ``P(good -> bad)
+    = loss / (burst (1 - loss))``, so that the long-run loss rate is still ``loss``.  The chain starts in
+    the good state.
+
+    Randomness (jitter, loss) is drawn from NumPy generators seeded by ``seed`` and the direction, one
+    value per sample and purpose, so a schedule does not depend on how long a run is
+    (:meth:`schedule` gives it to the compiled engine).
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        delay: float = 0.0,
+        delay_slave_to_master: float | None = None,
+        variation: float = 0.0,
+        variation_period: float = 10.0,
+        jitter: float = 0.0,
+        loss: float = 0.0,
+        burst: float | None = None,
+        seed: int = 0,
+    ) -> None:
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        back = delay if delay_slave_to_master is None else delay_slave_to_master
+        for name, v in (("delay", delay), ("delay_slave_to_master", back), ("variation", variation)):
+            if not (np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0 s, got {v!r}")
+        if not (np.isfinite(jitter) and jitter >= 0.0):
+            raise ValueError(f"jitter must be a finite number >= 0 s, got {jitter!r}")
+        if variation > min(delay, back):
+            raise ValueError(
+                f"variation ({variation:g} s) must not exceed either one-way delay ({delay:g} s, {back:g} s): "
+                "a delay cannot be negative"
+            )
+        if variation > 0.0:
+            if not (np.isfinite(variation_period) and variation_period > 0.0):
+                raise ValueError(f"variation_period must be > 0 s, got {variation_period!r}")
+            rate = 2.0 * math.pi * variation / variation_period
+            if not rate < 1.0:
+                raise ValueError(
+                    f"the delay's rate 2 pi variation / period = {rate:.3g} must be < 1 (a later packet must "
+                    "not be sent into the past): lengthen variation_period or lower variation"
+                )
+        if not (0.0 <= loss < 1.0):
+            raise ValueError(f"loss must lie in [0, 1), got {loss!r}")
+        if burst is not None and not (np.isfinite(burst) and burst >= 1.0):
+            raise ValueError(f"burst must be a mean burst length >= 1 packet, got {burst!r}")
+        self.dt = float(dt)
+        self.delay = {"m": float(delay), "s": float(back)}
+        self.variation = float(variation)
+        self.variation_period = float(variation_period)
+        self.jitter = float(jitter)
+        self.loss = float(loss)
+        self.burst = None if burst is None else float(burst)
+        self.seed = int(seed)
+        self._offsets: dict[str, np.ndarray] = {"m": np.zeros(0, np.int64), "s": np.zeros(0, np.int64)}
+        super().__init__()
+
+    @property
+    def max_delay(self) -> float:
+        """The largest one-way delay [s] either direction can have (the bound T-bar of docs/delay.md)."""
+        return max(self.delay.values()) + self.variation + self.jitter
+
+    def schedule(self, samples: int, sender_tag: str) -> np.ndarray:
+        """Delivery offsets [samples] of the messages sent at samples ``0 .. samples - 1`` by ``sender_tag``:
+        ``d_k >= 1``, or -1 where the packet is lost."""
+        tag_index = 0 if sender_tag == "m" else 1
+        seeds = np.random.SeedSequence([self.seed, tag_index]).spawn(2)
+        t = np.arange(samples) * self.dt
+        T = np.full(samples, self.delay[sender_tag])
+        if self.variation > 0.0:
+            T = T + self.variation * np.sin(2.0 * math.pi * t / self.variation_period)
+        if self.jitter > 0.0:
+            T = T + self.jitter * np.random.default_rng(seeds[0]).random(samples)
+        d = np.maximum(1, np.ceil(T / self.dt - 1e-6)).astype(np.int64)
+        if self.loss > 0.0:
+            u = np.random.default_rng(seeds[1]).random(samples)
+            if self.burst is None:
+                lost = u < self.loss
+            else:
+                p_bg = 1.0 / self.burst
+                p_gb = self.loss * p_bg / (1.0 - self.loss)
+                lost = np.zeros(samples, bool)
+                bad = False
+                for k in range(samples):  # the state this packet is sent in, then the transition
+                    lost[k] = bad
+                    bad = (u[k] >= p_bg) if bad else (u[k] < p_gb)
+            d[lost] = -1
+        return d
+
+    def delivery_time(self, t: float, sender_tag: str) -> float | None:
+        k = int(round(t / self.dt))
+        offsets = self._offsets[sender_tag]
+        if k >= offsets.size:
+            self._offsets[sender_tag] = offsets = self.schedule(max(2 * k + 1, 1024), sender_tag)
+        d = int(offsets[k])
+        return None if d < 0 else (k + d) * self.dt
+
+
+def channel_of(spec, dt: float) -> Channel:
+    """The channel of a scenario's validated ``[channel]`` section (:class:`~teleadapt.scenarios.schema.
+    ChannelSpec`, None: the one-sample channel) at the controller period ``dt`` [s]."""
+    if spec is None or spec.ideal:
+        return OneSampleChannel(dt)
+    return NetworkChannel(
+        dt,
+        delay=spec.delay_ms / 1000.0,
+        delay_slave_to_master=spec.delay_ms_slave_to_master / 1000.0,
+        variation=spec.variation_ms / 1000.0,
+        variation_period=spec.variation_period_s,
+        jitter=spec.jitter_ms / 1000.0,
+        loss=spec.loss,
+        burst=spec.burst,
+        seed=spec.seed,
+    )

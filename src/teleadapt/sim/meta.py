@@ -6,6 +6,8 @@ in a module of its own so that neither engine imports the other.
 
 from __future__ import annotations
 
+import dataclasses
+
 from .timing import SampledTiming, timing_of
 
 __all__ = ["output_every", "sampled_meta", "task_meta"]
@@ -56,4 +58,5 @@ def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "nu
         "theta_k_names": list(master.model.theta_k_names),
         **task_meta(sc),
         "adapt_kinematics": master.controller.adapt_kinematics,
+        "channel": dataclasses.asdict(sc.channel),
     }

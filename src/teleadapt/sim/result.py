@@ -62,6 +62,8 @@ def signal_units(task_unit: str = "m") -> dict[str, str]:
         "V_m": "J (33)",
         "V_s": "J (34)",
         "loop_cond": "condition number of the q_ddot algebraic loop (nan: not solved)",
+        "received_age_m": "s (age t - t_sent of the slave's message the master stepped with; sampled time)",
+        "received_age_s": "s (age t - t_sent of the master's message the slave stepped with; sampled time)",
     }
 
 
@@ -91,6 +93,9 @@ CSV_SIGNALS = (
     "V_s",
     "loop_cond",
 )
+
+#: Columns written to CSV after :data:`CSV_SIGNALS` where a run has them (sampled runs).
+CSV_OPTIONAL_SIGNALS = ("received_age_m", "received_age_s")
 
 
 #: File formats of :meth:`Result.save` / :meth:`Result.load`, by extension.
@@ -197,7 +202,7 @@ class Result:
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Flat column names (``x_m_1``, ``x_m_2``, ..., scalars unsuffixed) and the data matrix."""
         names, blocks = ["t"], [self.t[:, None]]
-        for key in CSV_SIGNALS:
+        for key in CSV_SIGNALS + tuple(k for k in CSV_OPTIONAL_SIGNALS if k in self.signals):
             data = self.signals[key]
             names += [key] if data.shape[1] == 1 else [f"{key}_{i + 1}" for i in range(data.shape[1])]
             blocks.append(data)

@@ -9,6 +9,7 @@ import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
 from .build import build_loop, build_sampled, initial_state
+from .channel import channel_of
 from .closed_loop import SimulationError
 from .cost import record_times
 from .meta import sampled_meta, task_meta
@@ -234,6 +235,7 @@ def _simulate_sampled(sc, controller: str, T: float, timing: SampledTiming, prog
             ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
             T,
             timing,
+            channel=channel_of(sc.channel, timing.dt),
             seed=sc.sensors.seed,
             progress=progress,
             meta=meta,

@@ -8,7 +8,9 @@ Timing of one sample ``k`` (``t_k = k dt``), for each side in turn (master first
    :class:`~teleadapt.sim.signals.Message` from the channel, and sends its own message.  With the
    default :class:`~teleadapt.sim.channel.OneSampleChannel` (one sample of transport delay, as in a real
    two-computer set-up) that is the peer's message of the previous sample, before the first sample the
-   one it made at initialisation;
+   one it made at initialisation; a :class:`~teleadapt.sim.channel.NetworkChannel` (a scenario's
+   ``[channel]``) delays, reorders or drops messages, and each side records the age of the message it
+   stepped with (``received_age_m``, ``received_age_s`` [s]);
 3. the torques are held constant over ``[t_k, t_k + dt)`` while each plant is integrated by
    :meth:`Plant.step` (classical RK4 on ``substeps`` equal sub-intervals).  Given the torques, master and
    slave are independent, so each plant is integrated on its own.
@@ -73,18 +75,19 @@ def simulate_sampled(
         try:
             with np.errstate(all="ignore"):  # finiteness is checked explicitly
                 true = [plants[i].task(t, q[i], qd[i]) for i in range(2)]
-                taus = []
+                taus, ages = [], []
                 for i, tag in enumerate(_TAGS):  # steps 1 and 2 of the timing above
                     meas = plants[i].sense(rng, q[i], qd[i], true[i][0], true[i][1])
                     received = channel.receive(t, tag)
                     if received is None:
                         raise ValueError(f"side '{tag}' has received no message from its peer by t = {t:g} s")
+                    ages.append(t - received.t_sent)
                     tau, states[i] = controllers[i].step(t, meas, received, states[i])
                     taus.append(tau.copy())
                     channel.send(t, tag, controllers[i].message(states[i]))
                 if k % timing.output_every == 0 or k == steps:
                     times.append(t)
-                    records.append(_record(plants, controllers, states, q, qd, true, taus, t))
+                    records.append(_record(plants, controllers, states, q, qd, true, taus, t, ages))
         except (SimulationError, np.linalg.LinAlgError) as exc:
             failure = (
                 t,
@@ -119,8 +122,9 @@ def stack_records(records: list[dict]) -> dict[str, np.ndarray]:
     return {key: np.array([r[key] for r in records]) for key in records[0]} if records else {}
 
 
-def _record(plants, controllers, states, q, qd, true, taus, t: float) -> dict:
-    """The signals of sample ``t``: true plant values, torques, estimates, and ``V`` of the true state."""
+def _record(plants, controllers, states, q, qd, true, taus, t: float, ages) -> dict:
+    """The signals of sample ``t``: true plant values, torques, estimates, ``V`` of the true state, and the
+    age ``t - t_sent`` [s] of the peer message each side stepped with (``received_age_m``, ``_s``)."""
     sides = []
     for i, tag in enumerate(_TAGS):
         plant, st, law = plants[i], states[i], controllers[i].law
@@ -149,4 +153,7 @@ def _record(plants, controllers, states, q, qd, true, taus, t: float) -> dict:
             theta_d=mdl.theta_d(p),
         )
         sides.append((tag, mdl.kind, record))
-    return record_signals(sides)
+    out = record_signals(sides)
+    for tag, age in zip(_TAGS, ages, strict=True):
+        out[f"received_age_{tag}"] = np.array([age])
+    return out

@@ -1,0 +1,214 @@
+"""Communication delay, jitter and loss (issue 13): the channel models, the scenario's ``[channel]``
+section, what each side receives and when (``received_age``)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from teleadapt.scenarios.catalog import builtin_path
+from teleadapt.scenarios.schema import ChannelSpec, ScenarioError, load_scenario, parse_scenario
+from teleadapt.sim.build import build_sampled, initial_state
+from teleadapt.sim.channel import NetworkChannel, OneSampleChannel, channel_of
+from teleadapt.sim.run import simulate
+from teleadapt.sim.sampled import simulate_sampled
+from teleadapt.sim.signals import Message
+from teleadapt.sim.timing import timing_of
+
+DT = 1e-3
+
+
+def _stream(ch, samples, tag="m"):
+    """Send a message per sample from ``tag``; the ``t_sent`` the peer holds at each sample (-1: primed)."""
+    ch.reset()
+    ch.prime(tag, Message(np.array([-1.0]), np.zeros(1), t_sent=-DT))
+    peer = "s" if tag == "m" else "m"
+    held = []
+    for k in range(samples):
+        held.append(ch.receive(k * DT, peer).t_sent)
+        ch.send(k * DT, tag, Message(np.array([float(k)]), np.zeros(1), t_sent=k * DT))
+    return np.round(np.array(held) / DT).astype(int)
+
+
+def _expected(offsets):
+    """The newest send index delivered by each sample, from a schedule (-1 before anything)."""
+    out, best = [], -1
+    arrivals: dict[int, int] = {}
+    for k, d in enumerate(offsets):
+        best = max(best, arrivals.pop(k, -1))
+        out.append(best)
+        if d >= 0:
+            arrivals[k + d] = max(arrivals.get(k + d, -1), k)
+    return np.array(out)
+
+
+@pytest.mark.parametrize(("delay", "samples"), [(0.2, 200), (0.05, 50), (0.0105, 11)])
+def test_delay_line_returns_exactly_what_was_sent_T_earlier(delay, samples):
+    held = _stream(NetworkChannel(DT, delay=delay), 600)
+    k = np.arange(600)
+    np.testing.assert_array_equal(held[samples:], k[samples:] - samples)  # T = samples * dt (a part rounds up)
+    assert np.all(held[:samples] == -1)  # before: the message the peer made at initialisation
+
+
+def test_delays_differ_per_direction_and_zero_is_the_one_sample_channel():
+    ch = NetworkChannel(DT, delay=0.03, delay_slave_to_master=0.1)
+    assert np.all(ch.schedule(50, "m") == 30) and np.all(ch.schedule(50, "s") == 100)
+    np.testing.assert_array_equal(_stream(NetworkChannel(DT), 100), _stream(OneSampleChannel(DT), 100))
+
+
+def test_loss_holds_the_last_packet_received():
+    ch = NetworkChannel(DT, delay=0.005, loss=0.3, seed=4)
+    offsets = ch.schedule(2000, "m")
+    lost = offsets < 0
+    assert 0.25 < lost.mean() < 0.35
+    held = _stream(ch, 2000)
+    np.testing.assert_array_equal(held, _expected(offsets))
+    k = np.flatnonzero(lost)[5]
+    assert held[k + 5] < k  # where the lost packet would have arrived, an older one is held
+
+
+def test_an_out_of_order_packet_never_replaces_a_newer_one():
+    ch = NetworkChannel(DT, delay=0.0, jitter=0.05, loss=0.05, seed=1)
+    offsets = ch.schedule(3000, "s")
+    k = np.arange(3000)
+    assert np.any(np.diff(k + offsets) < 0)  # packets do overtake each other
+    held = _stream(ch, 3000, tag="s")
+    assert np.all(np.diff(held) >= 0)  # the newest by send time is kept
+    np.testing.assert_array_equal(held, _expected(offsets))
+
+
+def test_bursty_loss_has_its_rate_and_burst_length():
+    offsets = NetworkChannel(DT, loss=0.05, burst=8.0, seed=2).schedule(200_000, "m")
+    lost = offsets < 0
+    runs = np.diff(np.flatnonzero(np.diff(np.r_[0, lost.astype(int), 0])))[::2]
+    assert lost.mean() == pytest.approx(0.05, rel=0.15)
+    assert runs.mean() == pytest.approx(8.0, rel=0.15)
+    bern = NetworkChannel(DT, loss=0.05, seed=2).schedule(200_000, "m") < 0
+    runs_b = np.diff(np.flatnonzero(np.diff(np.r_[0, bern.astype(int), 0])))[::2]
+    assert runs_b.mean() < 1.2
+
+
+def test_schedules_are_seeded_and_do_not_depend_on_the_run_length():
+    a = NetworkChannel(DT, delay=0.01, jitter=0.02, loss=0.1, burst=3.0, seed=7)
+    b = NetworkChannel(DT, delay=0.01, jitter=0.02, loss=0.1, burst=3.0, seed=7)
+    np.testing.assert_array_equal(a.schedule(500, "m"), b.schedule(2000, "m")[:500])
+    assert not np.array_equal(a.schedule(500, "m"), a.schedule(500, "s"))
+    c = NetworkChannel(DT, delay=0.01, jitter=0.02, loss=0.1, burst=3.0, seed=8)
+    assert not np.array_equal(a.schedule(500, "m"), c.schedule(500, "m"))
+
+
+def test_time_varying_delay_is_bounded_and_follows_its_sinusoid():
+    ch = NetworkChannel(DT, delay=0.1, variation=0.05, variation_period=2.0)
+    d = ch.schedule(4000, "m") * DT
+    t = np.arange(4000) * DT
+    assert np.all(np.abs(d - (0.1 + 0.05 * np.sin(np.pi * t))) < DT + 1e-12)
+    with pytest.raises(ValueError, match="rate"):
+        NetworkChannel(DT, delay=0.5, variation=0.5, variation_period=1.0)
+
+
+def _run(sc, channel, duration=0.3):
+    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
+    x0 = initial_state(sc)
+    return simulate_sampled(
+        (master.plant, slave.plant),
+        (ctrl_m, ctrl_s),
+        (x0["q_m"], x0["q_s"]),
+        ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
+        duration,
+        timing_of(sc),
+        channel=channel,
+        seed=sc.sensors.seed,
+    )
+
+
+def test_zero_delay_reproduces_todays_results():
+    sc = load_scenario(builtin_path("rehab_experiment"))
+    ref = _run(sc, OneSampleChannel(sc.timing.dt))
+    net = _run(sc, NetworkChannel(sc.timing.dt))
+    for key, value in ref.signals.items():
+        np.testing.assert_allclose(net.signals[key], value, rtol=0, atol=1e-12, err_msg=key)
+    entry = simulate(sc, "proposed", duration=0.3)  # the scenario's (absent) [channel]: the same run
+    for key, value in ref.signals.items():
+        np.testing.assert_allclose(entry.signals[key], value, rtol=0, atol=1e-12, err_msg=key)
+
+
+def test_received_age_per_side():
+    sc = load_scenario(builtin_path("rehab_experiment"))
+    sc = dataclasses.replace(sc, channel=ChannelSpec(delay_ms=20.0, delay_ms_slave_to_master=50.0))
+    r = simulate(sc, "proposed", duration=0.3)
+    age_m, age_s, t = r["received_age_m"][:, 0], r["received_age_s"][:, 0], r.t
+    np.testing.assert_allclose(age_s[t >= 0.02], 0.02, atol=1e-12)  # the slave hears the master 20 ms late
+    np.testing.assert_allclose(age_m[t >= 0.05], 0.05, atol=1e-12)
+    np.testing.assert_allclose(age_m[t < 0.05], t[t < 0.05], atol=1e-12)  # the primed message, made at 0
+    assert r.meta["channel"]["delay_ms_slave_to_master"] == 50.0
+    assert isinstance(channel_of(sc.channel, sc.timing.dt), NetworkChannel)
+
+
+def _doc(name="rehab_experiment"):
+    import tomllib
+
+    return tomllib.loads(builtin_path(name).read_text())
+
+
+@pytest.mark.parametrize(
+    ("channel", "field", "message"),
+    [
+        ({"delay": 5}, "channel.delay", "unknown field"),
+        ({"delay_ms": -1}, "channel.delay_ms", ">= 0"),
+        ({"delay_ms": 2e4}, "channel.delay_ms", "<= 10000"),
+        ({"loss": 1.0}, "channel.loss", r"\[0, 1\)"),
+        ({"burst": 0.5, "loss": 0.1}, "channel.burst", ">= 1"),
+        ({"delay_ms": 10, "variation_ms": 20}, "channel.variation_ms", "cannot be negative"),
+        ({"delay_ms": 500, "variation_ms": 500, "variation_period_s": 1}, "channel.variation_period_s", "rate"),
+        ({"seed": -1}, "channel.seed", "integer >= 0"),
+    ],
+)
+def test_channel_section_errors_name_the_field(channel, field, message):
+    doc = _doc()
+    doc["channel"] = channel
+    with pytest.raises(ScenarioError, match=message) as exc:
+        parse_scenario(doc)
+    assert exc.value.field == field
+
+
+def test_channel_section_needs_sampled_timing():
+    doc = _doc("free_motion")
+    doc["channel"] = {"delay_ms": 100}
+    with pytest.raises(ScenarioError, match="timing.policy = 'sampled'") as exc:
+        parse_scenario(doc)
+    assert exc.value.field == "channel"
+    doc = _doc()
+    doc["channel"] = {"delay_ms": 100, "jitter_ms": 10, "loss": 0.05, "burst": 4}
+    sc = parse_scenario(doc)
+    assert sc.channel == ChannelSpec(100.0, 100.0, 0.0, 10.0, 10.0, 0.05, 4.0, 0)
+
+
+def _reproduce(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_reproduce_delay_options_override_the_channel(tmp_path):
+    import json
+
+    out = tmp_path / "out"
+    proc = _reproduce(
+        "--out", str(out), "--scenario", "free_motion", "--duration", "0.3", "--delay", "100", "--jitter", "5",
+        "--loss", "0.05", "--controllers", "proposed",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics) == ["free_motion/proposed"]
+    r = __import__("teleadapt").sim.result.Result.load(out / "free_motion_proposed.csv")
+    assert np.max(r["received_age_m"]) >= 0.1 and np.min(r["received_age_m"][r.t >= 0.2]) >= 0.1
+    bad = _reproduce("--out", str(tmp_path / "x"), "--scenario", "free_motion", "--loss", "1.5")
+    assert bad.returncode == 2 and "--loss: must lie in [0, 1)" in bad.stderr
+    bad = _reproduce("--out", str(tmp_path / "x"), "--scenario", "free_motion", "--controllers", "nope")
+    assert bad.returncode == 2 and "--controllers: unknown controller 'nope'" in bad.stderr
