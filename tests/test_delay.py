@@ -212,3 +212,49 @@ def test_reproduce_delay_options_override_the_channel(tmp_path):
     assert bad.returncode == 2 and "--loss: must lie in [0, 1)" in bad.stderr
     bad = _reproduce("--out", str(tmp_path / "x"), "--scenario", "free_motion", "--controllers", "nope")
     assert bad.returncode == 2 and "--controllers: unknown controller 'nope'" in bad.stderr
+
+
+# -- the delay-robust law on runs (issue 13, item 3) ------------------------------------------------------
+def _delay_run(controller, duration=None, **channel):
+    sc = load_scenario(builtin_path("delay_free_motion"))
+    if channel:
+        sc = dataclasses.replace(sc, channel=ChannelSpec(**channel))
+    return simulate(sc, controller, duration=duration)
+
+
+def _settles_below_1mm(r):
+    """The time from which ``||x_m - x_s||`` stays below 1 mm to the end, None if it is above at the end."""
+    above = np.flatnonzero(r.position_error >= 1e-3)
+    if above.size and above[-1] == r.t.size - 1:
+        return None
+    return 0.0 if not above.size else float(r.t[above[-1] + 1])
+
+
+@pytest.mark.parametrize(
+    "channel",
+    [
+        {"delay_ms": 200.0, "delay_ms_slave_to_master": 200.0},
+        {"delay_ms": 500.0, "delay_ms_slave_to_master": 500.0},
+        {"jitter_ms": 50.0, "loss": 0.05, "seed": 3},
+    ],
+    ids=["200ms", "500ms", "jitter50ms_loss5pc"],
+)
+def test_delay_robust_free_motion_error_falls_below_1mm_and_stays(channel):
+    r = _delay_run("delay_robust", **channel)
+    t_settle = _settles_below_1mm(r)
+    assert t_settle is not None and t_settle < 15.0, t_settle
+    assert np.all(np.isfinite(r["tau_m"])) and np.all(np.isfinite(r["tau_s"]))
+    assert r.position_error[-1] < 1e-5  # and it goes on falling
+    age = r["received_age_m"][:, 0]
+    assert age.max() >= channel.get("delay_ms", 0.0) / 1000.0
+
+
+def test_the_papers_law_under_200ms_delay_stops_with_a_clear_message():
+    """Measured (docs/delay.md): the printed law, fed the late peer velocity and acceleration, diverges."""
+    from teleadapt.sim.closed_loop import SimulationError
+
+    with pytest.raises(SimulationError, match="became non-finite") as exc:
+        _delay_run("proposed")
+    assert exc.value.result is not None and 5.0 < exc.value.time < 20.0
+    early = exc.value.result
+    assert np.all(np.isfinite(early["x_m"]))  # what it recorded before the failure is finite

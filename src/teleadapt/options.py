@@ -9,9 +9,10 @@ from __future__ import annotations
 __all__ = ["CONTROLLER_NAMES", "PARAMETERIZATIONS", "PEER_ACCELERATION"]
 
 #: The controllers a scenario can run: ``proposed`` (Section 3.3: adapts kinematics and dynamics),
-#: ``baseline`` ([6], dynamics only, with a task-space sensor) and ``baseline_nominal`` ([6] computing
-#: ``x`` from its nominal kinematics).
-CONTROLLER_NAMES = ("proposed", "baseline", "baseline_nominal")
+#: ``baseline`` ([6], dynamics only, with a task-space sensor), ``baseline_nominal`` ([6] computing
+#: ``x`` from its nominal kinematics) and ``delay_robust`` (both adaptations, the reference velocity
+#: ``-alpha (x - x_peer(t - T))`` without the peer's velocity: docs/delay.md).
+CONTROLLER_NAMES = ("proposed", "baseline", "baseline_nominal", "delay_robust")
 
 #: How a controller gets its peer's task acceleration (see :mod:`teleadapt.sim.closed_loop`).
 PEER_ACCELERATION = ("exact", "filtered", "zero")

@@ -203,6 +203,14 @@ class AdaptivePEB:
         ``m == n``.
     joint_damping
         ``k_D >= 0`` [N m s/rad]: adds ``-k_D s`` to the torque (see "Stability" in the module docstring).
+    peer_feedforward
+        ``True``: the paper's reference velocity ``xd_r = xd_peer - alpha dx`` (18).  ``False``: the
+        delay-robust reference ``xd_r = -alpha dx`` (``dx = x - x_peer`` with the peer's position as
+        received, i.e. late): no peer velocity feed-forward and no peer acceleration; the kinematic update
+        and the feedback of (24) then use ``xd + alpha dx`` (this side's measured velocity minus its
+        reference) where the paper has ``dxd + alpha dx``.  ``qdd_r`` keeps ``-alpha (xd - xd_peer)``, the
+        derivative of ``xd_r`` for a constant delay (the peer's velocity, late, is in its message).  See
+        docs/delay.md.
 
     Raises ``ValueError`` when the task dimension exceeds the joint count (``J_hat`` cannot have full
     row rank) or a null-space argument is invalid.
@@ -220,6 +228,7 @@ class AdaptivePEB:
         null_space_gain: float = 0.0,
         q_null: np.ndarray | None = None,
         joint_damping: float = 0.0,
+        peer_feedforward: bool = True,
     ):
         if task_position not in TASK_POSITION:
             raise ValueError(f"task_position must be one of {TASK_POSITION}, got {task_position!r}")
@@ -254,6 +263,7 @@ class AdaptivePEB:
         self.inverse = inverse
         self.projection_d = projection_d
         self.projection_k = projection_k
+        self.peer_feedforward = bool(peer_feedforward)
 
     def task_state(self, q, qd, x_sensor, xd_sensor, theta_hat_k, out=None):
         """``(x, xd)`` as this controller takes them (sensor, or its nominal kinematics).
@@ -298,9 +308,9 @@ class AdaptivePEB:
             _invert_into(ws.J_hat, ws.J_hat_inv, ws.inv_work)
         else:
             ws.J_hat_inv[:] = self.inverse(ws.J_hat)
-        if self.adapt_kinematics:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx)
+        if self.adapt_kinematics:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx), or (xd + alpha dx) without feed-forward
             np.multiply(ws.dx, alpha, out=ws.e)
-            ws.e += ws.dxd
+            ws.e += ws.dxd if self.peer_feedforward else xd
             np.matmul(g.K, ws.e, out=ws.tmp_m)
             mdl.Y_k(q, qd, out=ws.Y_k)
             np.matmul(ws.Y_k.T, ws.tmp_m, out=ws.tmp_w)
@@ -311,7 +321,8 @@ class AdaptivePEB:
         else:
             ws.theta_hat_k_dot[:] = 0.0
         np.multiply(ws.dx, -alpha, out=ws.xd_r)  # (18)
-        ws.xd_r += xd_peer
+        if self.peer_feedforward:
+            ws.xd_r += xd_peer
         np.matmul(ws.J_hat_inv, ws.xd_r, out=ws.qd_r)  # (17)
         k_N = self.null_space_gain
         if self.redundant and k_N > 0.0:  # + N z, z = -k_N (q - q_null)
@@ -343,7 +354,8 @@ class AdaptivePEB:
         mdl.Y_M(q, out=ws.Y_M)
         np.matmul(ws.Y_M, theta_hat_d, out=ws.M_hat_T)  # row j: column j of M_hat
         np.matmul(ws.J_hat, qd, out=ws.tmp_m)  # feedback of (24): J_hat qd - xd_peer + alpha dx
-        ws.tmp_m -= xd_peer
+        if self.peer_feedforward:
+            ws.tmp_m -= xd_peer
         np.multiply(ws.dx, alpha, out=ws.tmp_m2)
         ws.tmp_m += ws.tmp_m2
         np.matmul(g.K, ws.tmp_m, out=ws.tmp_m2)
@@ -355,7 +367,10 @@ class AdaptivePEB:
         mdl.Y_d(q, qd, ws.qd_r, ws.qdd_r0, out=ws.Y_d)
         np.matmul(ws.Y_d, theta_hat_d, out=ws.tau_0)
         ws.tau_0 += ws.tau_fb
-        np.matmul(ws.M_hat_T.T, ws.J_hat_inv, out=ws.A)
+        if self.peer_feedforward:
+            np.matmul(ws.M_hat_T.T, ws.J_hat_inv, out=ws.A)
+        else:  # no peer acceleration in qdd_r: tau does not depend on it
+            ws.A[:] = 0.0
         return ws
 
     def _right_inverse(self, ws: Workspace) -> None:
@@ -396,8 +411,11 @@ class AdaptivePEB:
 
         The arrays returned are the workspace's own buffers: copy them to keep them past the next call.
         """
-        np.matmul(ws.J_hat_inv, xdd_peer, out=ws.qdd_r)
-        ws.qdd_r += ws.qdd_r0
+        if self.peer_feedforward:
+            np.matmul(ws.J_hat_inv, xdd_peer, out=ws.qdd_r)
+            ws.qdd_r += ws.qdd_r0
+        else:
+            ws.qdd_r[:] = ws.qdd_r0
         self.model.Y_d(q, qd, ws.qd_r, ws.qdd_r, out=ws.Y_d)
         np.matmul(ws.Y_d, theta_hat_d, out=ws.tau)  # (24)
         ws.tau += ws.tau_fb
@@ -411,21 +429,26 @@ class AdaptivePEB:
 
 TASK_POSITION = ("sensor", "nominal")
 
-#: Controller names a scenario may use -> (adapt kinematics, where the task position comes from).
+#: Controller names a scenario may use -> (adapt kinematics, where the task position comes from, peer
+#: velocity feed-forward).
 CONTROLLERS = {
-    "proposed": (True, "sensor"),
-    "baseline": (False, "sensor"),  # [6] with a task-space position sensor
-    "baseline_nominal": (False, "nominal"),  # [6] computing x from its (wrong) nominal kinematics
+    "proposed": (True, "sensor", True),
+    "baseline": (False, "sensor", True),  # [6] with a task-space position sensor
+    "baseline_nominal": (False, "nominal", True),  # [6] computing x from its (wrong) nominal kinematics
+    "delay_robust": (True, "sensor", False),  # both adaptations, xd_r = -alpha (x - x_peer(t - T)): docs/delay.md
 }
 
 
 def make_controller(name: str, model: SideModel, gains: PEBGains, **protection) -> AdaptivePEB:
-    """``"proposed"`` (Section 3.3), ``"baseline"`` or ``"baseline_nominal"`` (the scheme of [6]).
+    """``"proposed"`` (Section 3.3), ``"baseline"`` or ``"baseline_nominal"`` (the scheme of [6]), or
+    ``"delay_robust"`` (both adaptations, no peer feed-forward: docs/delay.md).
 
     ``protection`` passes ``inverse``, ``projection_d`` and ``projection_k`` (and, for a redundant robot,
     ``null_space_gain`` and ``q_null``) on to :class:`AdaptivePEB`.
     """
     if name not in CONTROLLERS:
         raise ValueError(f"controller must be one of {sorted(CONTROLLERS)}, got {name!r}")
-    adapt, task = CONTROLLERS[name]
-    return AdaptivePEB(model, gains, adapt_kinematics=adapt, task_position=task, **protection)
+    adapt, task, feedforward = CONTROLLERS[name]
+    return AdaptivePEB(
+        model, gains, adapt_kinematics=adapt, task_position=task, peer_feedforward=feedforward, **protection
+    )

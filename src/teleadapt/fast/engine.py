@@ -236,6 +236,11 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None, cha
             "run other channels with the NumPy engine (teleadapt.sim.sampled.simulate_sampled)"
         )
 
+    if not sc.channel.ideal:
+        raise ValueError(
+            f"{sc.name}: the compiled engine has the one-sample channel only, and this scenario's [channel] "
+            "delays or drops messages; run it with engine='numpy'"
+        )
     T, steps = _steps(sc, duration)
     loop, sm, ss, master, slave, bm, bs = _prepare(sc, controller)
     every = output_every(sc)

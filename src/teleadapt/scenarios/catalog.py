@@ -12,6 +12,7 @@ __all__ = [
     "PAPER_SCENARIOS",
     "ROBOT_SCENARIOS",
     "URDF_SCENARIOS",
+    "DELAY_SCENARIOS",
     "BUILTIN_SCENARIOS",
 ]
 
@@ -23,7 +24,12 @@ PAPER_SCENARIOS = ("contact_motion", "free_motion", "rehab_experiment", "rehab_e
 ROBOT_SCENARIOS = ("tool_free_motion", "camera_free_motion", "planar3_free_motion", "spatial3_free_motion")
 #: Robots from real URDF files (shipped in ``data/urdf``): a Panda master and a UR5 slave, 7 and 6 joints.
 URDF_SCENARIOS = ("panda_ur5",)
-BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENARIOS + URDF_SCENARIOS
+#: Studies over a delaying, lossy channel (issue 13, docs/delay.md): the paper's law is not meant to converge
+#: there, so they are not among the scenarios every controller must settle.
+DELAY_SCENARIOS = ("delay_free_motion",)
+BUILTIN_SCENARIOS = (
+    PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENARIOS + URDF_SCENARIOS + DELAY_SCENARIOS
+)
 
 
 def builtin_path(name: str) -> Path:
