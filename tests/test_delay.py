@@ -258,3 +258,32 @@ def test_the_papers_law_under_200ms_delay_stops_with_a_clear_message():
     assert exc.value.result is not None and 5.0 < exc.value.time < 20.0
     early = exc.value.result
     assert np.all(np.isfinite(early["x_m"]))  # what it recorded before the failure is finite
+
+
+@pytest.mark.parametrize(("T_ms", "T_sm"), [(200.0, 200.0), (100.0, 300.0)])
+def test_krasovskii_functional_decreases_along_delay_robust_runs(T_ms, T_sm):
+    """docs/delay.md's functional L along a run: non-increasing, and dL within its bound (to the sampled
+    loop's discretisation, 1e-3 of L(0))."""
+    from teleadapt.analysis.delay import krasovskii
+
+    sc = load_scenario(builtin_path("delay_free_motion"))
+    sc = dataclasses.replace(sc, channel=ChannelSpec(delay_ms=T_ms, delay_ms_slave_to_master=T_sm))
+    r = simulate(sc, "delay_robust", duration=10.0)
+    k = krasovskii(sc, r, T_ms / 1000.0, T_sm / 1000.0)
+    L, bound = k["L"], k["bound"]
+    assert np.all(bound <= 0.0)  # alpha (T_ms + T_sm) = 0.1 < 1
+    assert np.max(np.diff(L)) <= 1e-9 * L[0]
+    integral = 0.5 * (bound[1:] + bound[:-1]) * np.diff(k["t"])
+    assert np.max(np.diff(L) - integral) < 1e-3 * L[0]
+    assert L[-1] < 0.05 * L[0] and np.max(k["W"]) > 0.0
+
+
+def test_the_papers_lyapunov_function_grows_under_delay():
+    """Its V of (32) (recorded with the peers' present positions) is not non-increasing once T = 200 ms."""
+    from teleadapt.sim.closed_loop import SimulationError
+
+    with pytest.raises(SimulationError) as exc:
+        _delay_run("proposed")
+    V = exc.value.result["V"][:, 0]
+    low = int(np.argmin(V))  # about 10 s: V falls, then grows until the run goes non-finite (16 s)
+    assert 0 < low < V.size - 1 and np.max(V[low:]) > 2.0 * V[low]
