@@ -287,3 +287,37 @@ def test_the_papers_lyapunov_function_grows_under_delay():
     V = exc.value.result["V"][:, 0]
     low = int(np.argmin(V))  # about 10 s: V falls, then grows until the run goes non-finite (16 s)
     assert 0 < low < V.size - 1 and np.max(V[low:]) > 2.0 * V[low]
+
+
+# -- the compiled engine (issue 13: both engines agree under delay) ---------------------------------------
+@pytest.mark.parametrize(
+    ("controller", "channel"),
+    [
+        ("delay_robust", {"delay_ms": 200.0, "delay_ms_slave_to_master": 50.0}),
+        ("delay_robust", {"delay_ms": 20.0, "jitter_ms": 50.0, "loss": 0.05, "burst": 3.0, "seed": 5}),
+        (
+            "proposed",
+            {
+                "delay_ms": 100.0,
+                "delay_ms_slave_to_master": 80.0,
+                "variation_ms": 50.0,
+                "variation_period_s": 2.0,
+                "loss": 0.05,
+            },
+        ),
+        ("proposed", {}),
+    ],
+    ids=["asymmetric", "jitter_bursty_loss", "varying_bernoulli", "one_sample"],
+)
+def test_both_engines_agree_under_delay(controller, channel):
+    from teleadapt.fast.engine import simulate_compiled
+
+    sc = load_scenario(builtin_path("delay_free_motion"))
+    sc = dataclasses.replace(sc, channel=ChannelSpec(**channel) if channel else ChannelSpec())
+    ref = simulate(sc, controller, duration=2.0)
+    fast = simulate_compiled(sc, controller, duration=2.0)
+    assert set(fast.signals) == set(ref.signals)
+    np.testing.assert_array_equal(fast["received_age_m"], ref["received_age_m"])
+    np.testing.assert_array_equal(fast["received_age_s"], ref["received_age_s"])
+    for key in ("x_m", "x_s", "tau_m", "tau_s", "theta_hat_mk", "theta_hat_sd"):
+        np.testing.assert_allclose(fast[key], ref[key], rtol=0, atol=1e-9, err_msg=key)

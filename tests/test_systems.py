@@ -214,11 +214,13 @@ def test_entry_point_engines():
         simulate(load_scenario(builtin_path("free_motion")), "proposed", engine="compiled")
 
 
-def test_compiled_engine_has_the_one_sample_channel_only():
+def test_compiled_engine_has_the_one_sample_and_network_channels_only():
     from teleadapt.fast.engine import simulate_compiled
 
     sc = as_sampled(load_scenario(builtin_path("contact_motion")))
-    with pytest.raises(ValueError, match="one-sample channel only"):
+    with pytest.raises(
+        ValueError, match=r"one-sample channel \(OneSampleChannel\) and NetworkChannel, got IdealChannel"
+    ):
         simulate_compiled(sc, "proposed", duration=0.01, channel=IdealChannel())
     r = simulate_compiled(sc, "proposed", duration=0.01, channel=OneSampleChannel(sc.timing.dt))
     assert r.t[-1] == pytest.approx(0.01)

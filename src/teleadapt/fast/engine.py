@@ -12,7 +12,9 @@ Side buffers
 
 Channel
     The compiled loop exchanges the messages as :class:`~teleadapt.sim.channel.OneSampleChannel` does
-    (each controller steps with the peer's message of the previous sample); it has no other channel.
+    (each controller steps with the peer's message of the previous sample) or, for a scenario's
+    ``[channel]``, as :class:`~teleadapt.sim.channel.NetworkChannel` does, from the same schedule of
+    delivery offsets (:func:`channel_offsets`); a batch (:func:`run_batch`) has the one-sample channel.
 
 Warm-up
     The first use of a pair of side models generates and compiles their modules (seconds to tens of
@@ -40,7 +42,7 @@ from ..interaction.forces import (
 )
 from ..models.model import SideModel
 from ..scenarios.schema import TimingSpec
-from ..sim.channel import Channel, OneSampleChannel
+from ..sim.channel import Channel, NetworkChannel, OneSampleChannel, channel_of
 from ..sim.closed_loop import SimulationError
 from ..sim.meta import output_every, sampled_meta
 from ..sim.plant import Plant
@@ -115,6 +117,7 @@ def _law_slots(mod, b: np.ndarray, law: AdaptivePEB) -> None:
     put("joint_damping", law.joint_damping)
     put("adapt_kinematics", float(law.adapt_kinematics))
     put("nominal_task", float(law.task_position == "nominal"))
+    put("peer_feedforward", float(law.peer_feedforward))
     put("inverse_epsilon", 0.0 if law.inverse is None else law.inverse.epsilon)
     put("inverse_lambda_max", 0.0 if law.inverse is None else law.inverse.lambda_max)
     put("K", g.K)
@@ -221,31 +224,38 @@ def _steps(sc, duration: float | None) -> tuple[float, int]:
     return T, steps
 
 
+def channel_offsets(channel: Channel, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled loop's channel: the delivery offsets of the master's and of the slave's messages at
+    samples ``0 .. steps`` (empty arrays: the one-sample channel); ValueError for a channel it lacks."""
+    if type(channel) is OneSampleChannel:
+        none = np.zeros(0, np.int64)
+        return none, none
+    if isinstance(channel, NetworkChannel):
+        return channel.schedule(steps + 1, "m"), channel.schedule(steps + 1, "s")
+    raise ValueError(
+        "the compiled engine has the one-sample channel (OneSampleChannel) and NetworkChannel, got "
+        f"{type(channel).__name__}; run other channels with the NumPy engine (teleadapt.sim.sampled.simulate_sampled)"
+    )
+
+
 def simulate_compiled(sc, controller: str, *, duration: float | None = None, channel: Channel | None = None) -> Result:
     """Run sampled-time scenario ``sc`` under ``controller`` with the compiled loop; same signals as
     :func:`teleadapt.sim.run.simulate`.
 
-    ``channel``: None or a :class:`~teleadapt.sim.channel.OneSampleChannel` (the only one compiled).
-    Raises :class:`~teleadapt.sim.closed_loop.SimulationError` when the estimated Jacobian becomes singular or
-    the state non-finite (the message says when).
+    ``channel``: None (the scenario's ``[channel]``), a :class:`~teleadapt.sim.channel.OneSampleChannel` or a
+    :class:`~teleadapt.sim.channel.NetworkChannel` (delay, jitter, loss: the same schedule as the NumPy
+    engine draws).  Raises :class:`~teleadapt.sim.closed_loop.SimulationError` when the estimated Jacobian
+    becomes singular or the state non-finite (the message says when).
     """
-
-    if channel is not None and type(channel) is not OneSampleChannel:
-        raise ValueError(
-            f"the compiled engine has the one-sample channel only (OneSampleChannel), got {type(channel).__name__}; "
-            "run other channels with the NumPy engine (teleadapt.sim.sampled.simulate_sampled)"
-        )
-
-    if not sc.channel.ideal:
-        raise ValueError(
-            f"{sc.name}: the compiled engine has the one-sample channel only, and this scenario's [channel] "
-            "delays or drops messages; run it with engine='numpy'"
-        )
     T, steps = _steps(sc, duration)
+    if channel is None:
+        channel = channel_of(sc.channel, sc.timing.dt)
+    d_m, d_s = channel_offsets(channel, steps)
     loop, sm, ss, master, slave, bm, bs = _prepare(sc, controller)
     every = output_every(sc)
     rows = steps // every + 1 + int(steps % every != 0)
-    rec = np.zeros((rows, sm.RECORD_WIDTH + ss.RECORD_WIDTH + 1))
+    width = sm.RECORD_WIDTH + ss.RECORD_WIDTH
+    rec = np.zeros((rows, width + 3))
     se = sc.sensors
     per = sum(int(std > 0.0) * size for std, size in ((se.joint_noise_std, sm.N), (se.task_noise_std, sm.MT)))
     noise = np.random.default_rng(se.seed).standard_normal((steps + 1) * 2 * per) if per else np.zeros(0)
@@ -254,7 +264,7 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None, cha
 
     threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
     status, k = loop.run(
-        bm, bs, steps, sc.timing.dt, sc.timing.substeps, every, rec, noise, False, 0, threshold, metrics
+        bm, bs, steps, sc.timing.dt, sc.timing.substeps, every, rec, noise, False, 0, threshold, metrics, d_m, d_s
     )
     wall = time.perf_counter() - wall
     meta = sampled_meta(sc, controller, T, master, slave, engine="numba")
@@ -269,10 +279,7 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None, cha
         meta.update(status="failed", failure={"time_s": t_fail, "reason": reason})
         partial = Result(t=t[:done], signals=_signals(rec[:done], sm, ss), meta=meta) if done else None
         raise SimulationError(f"{sc.name}/{controller}: {reason}", time=t_fail, result=partial)
-    signals = _signals(rec, sm, ss)
-    for tag in ("m", "s"):  # the one-sample channel: the peer's message of the previous sample (at 0: its first)
-        signals[f"received_age_{tag}"] = np.minimum(t, sc.timing.dt)[:, None]
-    return Result(t=t, signals=signals, meta=meta)
+    return Result(t=t, signals=_signals(rec, sm, ss), meta=meta)
 
 
 def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
@@ -284,6 +291,8 @@ def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
             out[signal_key(name, tag, mod.KIND)] = rec[:, col : col + width].copy()
             col += width
     out["V"] = rec[:, col : col + 1].copy()
+    out["received_age_m"] = rec[:, col + 1 : col + 2].copy()
+    out["received_age_s"] = rec[:, col + 2 : col + 3].copy()
     return out
 
 
@@ -335,6 +344,11 @@ def prepare_batch(scenarios, controller: str, *, duration: float | None = None) 
     loop = None
     rows_m, rows_s = [], []
     for sc in scenarios:
+        if not sc.channel.ideal:
+            raise ValueError(
+                f"{sc.name}: a batch has the one-sample channel only, and this scenario's [channel] delays or "
+                "drops messages; run it with simulate_compiled"
+            )
         if (sc.timing, sc.master.robot, sc.slave.robot, sc.gravity, sc.parameterization) != (
             first.timing,
             first.master.robot,

@@ -3,8 +3,14 @@
 A *template* (see :mod:`teleadapt.fast.codegen`): the generated module imports the master side's module
 as ``SM`` and the slave side's as ``SS`` (both made from :mod:`teleadapt.fast.side_template`) and pastes
 the text below the marker.  The timing is that of :mod:`teleadapt.sim.sampled`: at sample ``k`` both
-plants are read, each controller steps with the peer's message of sample ``k - 1``, the torques are held
-while each plant takes ``substeps`` RK4 steps.
+plants are read, each controller steps with the newest peer message delivered by then, the torques are
+held while each plant takes ``substeps`` RK4 steps.
+
+Channel: ``d_m[k]``, ``d_s[k]`` are the delivery offsets [samples] of the message each side sends at
+sample ``k`` (>= 1, or -1: lost), from :meth:`teleadapt.sim.channel.NetworkChannel.schedule`; empty
+arrays mean the one-sample channel (every offset 1).  As :class:`~teleadapt.sim.channel.Channel`, a
+receiver keeps the newest message by send time and holds it until a newer one arrives; a ring of the last
+``max offset + 1`` messages per sender holds those still in flight.
 
 Streaming metrics (``METRICS``) are accumulated at every sample from the true task positions, so a batch
 run needs no recorded signals.
@@ -36,15 +42,30 @@ def _copy(src, o_src, dst, o_dst, size):
         dst[o_dst + i] = src[o_src + i]
 
 
-def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, metrics):
+def _max_offset(d):
+    out = 1
+    for k in range(d.size):
+        out = max(out, d[k])
+    return out
+
+
+def _arrive(d, k, arrivals, steps):
+    """Note that the message sent at sample ``k`` arrives at ``k + d[k]`` (unless lost or after the end)."""
+    off = d[k] if d.size else 1
+    if off >= 0 and k + off <= steps:
+        arrivals[k + off] = max(arrivals[k + off], k)
+
+
+def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, metrics, d_m, d_s):
     """Advance one master-slave run ``steps`` samples of ``dt`` [s]; returns ``(status, sample)``.
 
     ``bm``, ``bs``: the side buffers, with plant state ``Q, QD``, estimates ``TH_D, TH_K`` and every
     configuration slot filled.  ``every > 0``: signals are recorded every ``every`` samples, and at the last
-    one, into ``rec``
-    (:data:`SM.RECORD` of the master, then of the slave, then ``V``).  Sensor noise: ``draw = False`` reads
-    standard normal draws from ``noise`` in order (NumPy's stream, for agreement with ``sim.sampled``);
-    ``draw = True`` draws them here from Numba's generator seeded with ``seed`` (a batch).
+    one, into ``rec`` (:data:`SM.RECORD` of the master, then of the slave, then ``V``, then the ages [s]
+    of the messages the master and the slave stepped with).  ``d_m``, ``d_s``: the channel's delivery
+    offsets (module docstring).  Sensor noise: ``draw = False`` reads standard normal draws from ``noise``
+    in order (NumPy's stream, for agreement with ``sim.sampled``); ``draw = True`` draws them here from
+    Numba's generator seeded with ``seed`` (a batch).
     ``metrics`` receives :data:`METRICS`; errors are those of the true task positions ``||x_m - x_s||``.
     """
     per_m, per_s = SM.noise_per_sample(bm), SS.noise_per_sample(bs)
@@ -62,6 +83,13 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
     SS.controller_init(bs)
     _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)  # X_EST and XD_EST are adjacent slots
     _copy(bs, SS.X_EST, msg_s, 0, 2 * SS.MT)
+    # the channel: what each receiver holds (msg_m: the master's message the slave holds), the send sample
+    # of it (-1: the one primed at initialisation), rings of messages in flight, and arrivals per sample
+    ring_len_m, ring_len_s = _max_offset(d_m) + 1, _max_offset(d_s) + 1
+    ring_m, ring_s = np.empty((ring_len_m, 2 * SM.MT)), np.empty((ring_len_s, 2 * SS.MT))
+    arr_m, arr_s = np.full(steps + 1, -1, np.int64), np.full(steps + 1, -1, np.int64)
+    held_m, held_s = -1, -1
+    w_rec = SM.RECORD_WIDTH + SS.RECORD_WIDTH
     sum_sq, e_max, e, peak, last_above = 0.0, 0.0, 0.0, 0.0, -1
     status, k, row, o_noise = OK, 0, 0, 0
     for k in range(steps + 1):
@@ -74,6 +102,12 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
             SS.sense(bs, fresh, SM.sense(bm, fresh, 0))
         else:
             o_noise = SS.sense(bs, noise, SM.sense(bm, noise, o_noise))
+        if arr_m[k] > held_m:  # the newest of the master's messages delivered now
+            held_m = arr_m[k]
+            _copy(ring_m[held_m % ring_len_m], 0, msg_m, 0, 2 * SM.MT)
+        if arr_s[k] > held_s:
+            held_s = arr_s[k]
+            _copy(ring_s[held_s % ring_len_s], 0, msg_s, 0, 2 * SS.MT)
         _copy(msg_s, 0, bm, SM.M_XP, SM.MT)
         _copy(msg_s, SS.MT, bm, SM.M_XDP, SM.MT)
         _copy(msg_m, 0, bs, SS.M_XP, SS.MT)
@@ -101,10 +135,14 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
             _copy(bm, SM.XD_T, bs, SS.M_XDP, SS.MT)
             v = SM.record(bm, t, SM.M_XP, SM.M_XDP, rec, row, 0)
             v += SS.record(bs, t, SS.M_XP, SS.M_XDP, rec, row, SM.RECORD_WIDTH)
-            rec[row, SM.RECORD_WIDTH + SS.RECORD_WIDTH] = v
+            rec[row, w_rec] = v
+            rec[row, w_rec + 1] = t - max(held_s, 0) * dt  # the master stepped with the slave's message
+            rec[row, w_rec + 2] = t - max(held_m, 0) * dt
             row += 1
-        _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)
-        _copy(bs, SS.X_EST, msg_s, 0, 2 * SS.MT)
+        _copy(bm, SM.X_EST, ring_m[k % ring_len_m], 0, 2 * SM.MT)  # send
+        _copy(bs, SS.X_EST, ring_s[k % ring_len_s], 0, 2 * SS.MT)
+        _arrive(d_m, k, arr_m, steps)
+        _arrive(d_s, k, arr_s, steps)
         if k == steps:
             break
         if not (SM.advance(bm, t, dt, substeps) and SS.advance(bs, t, dt, substeps)):
@@ -134,8 +172,24 @@ def batch(bm_all, bs_all, steps, dt, substeps, seeds, threshold, metrics):
     """
     rec = np.empty((1, 1))
     none = np.empty(0)
+    one_sample = np.empty(0, np.int64)
     for r in prange(bm_all.shape[0]):
-        run(bm_all[r], bs_all[r], steps, dt, substeps, 0, rec, none, True, seeds[r], threshold, metrics[r])
+        run(
+            bm_all[r],
+            bs_all[r],
+            steps,
+            dt,
+            substeps,
+            0,
+            rec,
+            none,
+            True,
+            seeds[r],
+            threshold,
+            metrics[r],
+            one_sample,
+            one_sample,
+        )
 
 
 batch.parallel = True

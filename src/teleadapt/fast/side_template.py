@@ -45,6 +45,7 @@ Q_NULL = _slot("q_null", N)
 PROJ_D, PD_LO, PD_HI = _slot("projection_d", 1), _slot("theta_d_low", PD), _slot("theta_d_high", PD)
 PROJ_K, PK_LO, PK_HI = _slot("projection_k", 1), _slot("theta_k_low", W), _slot("theta_k_high", W)
 SAT, TAU_MAX = _slot("saturate", 1), _slot("tau_max", N)
+FF = _slot("peer_feedforward", 1)  # 1.0: the paper's (18); 0.0: delay_robust, xd_r = -alpha dx (docs/delay.md)
 # plant: true values, exogenous force f*(t) = F_C + F_A (1 - cos(F_OMEGA t)) in the slots F_IDX of p
 P = _slot("p", NP)
 F_IDX, F_C, F_A, F_OMEGA = (
@@ -290,7 +291,7 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
         return False
     if b[ADAPT] != 0.0:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx)
         for i in range(MT):
-            b[E + i] = b[DX + i] * alpha + b[DXD + i]
+            b[E + i] = b[DX + i] * alpha + (b[DXD + i] if b[FF] != 0.0 else b[o_xd + i])
         mat_vec(b, K, MT, MT, E, TM)
         k_Y_k(b, o_q, o_qd, Y_K)
         mat_t_vec(b, Y_K, MT, W, TM, TW)
@@ -302,7 +303,7 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
         for j in range(W):
             b[THK_DOT + j] = 0.0
     for i in range(MT):  # (18)
-        b[XD_R + i] = b[DX + i] * -alpha + b[o_xdp + i]
+        b[XD_R + i] = b[DX + i] * -alpha + b[o_xdp + i] * b[FF]
     mat_vec(b, J_INV, N, MT, XD_R, QD_R)  # (17)
     k_n = b[K_N]
     if REDUNDANT and k_n > 0.0:  # + N z, z = -k_N (q - q_null)
@@ -339,7 +340,7 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
             b[QDD_R0 + i] += b[TN2 + i]
     mat_vec(b, J_HAT, MT, N, o_qd, TM)  # feedback of (24): J_hat qd - xd_peer + alpha dx
     for i in range(MT):
-        b[TM + i] = b[TM + i] - b[o_xdp + i] + b[DX + i] * alpha
+        b[TM + i] = b[TM + i] - b[o_xdp + i] * b[FF] + b[DX + i] * alpha
     mat_vec(b, K, MT, MT, TM, TM2)
     mat_t_vec(b, J_HAT, MT, N, TM2, TAU_FB)
     k_d = b[K_D]
@@ -359,7 +360,7 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
                 acc = 0.0
                 for k in range(N):
                     acc += b[M_HAT_T + k * N + i] * b[J_INV + k * MT + j]
-                b[A + i * MT + j] = acc
+                b[A + i * MT + j] = acc * b[FF]
     return True
 
 
@@ -367,7 +368,7 @@ def finish(b, o_q, o_qd, o_xddp, o_thd):
     """``tau`` (24) into ``TAU_W`` and ``theta_hat_d_dot`` (26) once ``xdd_peer`` is known (``AdaptivePEB.finish``)."""
     mat_vec(b, J_INV, N, MT, o_xddp, QDD_R)
     for i in range(N):
-        b[QDD_R + i] += b[QDD_R0 + i]
+        b[QDD_R + i] = b[QDD_R + i] * b[FF] + b[QDD_R0 + i]
     k_Y_d(b, o_q, o_qd, QD_R, QDD_R, Y_D)
     mat_vec(b, Y_D, N, PD, o_thd, TAU_W)
     for i in range(N):
