@@ -321,3 +321,39 @@ def test_both_engines_agree_under_delay(controller, channel):
     np.testing.assert_array_equal(fast["received_age_s"], ref["received_age_s"])
     for key in ("x_m", "x_s", "tau_m", "tau_s", "theta_hat_mk", "theta_hat_sd"):
         np.testing.assert_allclose(fast[key], ref[key], rtol=0, atol=1e-9, err_msg=key)
+
+
+# -- the delay study (issue 13, item 4) --------------------------------------------------------------------
+def test_delay_study_writes_its_table_figures_and_verdict(tmp_path):
+    import json
+
+    out = tmp_path / "study"
+    proc = _reproduce("--out", str(out), "--scenario", "delay_study", "--duration", "1")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((out / "delay_study.json").read_text())
+    from teleadapt.delay_study import CASES, CONTROLLERS, MOTIONS
+
+    assert set(doc["runs"]) == {f"{m}/{c}/{k}" for m in MOTIONS for c in CASES for k in CONTROLLERS}
+    report = (out / "report.md").read_text()
+    assert "## Where the paper's law stops converging (as measured)" in report
+    assert "delay_study_error.png" in report and (out / "delay_study_error.png").stat().st_size > 0
+    assert (out / "delay_study_200ms.png").stat().st_size > 0
+    run = doc["runs"]["free/200 ms/delay_robust"]
+    assert run["status"] == "ok" and run["max_received_age_s"] == pytest.approx(0.2)
+    bad = _reproduce("--out", str(tmp_path / "x"), "--scenario", "delay_study", "--delay", "10")
+    assert bad.returncode == 2 and "the delay study sets its own channels" in bad.stderr
+
+
+def test_delay_robust_in_contact_with_projection_stays_bounded():
+    """Contact: the variant's kinematic update is driven by the common motion (its reference has no peer
+    velocity), so without Remark 1's projection its estimates drift and the 1 kHz loop diverges (about 3.5 s,
+    at every delay); with the box it stays bounded at 500 ms."""
+    from teleadapt.delay_study import run_case, study_scenarios
+
+    scs = study_scenarios()
+    far = ChannelSpec(delay_ms=500.0, delay_ms_slave_to_master=500.0)
+    entry, r = run_case(scs["contact, projected"], "delay_robust", far)
+    assert entry["status"] == "ok" and entry["final_position_error"] < 0.03
+    assert np.max(r.position_error) < 0.05 and np.all(np.isfinite(r["tau_m"]))
+    entry, _ = run_case(scs["contact"], "delay_robust", far)
+    assert entry["status"] == "diverged" and 2.0 < entry["time_s"] < 6.0  # measured, documented

@@ -54,6 +54,7 @@ def add_parser(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="built-in scenarios: "
         + ", ".join(BUILTIN_SCENARIOS)
+        + "\nbuilt-in study: delay_study (delay, jitter and loss; docs/delay.md)"
         + "\ndefault: "
         + ", ".join(PAPER_SCENARIOS)
         + "\n\nexit status: 0 done, 1 a run failed (the others still ran), 2 bad input, 130 interrupted",
@@ -158,6 +159,12 @@ def handle(args) -> int:
     controllers = _controllers(getattr(args, "controllers", None))
     if isinstance(controllers, str):
         return _error(controllers)
+    from .delay_study import NAME as DELAY_STUDY
+
+    if DELAY_STUDY in args.scenario:
+        if len(args.scenario) > 1:
+            return _error(f"--scenario {DELAY_STUDY} is a study of its own: give it alone")
+        return _delay_study(args, controllers)
     paths = [resolve(p) for p in args.scenario] if args.scenario else builtin_scenarios()
     scenarios = {}
     from .sim.build import resolve_scenario
@@ -197,6 +204,30 @@ def handle(args) -> int:
                 f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr
             )
         return _run_all(runs, scenarios, folder, args.quiet, args.engine)
+
+
+def _delay_study(args, controllers) -> int:
+    """``--scenario delay_study``: the study of :mod:`teleadapt.delay_study` into ``--out``."""
+    from .delay_study import CONTROLLERS, NAME, run_study, study_scenarios
+    from .scenarios.schema import ScenarioError
+
+    for opt in ("delay", "jitter", "loss"):
+        if getattr(args, opt, None) is not None:
+            return _error(f"--{opt}: the delay study sets its own channels; give it without --{opt}")
+    try:
+        scenarios = study_scenarios(args.duration)
+    except ScenarioError as exc:
+        return _error(f"{NAME}: {exc}")
+    try:
+        folder = ResultsFolder.open(Path(args.out), ("csv",))
+    except FolderError as exc:
+        return _error(str(exc))
+    with folder:
+        if folder.replaced and not args.quiet:
+            print(
+                f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr
+            )
+        return run_study(folder, scenarios, controllers or CONTROLLERS, args.quiet)
 
 
 def _controllers(given) -> tuple[str, ...] | str | None:

@@ -1,0 +1,298 @@
+"""The delay study (issue 13): ``teleadapt reproduce --scenario delay_study``.
+
+Free motion (``delay_free_motion``, 40 s) and contact motion (``contact_motion`` as its 1 kHz sampled
+counterpart, 60 s; once as it is, once with Remark 1's projection of the kinematic estimates onto
+:data:`THETA_K_BOX`) over a channel with one-way delay 0, 10, 50, 100, 200 and 500 ms (both directions),
+0-50 ms jitter with 5 % Bernoulli loss, and a time-varying delay (100 ms +- 50 ms, period 2 s), under the
+paper's law (``proposed``), the dynamics-only ``baseline`` and ``delay_robust``, on the compiled engine.
+Per run: final and RMS task error, settling time (below the scenario's threshold and staying), peak
+torque, the RMS force transparency error in contact, the largest age of a message stepped with, and, for a
+run that diverges, when (the engines stop with "the state became non-finite").
+
+A diverged run is a measurement here, not an error: the command exits 0 once every run has run (2 on bad
+input, 130 when interrupted, as ``reproduce``).  The folder holds ``delay_study.json`` (every number),
+``report.md`` (the tables and a plain statement of where the paper's law stops converging, as measured),
+``delay_study_error.png`` (final error against delay) and ``delay_study_200ms.png`` (the error against time
+at 200 ms).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+
+import numpy as np
+
+from .scenarios.schema import ChannelSpec
+
+__all__ = [
+    "CASES",
+    "CONTROLLERS",
+    "DELAYS_MS",
+    "MOTIONS",
+    "NAME",
+    "THETA_K_BOX",
+    "run_study",
+    "run_case",
+    "study_scenarios",
+]
+
+#: The name ``reproduce --scenario`` knows the study by.
+NAME = "delay_study"
+#: One-way delays [ms] of the constant-delay cases.
+DELAYS_MS = (0.0, 10.0, 50.0, 100.0, 200.0, 500.0)
+#: Every case: label -> channel.
+CASES: dict[str, ChannelSpec] = {
+    **{f"{d:g} ms": ChannelSpec(delay_ms=d, delay_ms_slave_to_master=d) for d in DELAYS_MS},
+    "0-50 ms jitter, 5 % loss": ChannelSpec(jitter_ms=50.0, loss=0.05, seed=1),
+    "100 +- 50 ms, period 2 s": ChannelSpec(
+        delay_ms=100.0, delay_ms_slave_to_master=100.0, variation_ms=50.0, variation_period_s=2.0
+    ),
+}
+#: Box of Remark 1's projection of both sides' kinematic estimates [m] in the "contact, projected" case
+#: (true link lengths 0.5 m, initial estimates 1.0 m).
+THETA_K_BOX = (0.25, 1.25)
+#: Motion -> (built-in scenario, duration [s] (None: the scenario's), project the kinematic estimates).
+MOTIONS = {
+    "free": ("delay_free_motion", 40.0, False),
+    "contact": ("contact_motion", None, False),
+    "contact, projected": ("contact_motion", None, True),
+}
+#: The controllers compared (``--controllers`` chooses others).
+CONTROLLERS = ("proposed", "baseline", "delay_robust")
+#: The case whose time plots are drawn.
+TIME_PLOT_CASE = "200 ms"
+
+
+def study_scenarios(duration: float | None = None) -> dict[str, object]:
+    """Motion -> its sampled scenario (``duration`` [s] overrides the study's)."""
+    from .fast.engine import as_sampled
+    from .scenarios.catalog import builtin_path
+    from .scenarios.schema import load_scenario, with_duration
+    from .sim.build import resolve_scenario
+
+    out = {}
+    for motion, (name, T, project) in MOTIONS.items():
+        sc = as_sampled(load_scenario(builtin_path(name)))
+        T = duration if duration is not None else T
+        if T is not None:
+            sc = with_duration(sc, T, field="--duration")
+        if project:
+            bounds = dict(sc.protection.bounds)
+            for tag in ("mk", "sk"):
+                bounds[tag] = tuple(THETA_K_BOX for _ in sc.master.robot.kinematic)
+            protection = dataclasses.replace(sc.protection, bounds=bounds)
+            sc = dataclasses.replace(sc, protection=protection, title=f"{sc.title}, theta_hat_k in {THETA_K_BOX} m")
+        out[motion] = resolve_scenario(sc)
+    return out
+
+
+def run_case(sc, controller: str, channel: ChannelSpec):
+    """One run on the compiled engine: ``(metrics dict, Result or None)``; a divergence is a result."""
+    from .analysis.metrics import (
+        peak_torque,
+        rms_per_axis,
+        rms_position_error,
+        settling_threshold,
+        settling_time,
+        transparency_error,
+    )
+    from .fast.engine import simulate_compiled
+    from .sim.closed_loop import SimulationError
+
+    sc = dataclasses.replace(sc, channel=channel)
+    entry: dict = {"status": "ok"}
+    try:
+        r = simulate_compiled(sc, controller)
+    except SimulationError as exc:
+        r = exc.result
+        entry = {"status": "diverged", "time_s": exc.time, "reason": str(exc)}
+    if r is None or r.t.size == 0:
+        return entry, None
+    threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
+    entry["max_received_age_s"] = float(max(np.max(r["received_age_m"]), np.max(r["received_age_s"])))
+    entry["peak_torque_Nm"] = peak_torque(r)
+    if entry["status"] == "ok":
+        entry["final_position_error"] = float(r.position_error[-1])
+        entry["rms_position_error"] = rms_position_error(r)
+        entry["settling_time_s"] = settling_time(r, threshold)
+        if any(sc.slave.interaction.active):
+            entry["rms_transparency_error"] = rms_per_axis(transparency_error(r))
+        entry["final_theta_hat_mk"] = [float(v) for v in r["theta_hat_mk"][-1]]
+    return entry, r
+
+
+def _fmt(v, scale=1.0, digits=3) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan"
+    return f"{v * scale:#.{digits}g}"
+
+
+def _cell(e: dict, contact: bool) -> str:
+    if e["status"] != "ok":
+        return f"diverged at {e['time_s']:.3g} s (peak τ before: {_fmt(e.get('peak_torque_Nm'))} N m)"
+    settle = "never" if e["settling_time_s"] is None else f"{e['settling_time_s']:.3g} s"
+    parts = [
+        f"final {_fmt(e['final_position_error'], 1e3)} mm",
+        f"RMS {_fmt(e['rms_position_error'], 1e3)} mm",
+        f"settles {settle}",
+        f"peak τ {_fmt(e['peak_torque_Nm'])} N m",
+    ]
+    if contact and "rms_transparency_error" in e:
+        parts.append("e_f RMS " + "/".join(_fmt(v) for v in e["rms_transparency_error"]) + " N")
+    return "; ".join(parts)
+
+
+def verdict(results: dict, motion: str, controller: str = "proposed") -> str:
+    """A plain sentence: at which constant delays ``controller`` converged (settled and stayed), at which
+    it settled not or diverged."""
+    conv, bad = [], []
+    for d in DELAYS_MS:
+        e = results.get(f"{motion}/{d:g} ms/{controller}")
+        if e is None:
+            continue
+        if e["status"] == "ok" and e["settling_time_s"] is not None:
+            conv.append(f"{d:g}")
+        elif e["status"] == "ok":
+            bad.append(f"{d:g} ms (bounded, not settled: final {_fmt(e['final_position_error'], 1e3)} mm)")
+        else:
+            bad.append(f"{d:g} ms (diverged at {e['time_s']:.3g} s)")
+    if not conv and not bad:
+        return f"- {controller}, {motion} motion: not run."
+    good = f"settles below the threshold and stays there at {', '.join(conv)} ms" if conv else "settles at no delay"
+    return f"- **{controller}, {motion} motion**: {good}; " + (
+        f"does not at {', '.join(bad)}." if bad else "that is every one-way delay run."
+    )
+
+
+def render(results: dict, controllers, scenarios: dict, figures: list[str]) -> str:
+    lines = [
+        "# Delay study (issue 13)",
+        "",
+        "Each run on the compiled engine at 1 kHz; the channel is `teleadapt.sim.channel.NetworkChannel` "
+        "(docs/delay.md). Task error `‖x_m − x_s‖`; settling: below the threshold (1 mm) and staying there; "
+        "e_f: RMS force transparency error `f_h + f_e` per axis. Delays are one-way, both directions.",
+        "",
+        "## Where the paper's law stops converging (as measured)",
+        "",
+    ]
+    for motion in MOTIONS:
+        for c in controllers:
+            lines.append(verdict(results, motion, c))
+    for motion, sc in scenarios.items():
+        lines += ["", f"## {motion.capitalize()} motion — {sc.title}, {sc.duration:g} s", ""]
+        lines.append("| channel | " + " | ".join(controllers) + " |")
+        lines.append("|---|" + "---|" * len(controllers))
+        for case in CASES:
+            cells = []
+            for c in controllers:
+                e = results.get(f"{motion}/{case}/{c}")
+                cells.append("not run" if e is None else _cell(e, motion.startswith("contact")))
+            lines.append(f"| {case} | " + " | ".join(cells) + " |")
+    lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
+    return "\n".join(lines) + "\n"
+
+
+def error_figure(results: dict, controllers):
+    import matplotlib.pyplot as plt
+
+    from .analysis.plots import fit_title
+
+    fig, axs = plt.subplots(1, len(MOTIONS), figsize=(13, 3.8), constrained_layout=True, squeeze=False)
+    x = np.arange(len(DELAYS_MS))
+    for ax, motion in zip(axs[0], MOTIONS, strict=True):
+        for c in controllers:
+            ok, div = [], []
+            for i, d in enumerate(DELAYS_MS):
+                e = results.get(f"{motion}/{d:g} ms/{c}")
+                if e is None:
+                    continue
+                if e["status"] == "ok":
+                    ok.append((i, max(e["final_position_error"], 1e-12)))
+                else:
+                    div.append(i)
+            line = ax.semilogy([p[0] for p in ok], [p[1] for p in ok], "o-", label=c)[0] if ok else None
+            color = line.get_color() if line is not None else None
+            if div:
+                ax.semilogy(div, [1.0] * len(div), "x", ms=10, mew=2, color=color, label=f"{c}: diverged")
+        ax.axhline(1e-3, color="k", lw=0.8, ls=":", label="1 mm")
+        ax.set_xticks(x, [f"{d:g}" for d in DELAYS_MS])
+        ax.set_xlabel("one-way delay [ms]")
+        ax.set_ylabel("final $||x_m - x_s||$ [m]")
+        ax.set_title(f"{motion} motion")
+        ax.grid(True, alpha=0.3, which="both")
+    axs[0][0].legend(loc="best", fontsize=8)
+    fit_title(fig, "Final task error against one-way delay (x at 1 m: the run diverged)")
+    return fig
+
+
+def time_figure(runs: dict, controllers):
+    import matplotlib.pyplot as plt
+
+    from .analysis.plots import fit_title
+
+    fig, axs = plt.subplots(1, len(MOTIONS), figsize=(13, 3.8), constrained_layout=True, squeeze=False)
+    for ax, motion in zip(axs[0], MOTIONS, strict=True):
+        for c in controllers:
+            r = runs.get((motion, c))
+            if r is not None:
+                ax.semilogy(r.t, np.maximum(r.position_error, 1e-12), label=c)
+        ax.axhline(1e-3, color="k", lw=0.8, ls=":", label="1 mm")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("$||x_m - x_s||$ [m]")
+        ax.set_title(f"{motion} motion")
+        ax.grid(True, alpha=0.3, which="both")
+    axs[0][0].legend(loc="best", fontsize=8)
+    fit_title(fig, f"Task error at {TIME_PLOT_CASE} one-way delay")
+    return fig
+
+
+def run_study(folder, scenarios: dict, controllers: tuple[str, ...], quiet: bool = False) -> int:
+    """Run every case into ``folder`` (a :class:`teleadapt.reproduce.ResultsFolder`, opened and locked by the
+    caller) for the ``scenarios`` of :func:`study_scenarios`; 0 when every run ran, 130 when interrupted."""
+    from tqdm import tqdm
+
+    results: dict[str, dict] = {}
+    time_runs: dict = {}
+    figures = ["delay_study_error.png", "delay_study_200ms.png"]
+
+    def publish(status: str) -> None:
+        doc = {
+            "study": NAME,
+            "controllers": list(controllers),
+            "cases": {k: dataclasses.asdict(v) for k, v in CASES.items()},
+            "durations_s": {m: sc.duration for m, sc in scenarios.items()},
+            "theta_k_box_m": list(THETA_K_BOX),
+            "runs": results,
+        }
+        folder.write_text("delay_study.json", json.dumps(doc, indent=2))
+        folder.write_text("report.md", render(results, controllers, scenarios, figures))
+        folder.set_status(status)
+
+    work = [(m, case, c) for m in scenarios for case in CASES for c in controllers]
+    try:
+        for motion, case, c in tqdm(work, desc=NAME, unit="run", disable=quiet):
+            entry, r = run_case(scenarios[motion], c, CASES[case])
+            results[f"{motion}/{case}/{c}"] = entry
+            if case == TIME_PLOT_CASE and r is not None:
+                time_runs[(motion, c)] = r
+            publish("running")
+    except KeyboardInterrupt:
+        publish("interrupted")
+        folder.remove_partials()
+        print(f"\nteleadapt: interrupted; {len(results)} of {len(work)} runs are kept", file=sys.stderr)
+        return 130
+    folder.save_figure(figures[0], error_figure(results, controllers))
+    folder.save_figure(figures[1], time_figure(time_runs, controllers))
+    publish("complete")
+    diverged = [k for k, e in results.items() if e["status"] != "ok"]
+    if not quiet:
+        print(
+            f"teleadapt: wrote the delay study ({len(work)} runs, {len(diverged)} diverged) to {folder.path}",
+            file=sys.stderr,
+        )
+    return 0
