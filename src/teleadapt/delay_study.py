@@ -112,8 +112,9 @@ def run_case(sc, controller: str, channel: ChannelSpec):
     if r is None or r.t.size == 0:
         return entry, None
     threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
+    peak = peak_torque(r)
+    entry["peak_torque_Nm"] = peak if math.isfinite(peak) else None  # a diverged run's last torques may be inf
     entry["max_received_age_s"] = float(max(np.max(r["received_age_m"]), np.max(r["received_age_s"])))
-    entry["peak_torque_Nm"] = peak_torque(r)
     if entry["status"] == "ok":
         entry["final_position_error"] = float(r.position_error[-1])
         entry["rms_position_error"] = rms_position_error(r)
