@@ -42,6 +42,7 @@ PUBLIC = {
     "Plant": "teleadapt.sim.plant:Plant",
     "IdealChannel": "teleadapt.sim.channel:IdealChannel",
     "OneSampleChannel": "teleadapt.sim.channel:OneSampleChannel",
+    "NetworkChannel": "teleadapt.sim.channel:NetworkChannel",
     "Measurement": "teleadapt.sim.signals:Measurement",
     "Message": "teleadapt.sim.signals:Message",
     "SampledPEB": "teleadapt.control.sampled:SampledPEB",

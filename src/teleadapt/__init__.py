@@ -27,8 +27,9 @@ name                   what it is (where it lives)
 ``build_sampled``      a sampled scenario's plants and real-time controllers (same)
 ``as_sampled``         a continuous scenario as its 1 kHz counterpart (:mod:`teleadapt.fast.engine`)
 ``Plant``              a true robot with its operator or environment and sensors (:mod:`teleadapt.sim.plant`)
-``IdealChannel``,      what each side receives of the other and when: at once, or one sample later
-``OneSampleChannel``   (:mod:`teleadapt.sim.channel`)
+``IdealChannel``,      what each side receives of the other and when: at once, one sample later, or
+``OneSampleChannel``,  over a network with delay, jitter and loss (:mod:`teleadapt.sim.channel`)
+``NetworkChannel``
 ``Measurement``,       a side's own sensor readings; what it sends its peer (:mod:`teleadapt.sim.signals`)
 ``Message``
 ``SampledPEB``         the real-time controller: ``init`` / ``step`` / ``message`` (:mod:`teleadapt.control.sampled`)
@@ -59,6 +60,7 @@ _API = {
     "Plant": ("teleadapt.sim.plant", "Plant"),
     "IdealChannel": ("teleadapt.sim.channel", "IdealChannel"),
     "OneSampleChannel": ("teleadapt.sim.channel", "OneSampleChannel"),
+    "NetworkChannel": ("teleadapt.sim.channel", "NetworkChannel"),
     "Measurement": ("teleadapt.sim.signals", "Measurement"),
     "Message": ("teleadapt.sim.signals", "Message"),
     "SampledPEB": ("teleadapt.control.sampled", "SampledPEB"),
