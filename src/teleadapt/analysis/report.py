@@ -184,7 +184,24 @@ def _scenario_table(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
             f"; true θ_k ({', '.join(names)}) = {', '.join(f'{v:.4g}' for v in true_k)} (master; Remark 2: "
             "the estimates need not converge to them)."
         )
-    return lines + ["", gains if true_k else gains + "."]
+    out = lines + ["", gains if true_k else gains + "."]
+    ch = getattr(sc, "channel", None)
+    if ch is not None and not ch.ideal:
+        out += ["", channel_text(ch)]
+    return out
+
+
+def channel_text(ch) -> str:
+    """One line on a scenario's ``[channel]`` (docs/delay.md)."""
+    parts = [f"one-way delay {ch.delay_ms:g} ms master → slave, {ch.delay_ms_slave_to_master:g} ms slave → master"]
+    if ch.variation_ms:
+        parts.append(f"± {ch.variation_ms:g} ms sinusoidal, period {ch.variation_period_s:g} s")
+    if ch.jitter_ms:
+        parts.append(f"jitter 0–{ch.jitter_ms:g} ms (the newest message kept)")
+    if ch.loss:
+        kind = "Bernoulli" if ch.burst is None else f"Gilbert–Elliott, mean burst {ch.burst:g} packets"
+        parts.append(f"loss {ch.loss:g} ({kind}; the last message held)")
+    return "Channel: " + "; ".join(parts) + f"; seed {ch.seed} (docs/delay.md)."
 
 
 _CLAIM_TEXT = {
