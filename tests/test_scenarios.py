@@ -42,7 +42,7 @@ def test_negative_environment_stiffness_is_named():
 def test_unknown_controller_is_named():
     d = raw_scenario("free_motion")
     d["controllers"] = ["proposed", "slotine"]
-    expect_scenario_error(d, "controllers[1]", "'baseline', 'baseline_nominal', 'proposed'")
+    expect_scenario_error(d, "controllers[1]", "'baseline', 'baseline_nominal', 'delay_robust', 'proposed'")
 
 
 @pytest.mark.parametrize("path", [("master", "x0"), ("gains", "alpha"), ("slave", "theta_hat_k0")])
