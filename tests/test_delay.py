@@ -357,3 +357,12 @@ def test_delay_robust_in_contact_with_projection_stays_bounded():
     assert np.max(r.position_error) < 0.05 and np.all(np.isfinite(r["tau_m"]))
     entry, _ = run_case(scs["contact"], "delay_robust", far)
     assert entry["status"] == "diverged" and 2.0 < entry["time_s"] < 6.0  # measured, documented
+
+
+def test_delay_robust_settles_under_time_varying_delay_on_the_compiled_engine():
+    from teleadapt.delay_study import CASES, run_case, study_scenarios
+
+    entry, r = run_case(study_scenarios()["free"], "delay_robust", CASES["100 +- 50 ms, period 2 s"])
+    assert entry["status"] == "ok" and entry["settling_time_s"] < 15.0 and entry["final_position_error"] < 1e-6
+    age = r["received_age_s"][:, 0]
+    assert 0.15 <= age.max() <= 0.151 and age[r.t > 1.0].min() <= 0.051  # 100 +- 50 ms, in whole samples

@@ -2,7 +2,7 @@
 
 Free motion (``delay_free_motion``, 40 s) and contact motion (``contact_motion`` as its 1 kHz sampled
 counterpart, 60 s; once as it is, once with Remark 1's projection of the kinematic estimates onto
-:data:`THETA_K_BOX`) over a channel with one-way delay 0, 10, 50, 100, 200 and 500 ms (both directions),
+:data:`THETA_K_BOX`) over a channel with one-way delay 0, 10, 20, 50, 100, 200 and 500 ms (both directions),
 0-50 ms jitter with 5 % Bernoulli loss, and a time-varying delay (100 ms +- 50 ms, period 2 s), under the
 paper's law (``proposed``), the dynamics-only ``baseline`` and ``delay_robust``, on the compiled engine.
 Per run: final and RMS task error, settling time (below the scenario's threshold and staying), peak
@@ -42,7 +42,7 @@ __all__ = [
 #: The name ``reproduce --scenario`` knows the study by.
 NAME = "delay_study"
 #: One-way delays [ms] of the constant-delay cases.
-DELAYS_MS = (0.0, 10.0, 50.0, 100.0, 200.0, 500.0)
+DELAYS_MS = (0.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0)
 #: Every case: label -> channel.
 CASES: dict[str, ChannelSpec] = {
     **{f"{d:g} ms": ChannelSpec(delay_ms=d, delay_ms_slave_to_master=d) for d in DELAYS_MS},
