@@ -366,3 +366,13 @@ def test_delay_robust_settles_under_time_varying_delay_on_the_compiled_engine():
     assert entry["status"] == "ok" and entry["settling_time_s"] < 15.0 and entry["final_position_error"] < 1e-6
     age = r["received_age_s"][:, 0]
     assert 0.15 <= age.max() <= 0.151 and age[r.t > 1.0].min() <= 0.051  # 100 +- 50 ms, in whole samples
+
+
+def test_a_channel_at_another_period_is_refused():
+    from teleadapt.fast.engine import simulate_compiled
+
+    sc = load_scenario(builtin_path("rehab_experiment"))
+    with pytest.raises(ValueError, match="differs from the controllers' timing.dt"):
+        _run(sc, NetworkChannel(2 * sc.timing.dt, delay=0.01), duration=0.01)
+    with pytest.raises(ValueError, match="differs from timing.dt"):
+        simulate_compiled(sc, "proposed", duration=0.01, channel=NetworkChannel(2 * sc.timing.dt))

@@ -250,6 +250,11 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None, cha
     T, steps = _steps(sc, duration)
     if channel is None:
         channel = channel_of(sc.channel, sc.timing.dt)
+    ch_dt = getattr(channel, "dt", sc.timing.dt)
+    if abs(ch_dt - sc.timing.dt) > 1e-12 * sc.timing.dt:
+        raise ValueError(
+            f"the channel's period dt = {ch_dt:g} s differs from timing.dt = {sc.timing.dt:g} s of {sc.name}"
+        )
     d_m, d_s = channel_offsets(channel, steps)
     loop, sm, ss, master, slave, bm, bs = _prepare(sc, controller)
     every = output_every(sc)

@@ -58,6 +58,12 @@ def simulate_sampled(
     steps = timing.steps(duration)
     dt, substeps = timing.dt, timing.substeps
     channel = OneSampleChannel(dt) if channel is None else channel
+    ch_dt = getattr(channel, "dt", None)
+    if ch_dt is not None and abs(ch_dt - dt) > 1e-12 * dt:
+        raise ValueError(
+            f"the channel's period dt = {ch_dt:g} s differs from the controllers' timing.dt = {dt:g} s: "
+            "it delivers in whole samples of its own dt"
+        )
     channel.reset()
     rng = np.random.default_rng(seed)
     q = [np.array(q0[0], float), np.array(q0[1], float)]
