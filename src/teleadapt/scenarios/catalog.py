@@ -27,9 +27,7 @@ URDF_SCENARIOS = ("panda_ur5",)
 #: Studies over a delaying, lossy channel (issue 13, docs/delay.md): the paper's law is not meant to converge
 #: there, so they are not among the scenarios every controller must settle.
 DELAY_SCENARIOS = ("delay_free_motion",)
-BUILTIN_SCENARIOS = (
-    PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENARIOS + URDF_SCENARIOS + DELAY_SCENARIOS
-)
+BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENARIOS + URDF_SCENARIOS + DELAY_SCENARIOS
 
 
 def builtin_path(name: str) -> Path:
