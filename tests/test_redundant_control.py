@@ -39,6 +39,10 @@ def _rod(m, length):
 @pytest.fixture(scope="module")
 def planar3():
     """Planar 3R arm in a horizontal plane, 2-D tool-point task; (model, true p)."""
+    return _planar3()
+
+
+def _planar3():
     l1, l2, l3, m1, m2, m3 = sp.symbols("l1 l2 l3 m1 m2 m3", positive=True)
     joints = [RevoluteJoint((0, 0, 0)), RevoluteJoint((l1, 0, 0)), RevoluteJoint((l2, 0, 0))]
     arm = chain_arm(
@@ -240,11 +244,11 @@ def test_damped_inverse_nonsquare(planar3):
     assert_close(qdd_r, fd, max(1.0, np.abs(fd).max()), 1e-7, "damped qdd_r vs d/dt qd_r")
 
 
-def test_redundant_step_allocates_nothing(planar3):
-    """prepare/finish with a reused workspace stay allocation-free for m < n (null space on)."""
+def _allocation_peak() -> int:
+    """Peak traced bytes of 500 prepare/finish steps with a reused workspace (m < n, null space on)."""
     import tracemalloc
 
-    mdl, p = planar3
+    mdl, p = _planar3()
     law = _law(mdl, null_space_gain=1.0)
     ws = law.workspace()
     q, qd, x, xd, x_p, xd_p, xdd_p = _signals(0.3)
@@ -263,7 +267,25 @@ def test_redundant_step_allocates_nothing(planar3):
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert peak - base < 1500
+    return peak - base
+
+
+def test_redundant_step_allocates_nothing():
+    """prepare/finish with a reused workspace stay allocation-free for m < n (null space on), measured in a
+    fresh interpreter: tracemalloc sees every thread, and threads that earlier tests leave behind (a Dask
+    client's, a thread pool's) allocate too."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    code = (
+        f"import sys; sys.path.insert(0, {str(here)!r}); import test_redundant_control as t; "
+        "print(t._allocation_peak())"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert int(proc.stdout.split()[-1]) < 1500
 
 
 # -- the square path --------------------------------------------------------------------------------

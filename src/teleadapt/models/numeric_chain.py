@@ -91,8 +91,8 @@ def symbolic_cost_note(desc: RobotDescription, parameterization: str = "base") -
         return None
     return (
         f"{desc.name}: {desc.n} joints with {len(moved)} uncertain joint translations need a symbolic "
-        "derivation, which takes many minutes at six joints (a UR5 ran 7 min before its generated code "
-        "proved too large to compile) where the default, geometry known, takes seconds"
+        "derivation, which takes about ten minutes at six joints (a UR5: 575 s on 2 cores) where the default, "
+        "geometry known, takes under a second once compiled"
     )
 
 
