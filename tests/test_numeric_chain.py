@@ -149,23 +149,28 @@ def test_the_kinematic_estimate_is_affine_in_the_tool_offset():
 
 
 # -- the built-in Panda master / UR5 slave (7 and 6 joints, one 3-D position task) --------------------------
-@pytest.mark.parametrize("engine", ["numpy", "compiled"])
-def test_the_panda_ur5_scenario_converges_below_1_mm_at_1_khz(engine):
+def test_the_panda_ur5_scenario_converges_below_1_mm_at_1_khz_and_the_engines_agree():
+    """The built-in study: the compiled engine runs it as written (1 kHz, 2^20-count encoders, 10 s), both
+    controllers; the NumPy engine gives the same trajectory to 1e-9 over its first second with exact
+    sensors (with encoders a rounding difference moves a count and the runs part by a quantum)."""
+    import dataclasses
+
     from teleadapt.scenarios.catalog import builtin_path
 
     sc = ta.load_scenario(builtin_path("panda_ur5"))
     assert (sc.master.robot.n, sc.slave.robot.n, sc.master.robot.m) == (7, 6, 3)
     assert sc.timing.policy == "sampled" and sc.timing.dt == pytest.approx(1e-3)
-    # the NumPy engine steps 7 + 6 joints in Python: the proposed scheme over the first 5 s (16 mm to ~0.1 mm)
-    runs = [("proposed", 5.0)] if engine == "numpy" else [("proposed", None), ("baseline", None)]
-    for controller, duration in runs:
-        r = ta.simulate(sc, controller, engine=engine, duration=duration)
+    for controller in ("proposed", "baseline"):
+        r = ta.simulate(sc, controller, engine="compiled")
         e = r.position_error
         assert np.all(np.isfinite(e)) and e[0] > 0.01, controller
-        with_tail = e[r.t >= 0.8 * r.t[-1]]
-        if controller == "proposed":
-            assert e[-1] < 1e-3 and with_tail.max() < 1e-3, (controller, e[-1])
-        print(f"panda_ur5 {engine} {controller}: |x_m - x_s| {e[0]:.3g} -> {e[-1]:.3g} m")
+        assert e[-1] < 1e-3 and e[r.t >= 0.8 * r.t[-1]].max() < 1e-3, (controller, e[-1])
+        print(f"panda_ur5 compiled {controller}: |x_m - x_s| {e[0]:.3g} -> {e[-1]:.3g} m")
+    exact = dataclasses.replace(sc, sensors=dataclasses.replace(sc.sensors, encoder_counts=None))
+    ref = ta.simulate(exact, "proposed", duration=1.0)
+    fast = ta.simulate(exact, "proposed", duration=1.0, engine="compiled")
+    for key in ("q_m", "q_s", "x_m", "x_s", "tau_m", "tau_s", "theta_hat_md", "theta_hat_sk"):
+        np.testing.assert_allclose(fast.signals[key], ref.signals[key], rtol=0, atol=1e-9, err_msg=key)
 
 
 def test_a_symbolic_derivation_of_a_large_chain_is_announced_with_its_cost():
