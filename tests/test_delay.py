@@ -8,7 +8,7 @@ import pytest
 
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import ChannelSpec, ScenarioError, load_scenario, parse_scenario
-from teleadapt.sim.build import build_sampled, initial_state
+from teleadapt.sim.build import build_sampled, build_sides, initial_state
 from teleadapt.sim.channel import NetworkChannel, OneSampleChannel, channel_of
 from teleadapt.sim.run import simulate
 from teleadapt.sim.sampled import simulate_sampled
@@ -306,13 +306,19 @@ def test_the_papers_lyapunov_function_grows_under_delay():
             },
         ),
         ("proposed", {}),
+        ("delay_robust", {"delay_ms": 200.0, "delay_ms_slave_to_master": 200.0, "contact": True}),
     ],
-    ids=["asymmetric", "jitter_bursty_loss", "varying_bernoulli", "one_sample"],
+    ids=["asymmetric", "jitter_bursty_loss", "varying_bernoulli", "one_sample", "contact_200ms"],
 )
 def test_both_engines_agree_under_delay(controller, channel):
+    from teleadapt.delay_study import study_scenarios
     from teleadapt.fast.engine import simulate_compiled
 
-    sc = load_scenario(builtin_path("delay_free_motion"))
+    channel = dict(channel)
+    if channel.pop("contact", False):
+        sc = study_scenarios()["contact"]  # contact_motion at 1 kHz, as the study runs it
+    else:
+        sc = load_scenario(builtin_path("delay_free_motion"))
     sc = dataclasses.replace(sc, channel=ChannelSpec(**channel) if channel else ChannelSpec())
     ref = simulate(sc, controller, duration=2.0)
     fast = simulate_compiled(sc, controller, duration=2.0)
@@ -344,19 +350,54 @@ def test_delay_study_writes_its_table_figures_and_verdict(tmp_path):
     assert bad.returncode == 2 and "the delay study sets its own channels" in bad.stderr
 
 
-def test_delay_robust_in_contact_with_projection_stays_bounded():
-    """Contact: the variant's kinematic update is driven by the common motion (its reference has no peer
-    velocity), so without Remark 1's projection its estimates drift and the 1 kHz loop diverges (about 3.5 s,
-    at every delay); with the box it stays bounded at 500 ms."""
+def test_delay_robust_kinematic_update_is_local_and_ignores_the_peer():
+    """Its kinematic update is 2 L_k Y_k^T K (xd - J_hat qd): the same whatever the peer's (late) signals,
+    zero at the true kinematics, and a descent direction of |theta_tilde_k|^2_{L_k^-1} (docs/delay.md)."""
+    sc = load_scenario(builtin_path("contact_motion"))
+    master, _ = build_sides(sc, "delay_robust")
+    law, mdl = master.controller, master.plant.model
+    assert law.kinematic_update == "prediction"
+    p = master.plant.p_at(0.0)
+    th_k, th_d = mdl.theta_k(p), np.asarray(sc.master.theta_hat_d0, float)
+    q, qd = np.array([0.3, 1.2]), np.array([0.4, -0.7])
+    x, xd = mdl.h_k(q, th_k), mdl.J_k(q, th_k) @ qd  # true task signals
+    th_hat = np.array([1.0, 0.8])
+    rates = []
+    for x_p, xd_p in ((x, xd), (x + 0.1, xd - 2.0), (np.zeros(2), np.zeros(2))):
+        rates.append(law.prepare(q, qd, x, xd, x_p, xd_p, th_d, th_hat).theta_hat_k_dot.copy())
+    np.testing.assert_array_equal(rates[1], rates[0])
+    np.testing.assert_array_equal(rates[2], rates[0])
+    g = law.gains
+    assert (th_k - th_hat) @ np.linalg.solve(g.L_k, -rates[0]) < 0.0  # d/dt |theta_tilde|^2 < 0
+    np.testing.assert_allclose(law.prepare(q, qd, x, xd, x, xd, th_d, th_k).theta_hat_k_dot, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "channel",
+    [
+        ChannelSpec(delay_ms=500.0, delay_ms_slave_to_master=500.0),
+        ChannelSpec(jitter_ms=50.0, loss=0.05, seed=1),
+    ],
+    ids=["500ms", "jitter50ms_loss5pc"],
+)
+def test_delay_robust_in_contact_stays_bounded_and_tracks(channel):
+    """Contact motion (the study's 1 kHz contact_motion, 60 s, no projection): bounded, the task error
+    within the measured envelope (docs/delay.md: final 10-11 mm, RMS 14 mm, peak 29-31 mm), the kinematic
+    estimates converging to the true link lengths, |theta_tilde_k|_{L_k^-1} non-increasing along the run."""
     from teleadapt.delay_study import run_case, study_scenarios
 
-    scs = study_scenarios()
-    far = ChannelSpec(delay_ms=500.0, delay_ms_slave_to_master=500.0)
-    entry, r = run_case(scs["contact, projected"], "delay_robust", far)
-    assert entry["status"] == "ok" and entry["final_position_error"] < 0.03
-    assert np.max(r.position_error) < 0.05 and np.all(np.isfinite(r["tau_m"]))
-    entry, _ = run_case(scs["contact"], "delay_robust", far)
-    assert entry["status"] == "diverged" and 2.0 < entry["time_s"] < 6.0  # measured, documented
+    sc = study_scenarios()["contact"]
+    entry, r = run_case(sc, "delay_robust", channel)
+    assert entry["status"] == "ok"
+    for key in ("tau_m", "tau_s", "x_m", "x_s"):
+        assert np.all(np.isfinite(r[key])), key
+    assert entry["final_position_error"] < 0.015 and entry["rms_position_error"] < 0.016
+    assert np.max(r.position_error) < 0.035
+    for tag, side in zip(("mk", "sk"), build_sides(sc, "delay_robust"), strict=True):
+        d = r[f"theta_hat_{tag}"] - 0.5  # true link lengths 0.5 m
+        norm = np.einsum("ij,jk,ik->i", d, np.linalg.inv(side.controller.gains.L_k), d)
+        assert np.max(np.diff(norm)) <= 1e-6 * norm[0], tag
+        assert np.max(np.abs(d[-1])) < 1e-3, tag
 
 
 def test_delay_robust_settles_under_time_varying_delay_on_the_compiled_engine():

@@ -11,7 +11,8 @@ __all__ = ["CONTROLLER_NAMES", "PARAMETERIZATIONS", "PEER_ACCELERATION"]
 #: The controllers a scenario can run: ``proposed`` (Section 3.3: adapts kinematics and dynamics),
 #: ``baseline`` ([6], dynamics only, with a task-space sensor), ``baseline_nominal`` ([6] computing
 #: ``x`` from its nominal kinematics) and ``delay_robust`` (both adaptations, the reference velocity
-#: ``-alpha (x - x_peer(t - T))`` without the peer's velocity: docs/delay.md).
+#: ``-alpha (x - x_peer(t - T))`` without the peer's velocity, the kinematic update on the local
+#: prediction error ``xd - J_hat qd``: docs/delay.md).
 CONTROLLER_NAMES = ("proposed", "baseline", "baseline_nominal", "delay_robust")
 
 #: How a controller gets its peer's task acceleration (see :mod:`teleadapt.sim.closed_loop`).

@@ -12,6 +12,13 @@ arrives), and the bound of its derivative
 
     dL/dt <= -(1 - alpha (T_ms + T_sm)) sum_i |xd_i|_K^2 - alpha^2 sum_i |e_i|_K^2 - sum_i |Y_ik theta_tilde_ik|_K^2.
 
+With ``delay_robust``'s kinematic update on the local prediction error (``theta_hat_k_dot = 2 L_k Y_k^T K
+(xd - J_hat qd)``, ``law.kinematic_update == "prediction"``) the functional weights the kinematic term by
+``beta = 1`` and the coupling and Krasovskii terms by ``c = 1/2`` (Young's inequality with weight 1/2 on the
+uncancelled cross term ``2 v^T K Y_k theta_tilde_k``), and the bound is ``c`` times the first two terms
+above plus ``-(2 beta - 1) sum_i |Y_ik theta_tilde_ik|_K^2``; with the paper's coupled update (28)
+``beta = c = 1`` and the bound is the one above.
+
 The true state comes from the recorded signals (true ``q``, ``qd``, ``x``, ``xd``); the peer's delayed
 position and velocity from the same record ``T_j`` earlier (before ``T_j`` it is the peer's initial
 position at rest, the message primed at the start).  The delays must be whole multiples of the record
@@ -44,6 +51,8 @@ def krasovskii(sc, r, T_ms: float, T_sm: float) -> dict[str, np.ndarray]:
 
     sides = build_sides(sc, "delay_robust")
     g = sides[0].controller.gains
+    # weights of the functional (docs/delay.md, step 1): beta on the kinematic term, c on the rest
+    beta, c, c_y = (1.0, 0.5, 1.0) if sides[0].controller.kinematic_update == "prediction" else (1.0, 1.0, 1.0)
     alpha, K = g.alpha, g.K
     dt = float(r.t[1] - r.t[0])
     delay = {"m": T_ms, "s": T_sm}  # of the messages each side sends
@@ -72,18 +81,18 @@ def krasovskii(sc, r, T_ms: float, T_sm: float) -> dict[str, np.ndarray]:
             p = plant.p_at(float(r.t[k]))
             d_d = mdl.theta_d(p) - th_d
             d_k = mdl.theta_k(p) - th_k
-            U[k] += 0.5 * ws.s @ mdl.M(q, p) @ ws.s + 0.5 * d_d @ L_d_inv @ d_d + 0.5 * d_k @ L_k_inv @ d_k
+            U[k] += 0.5 * ws.s @ mdl.M(q, p) @ ws.s + 0.5 * d_d @ L_d_inv @ d_d + 0.5 * beta * d_k @ L_k_inv @ d_k
             yk = mdl.Y_k(q, qd) @ d_k
-            bound[k] -= alpha**2 * ws.dx @ K @ ws.dx + yk @ K @ yk
+            bound[k] -= c * alpha**2 * ws.dx @ K @ ws.dx + c_y * yk @ K @ yk
         xd_norm[tag] = np.einsum("ij,jk,ik->i", r[f"xd_{tag}"], K, r[f"xd_{tag}"])
     dx = r["x_m"] - r["x_s"]
-    U += alpha * np.einsum("ij,jk,ik->i", dx, K, dx)
+    U += c * alpha * np.einsum("ij,jk,ik->i", dx, K, dx)
     W = np.zeros(n)
     for tag in ("m", "s"):  # int_{t-T}^t (sigma - t + T) |xd(sigma)|^2, trapezoid; xd = 0 before the start
         T_j, w, f = delay[tag], shift[tag], xd_norm[tag]
         for k in range(n):
             lo = max(0, k - w)
             sig = r.t[lo : k + 1]
-            W[k] += alpha * np.trapezoid((sig - r.t[k] + T_j) * f[lo : k + 1], sig) if k > lo else 0.0
-    bound -= (1.0 - alpha * (T_ms + T_sm)) * (xd_norm["m"] + xd_norm["s"])
+            W[k] += c * alpha * np.trapezoid((sig - r.t[k] + T_j) * f[lo : k + 1], sig) if k > lo else 0.0
+    bound -= c * (1.0 - alpha * (T_ms + T_sm)) * (xd_norm["m"] + xd_norm["s"])
     return {"t": r.t.copy(), "L": U + W, "U": U, "W": W, "bound": bound}

@@ -211,6 +211,14 @@ class AdaptivePEB:
         reference) where the paper has ``dxd + alpha dx``.  ``qdd_r`` keeps ``-alpha (xd - xd_peer)``, the
         derivative of ``xd_r`` for a constant delay (the peer's velocity, late, is in its message).  See
         docs/delay.md.
+    kinematic_update
+        ``"coupled"``: the paper's (28), ``2 L_k Y_k^T K`` times this side's measured velocity minus its
+        reference (``dxd + alpha dx``, or ``xd + alpha dx`` without feed-forward).  ``"prediction"``: the
+        local task-velocity prediction error, ``2 L_k Y_k^T K (xd - J_hat qd) = 2 L_k Y_k^T K Y_k
+        theta_tilde_k`` (Cheah, Liu & Slotine's adaptive Jacobian), which neither the peer's late signals
+        nor the common motion of the pair drive: ``|theta_tilde_k|_{L_k^-1}`` is non-increasing whatever
+        the rest of the loop does.  ``delay_robust`` uses it (docs/delay.md); it needs a task-velocity
+        sensor (with ``task_position="nominal"`` it is identically zero).
 
     Raises ``ValueError`` when the task dimension exceeds the joint count (``J_hat`` cannot have full
     row rank) or a null-space argument is invalid.
@@ -229,7 +237,10 @@ class AdaptivePEB:
         q_null: np.ndarray | None = None,
         joint_damping: float = 0.0,
         peer_feedforward: bool = True,
+        kinematic_update: str = "coupled",
     ):
+        if kinematic_update not in KINEMATIC_UPDATES:
+            raise ValueError(f"kinematic_update must be one of {KINEMATIC_UPDATES}, got {kinematic_update!r}")
         if task_position not in TASK_POSITION:
             raise ValueError(f"task_position must be one of {TASK_POSITION}, got {task_position!r}")
         n, m = model.n, model.m
@@ -264,6 +275,7 @@ class AdaptivePEB:
         self.projection_d = projection_d
         self.projection_k = projection_k
         self.peer_feedforward = bool(peer_feedforward)
+        self.kinematic_update = kinematic_update
 
     def task_state(self, q, qd, x_sensor, xd_sensor, theta_hat_k, out=None):
         """``(x, xd)`` as this controller takes them (sensor, or its nominal kinematics).
@@ -309,8 +321,12 @@ class AdaptivePEB:
         else:
             ws.J_hat_inv[:] = self.inverse(ws.J_hat)
         if self.adapt_kinematics:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx), or (xd + alpha dx) without feed-forward
-            np.multiply(ws.dx, alpha, out=ws.e)
-            ws.e += ws.dxd if self.peer_feedforward else xd
+            if self.kinematic_update == "prediction":  # 2 L_k Y_k^T K (xd - J_hat qd) = 2 L_k Y_k^T K Y_k theta_tilde_k
+                np.matmul(ws.J_hat, qd, out=ws.e)
+                np.subtract(xd, ws.e, out=ws.e)
+            else:
+                np.multiply(ws.dx, alpha, out=ws.e)
+                ws.e += ws.dxd if self.peer_feedforward else xd
             np.matmul(g.K, ws.e, out=ws.tmp_m)
             mdl.Y_k(q, qd, out=ws.Y_k)
             np.matmul(ws.Y_k.T, ws.tmp_m, out=ws.tmp_w)
@@ -428,6 +444,11 @@ class AdaptivePEB:
 
 
 TASK_POSITION = ("sensor", "nominal")
+#: What drives the kinematic update: ``"coupled"``, the paper's (28) on this side's velocity minus its
+#: reference; ``"prediction"``, the local task-velocity prediction error ``xd - J_hat qd`` (docs/delay.md).
+KINEMATIC_UPDATES = ("coupled", "prediction")
+#: The kinematic update of each controller (``"coupled"`` where not named).
+KINEMATIC_UPDATE = {"delay_robust": "prediction"}
 
 #: Controller names a scenario may use -> (adapt kinematics, where the task position comes from, peer
 #: velocity feed-forward).
@@ -449,6 +470,7 @@ def make_controller(name: str, model: SideModel, gains: PEBGains, **protection) 
     if name not in CONTROLLERS:
         raise ValueError(f"controller must be one of {sorted(CONTROLLERS)}, got {name!r}")
     adapt, task, feedforward = CONTROLLERS[name]
+    protection.setdefault("kinematic_update", KINEMATIC_UPDATE.get(name, "coupled"))
     return AdaptivePEB(
         model, gains, adapt_kinematics=adapt, task_position=task, peer_feedforward=feedforward, **protection
     )

@@ -118,6 +118,7 @@ def _law_slots(mod, b: np.ndarray, law: AdaptivePEB) -> None:
     put("adapt_kinematics", float(law.adapt_kinematics))
     put("nominal_task", float(law.task_position == "nominal"))
     put("peer_feedforward", float(law.peer_feedforward))
+    put("kinematic_prediction", float(law.kinematic_update == "prediction"))
     put("inverse_epsilon", 0.0 if law.inverse is None else law.inverse.epsilon)
     put("inverse_lambda_max", 0.0 if law.inverse is None else law.inverse.lambda_max)
     put("K", g.K)

@@ -46,6 +46,7 @@ PROJ_D, PD_LO, PD_HI = _slot("projection_d", 1), _slot("theta_d_low", PD), _slot
 PROJ_K, PK_LO, PK_HI = _slot("projection_k", 1), _slot("theta_k_low", W), _slot("theta_k_high", W)
 SAT, TAU_MAX = _slot("saturate", 1), _slot("tau_max", N)
 FF = _slot("peer_feedforward", 1)  # 1.0: the paper's (18); 0.0: delay_robust, xd_r = -alpha dx (docs/delay.md)
+KPRED = _slot("kinematic_prediction", 1)  # 1.0: kinematic update on xd - J_hat qd (delay_robust); 0.0: (28)
 # plant: true values, exogenous force f*(t) = F_C + F_A (1 - cos(F_OMEGA t)) in the slots F_IDX of p
 P = _slot("p", NP)
 F_IDX, F_C, F_A, F_OMEGA = (
@@ -290,8 +291,13 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
     if not invert_jacobian(b):
         return False
     if b[ADAPT] != 0.0:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx)
-        for i in range(MT):
-            b[E + i] = b[DX + i] * alpha + (b[DXD + i] if b[FF] != 0.0 else b[o_xd + i])
+        if b[KPRED] != 0.0:  # 2 L_k Y_k^T K (xd - J_hat qd)
+            mat_vec(b, J_HAT, MT, N, o_qd, E)
+            for i in range(MT):
+                b[E + i] = b[o_xd + i] - b[E + i]
+        else:
+            for i in range(MT):
+                b[E + i] = b[DX + i] * alpha + (b[DXD + i] if b[FF] != 0.0 else b[o_xd + i])
         mat_vec(b, K, MT, MT, E, TM)
         k_Y_k(b, o_q, o_qd, Y_K)
         mat_t_vec(b, Y_K, MT, W, TM, TW)
