@@ -5,7 +5,7 @@ counterpart, 60 s; once as it is, once with Remark 1's projection of the kinemat
 :data:`THETA_K_BOX`) over a channel with one-way delay 0, 10, 20, 50, 100, 200 and 500 ms (both directions),
 0-50 ms jitter with 5 % Bernoulli loss, and a time-varying delay (100 ms +- 50 ms, period 2 s), under the
 paper's law (``proposed``), the dynamics-only ``baseline`` and ``delay_robust``, on the compiled engine.
-Per run: final and RMS task error, settling time (below the scenario's threshold and staying), peak
+Per run: final, RMS and largest task error, settling time (below the scenario's threshold and staying), peak
 torque, the RMS force transparency error in contact, the largest age of a message stepped with, and, for a
 run that diverges, when (the engines stop with "the state became non-finite").
 
@@ -118,6 +118,7 @@ def run_case(sc, controller: str, channel: ChannelSpec):
     if entry["status"] == "ok":
         entry["final_position_error"] = float(r.position_error[-1])
         entry["rms_position_error"] = rms_position_error(r)
+        entry["max_position_error"] = float(np.max(r.position_error))
         entry["settling_time_s"] = settling_time(r, threshold)
         if any(sc.slave.interaction.active):
             entry["rms_transparency_error"] = rms_per_axis(transparency_error(r))
@@ -140,6 +141,7 @@ def _cell(e: dict, contact: bool) -> str:
     parts = [
         f"final {_fmt(e['final_position_error'], 1e3)} mm",
         f"RMS {_fmt(e['rms_position_error'], 1e3)} mm",
+        f"largest {_fmt(e.get('max_position_error'), 1e3)} mm",
         f"settles {settle}",
         f"peak τ {_fmt(e['peak_torque_Nm'])} N m",
     ]
