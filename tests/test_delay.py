@@ -400,6 +400,19 @@ def test_delay_robust_in_contact_stays_bounded_and_tracks(channel):
         assert np.max(np.abs(d[-1])) < 1e-3, tag
 
 
+@pytest.mark.parametrize("delay_ms", [200.0, 500.0])
+def test_delay_robust_in_contact_with_a_constant_force_converges(delay_ms):
+    """With a constant f_h* the paper's parameterisation of contact is exact and docs/delay.md's argument
+    covers contact: measured, the task error settles below 1 mm (about 10 s) and goes on to zero."""
+    from teleadapt.delay_study import run_case, study_scenarios
+
+    sc = study_scenarios()["contact, constant force"]
+    entry, r = run_case(sc, "delay_robust", ChannelSpec(delay_ms=delay_ms, delay_ms_slave_to_master=delay_ms))
+    assert entry["status"] == "ok" and entry["settling_time_s"] < 15.0
+    assert entry["final_position_error"] < 1e-9
+    assert np.ptp(r["x_m"][:, 0]) > 0.05  # the operator does push the pair (about 0.1 m along x)
+
+
 def test_delay_robust_settles_under_time_varying_delay_on_the_compiled_engine():
     from teleadapt.delay_study import CASES, run_case, study_scenarios
 

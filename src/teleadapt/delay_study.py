@@ -2,9 +2,10 @@
 
 Free motion (``delay_free_motion``, 40 s) and contact motion (``contact_motion`` as its 1 kHz sampled
 counterpart, 60 s; once as it is, once with Remark 1's projection of the kinematic estimates onto
-:data:`THETA_K_BOX`) over a channel with one-way delay 0, 10, 20, 50, 100, 200 and 500 ms (both directions),
-0-50 ms jitter with 5 % Bernoulli loss, and a time-varying delay (100 ms +- 50 ms, period 2 s), under the
-paper's law (``proposed``), the dynamics-only ``baseline`` and ``delay_robust``, on the compiled engine.
+:data:`THETA_K_BOX`, once with a constant operator force :data:`CONSTANT_FORCE_N`) over a channel with
+one-way delay 0, 10, 20, 50, 100, 200 and 500 ms (both directions), 0-50 ms jitter with 5 % Bernoulli loss,
+and a time-varying delay (100 ms +- 50 ms, period 2 s), under the paper's law (``proposed``), the
+dynamics-only ``baseline`` and ``delay_robust``, on the compiled engine.
 Per run: final, RMS and largest task error, settling time (below the scenario's threshold and staying), peak
 torque, the RMS force transparency error in contact, the largest age of a message stepped with, and, for a
 run that diverges, when (the engines stop with "the state became non-finite").
@@ -29,6 +30,7 @@ from .scenarios.schema import ChannelSpec
 
 __all__ = [
     "CASES",
+    "CONSTANT_FORCE_N",
     "CONTROLLERS",
     "DELAYS_MS",
     "MOTIONS",
@@ -54,11 +56,17 @@ CASES: dict[str, ChannelSpec] = {
 #: Box of Remark 1's projection of both sides' kinematic estimates [m] in the "contact, projected" case
 #: (true link lengths 0.5 m, initial estimates 1.0 m).
 THETA_K_BOX = (0.25, 1.25)
-#: Motion -> (built-in scenario, duration [s] (None: the scenario's), project the kinematic estimates).
+#: The operator's force of the "contact, constant force" case [N]: constant, so that the paper's
+#: parameterisation of contact (f_h1* l_1, f_h1* l_2 in theta_md) is exact and docs/delay.md's
+#: Lyapunov-Krasovskii argument covers the run (the scenario's own f_h* = 25 (1 - cos 0.1 t) N is not constant).
+CONSTANT_FORCE_N = (10.0, 0.0)
+#: Motion -> (built-in scenario, duration [s] (None: the scenario's), project the kinematic estimates,
+#: constant operator force [N] replacing the scenario's (None: the scenario's)).
 MOTIONS = {
-    "free": ("delay_free_motion", 40.0, False),
-    "contact": ("contact_motion", None, False),
-    "contact, projected": ("contact_motion", None, True),
+    "free": ("delay_free_motion", 40.0, False, None),
+    "contact": ("contact_motion", None, False, None),
+    "contact, projected": ("contact_motion", None, True, None),
+    "contact, constant force": ("contact_motion", None, False, CONSTANT_FORCE_N),
 }
 #: The controllers compared (``--controllers`` chooses others).
 CONTROLLERS = ("proposed", "baseline", "delay_robust")
@@ -69,12 +77,13 @@ TIME_PLOT_CASE = "200 ms"
 def study_scenarios(duration: float | None = None) -> dict[str, object]:
     """Motion -> its sampled scenario (``duration`` [s] overrides the study's)."""
     from .fast.engine import as_sampled
+    from .interaction.forces import ConstantForce
     from .scenarios.catalog import builtin_path
     from .scenarios.schema import load_scenario, with_duration
     from .sim.build import resolve_scenario
 
     out = {}
-    for motion, (name, T, project) in MOTIONS.items():
+    for motion, (name, T, project, force) in MOTIONS.items():
         sc = as_sampled(load_scenario(builtin_path(name)))
         T = duration if duration is not None else T
         if T is not None:
@@ -85,6 +94,10 @@ def study_scenarios(duration: float | None = None) -> dict[str, object]:
                 bounds[tag] = tuple(THETA_K_BOX for _ in sc.master.robot.kinematic)
             protection = dataclasses.replace(sc.protection, bounds=bounds)
             sc = dataclasses.replace(sc, protection=protection, title=f"{sc.title}, theta_hat_k in {THETA_K_BOX} m")
+        if force is not None:
+            it = dataclasses.replace(sc.master.interaction, force=ConstantForce(tuple(force)))
+            master = dataclasses.replace(sc.master, interaction=it)
+            sc = dataclasses.replace(sc, master=master, title=f"{sc.title}, f_h* = {list(force)} N constant")
         out[motion] = resolve_scenario(sc)
     return out
 
@@ -205,7 +218,7 @@ def error_figure(results: dict, controllers):
 
     from .analysis.plots import fit_title
 
-    fig, axs = plt.subplots(1, len(MOTIONS), figsize=(13, 3.8), constrained_layout=True, squeeze=False)
+    fig, axs = plt.subplots(1, len(MOTIONS), figsize=(17, 3.8), constrained_layout=True, squeeze=False)
     x = np.arange(len(DELAYS_MS))
     for ax, motion in zip(axs[0], MOTIONS, strict=True):
         for c in controllers:
@@ -238,7 +251,7 @@ def time_figure(runs: dict, controllers):
 
     from .analysis.plots import fit_title
 
-    fig, axs = plt.subplots(1, len(MOTIONS), figsize=(13, 3.8), constrained_layout=True, squeeze=False)
+    fig, axs = plt.subplots(1, len(MOTIONS), figsize=(17, 3.8), constrained_layout=True, squeeze=False)
     for ax, motion in zip(axs[0], MOTIONS, strict=True):
         for c in controllers:
             r = runs.get((motion, c))
