@@ -413,6 +413,28 @@ def test_delay_robust_in_contact_with_a_constant_force_converges(delay_ms):
     assert np.ptp(r["x_m"][:, 0]) > 0.05  # the operator does push the pair (about 0.1 m along x)
 
 
+def test_krasovskii_functional_decreases_in_contact_with_a_constant_force():
+    """docs/delay.md, "Contact": with a constant f_h* the functional covers contact; along the compiled
+    contact run at 500 ms it is non-increasing and within its bound; with the scenario's time-varying force
+    it is not monotone (measured: steps up to +7e-4 L(0))."""
+    from teleadapt.analysis.delay import krasovskii
+    from teleadapt.delay_study import study_scenarios
+    from teleadapt.fast.engine import simulate_compiled
+
+    scs = study_scenarios()
+    far = ChannelSpec(delay_ms=500.0, delay_ms_slave_to_master=500.0)
+    sc = dataclasses.replace(scs["contact, constant force"], channel=far)
+    k = krasovskii(sc, simulate_compiled(sc, "delay_robust"), 0.5, 0.5)
+    L, bound = k["L"], k["bound"]
+    assert np.all(bound <= 0.0) and np.max(np.diff(L)) <= 1e-9 * L[0]
+    integral = 0.5 * (bound[1:] + bound[:-1]) * np.diff(k["t"])
+    assert np.max(np.diff(L) - integral) < 1e-9 * L[0]
+    assert L[-1] < 0.1 * L[0]
+    sc = dataclasses.replace(scs["contact"], channel=far)
+    L = krasovskii(sc, simulate_compiled(sc, "delay_robust"), 0.5, 0.5)["L"]
+    assert np.max(np.diff(L)) > 1e-5 * L[0]
+
+
 def test_delay_robust_settles_under_time_varying_delay_on_the_compiled_engine():
     from teleadapt.delay_study import CASES, run_case, study_scenarios
 
