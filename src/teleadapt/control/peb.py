@@ -13,7 +13,9 @@ theta_hat_md_dot       ``-L_d Y_d^T s``                                 (26)
 theta_hat_mk_dot       ``2 L_k Y_k^T K (dxd + alpha dx)``               (28)
 =====================  ==============================================  ===========
 
-with ``dx = x - x_peer`` and ``dxd = xd - xd_peer`` from the task-space sensors.  In (24) the velocity
+with ``dx = x - x_peer`` and ``dxd = xd - xd_peer`` from the task-space sensors (``delay_robust``: no
+``xd_peer`` in (18) and (24), and (28) on ``xd - J_hat qd``; see ``peer_feedforward`` and
+``kinematic_update`` of :class:`AdaptivePEB`).  In (24) the velocity
 error is the *estimated* one, ``J_hat qd - xd_peer`` (the paper prints ``x_hat_m - x_dot_s``, see
 ``docs/paper-errata.md``); in (28) it is the *measured* one — this pairing is what makes the Lyapunov
 derivative (35) exact.
@@ -462,7 +464,8 @@ CONTROLLERS = {
 
 def make_controller(name: str, model: SideModel, gains: PEBGains, **protection) -> AdaptivePEB:
     """``"proposed"`` (Section 3.3), ``"baseline"`` or ``"baseline_nominal"`` (the scheme of [6]), or
-    ``"delay_robust"`` (both adaptations, no peer feed-forward: docs/delay.md).
+    ``"delay_robust"`` (both adaptations, no peer feed-forward, the kinematic update on the prediction
+    error ``xd - J_hat qd``: docs/delay.md).
 
     ``protection`` passes ``inverse``, ``projection_d`` and ``projection_k`` (and, for a redundant robot,
     ``null_space_gain`` and ``q_null``) on to :class:`AdaptivePEB`.
