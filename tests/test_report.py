@@ -191,3 +191,10 @@ def test_comparison_threshold_line_is_in_the_task_unit(meta, level, label):
     assert np.all(np.asarray(line.get_ydata()) == level)
     assert f"[{meta['task_unit']}]" in fig.axes[0].get_ylabel()
     plots.plt.close(fig)
+
+
+def test_a_sampled_runs_period_is_printed_in_milliseconds():
+    from teleadapt.analysis.report import _solver
+
+    line = _solver({"timing": "sampled", "dt": 0.001, "method": "RK4 x1 per sample"})
+    assert line.startswith("sampled, dt = 1 ms, plants RK4")

@@ -36,7 +36,8 @@ def _solver(sv) -> str:
         return [fmt.format(*(sv[k] for k in keys))] if all(sv.get(k) is not None for k in keys) else []
 
     if sv.get("timing") == "sampled":
-        parts = ["sampled"] + given("dt = {:g} ms", "dt") + given("plants {}", "method")
+        dt_ms = [f"dt = {sv['dt'] * 1e3:g} ms"] if sv.get("dt") is not None else []  # the run records dt in s
+        parts = ["sampled"] + dt_ms + given("plants {}", "method")
         parts += given("peer acceleration: {}", "peer_acceleration")
     else:
         parts = given("{}", "method") + given("rtol={:g} atol={:g}", "rtol", "atol")
