@@ -2,11 +2,16 @@
 
 What it chooses, and why (the written file says it too):
 
-* **start poses** — the best-conditioned of a few hundred seeded joint configurations (smallest condition
-  number of the true Jacobian ``J(q)``, away from the base: ``||x|| >= 0.3`` of the robot's reach); the
-  master starts there, the slave ``offset`` [m] (default 2 % of the reach) away along every task axis,
-  both found again by inverse kinematics from that configuration (``ik_seed``), so the file is the same
-  pose whatever the IK's home;
+* **start poses** — the best-conditioned of a few hundred seeded joint configurations within the joint
+  limits a URDF gives (smallest condition number of the true Jacobian ``J(q)``, away from the base:
+  ``||x|| >= 0.3`` of the robot's reach); the master starts there, the slave ``offset`` [m] (default 2 % of
+  the reach) away along every task axis, both found again by inverse kinematics from that configuration
+  (``ik_seed``; a slave of another joint count from the best-conditioned of its own seeded solutions), so
+  the file is the same pose whatever the IK's home; where the check below fails, the next seed's pose is
+  tried (``--tries``, default 3);
+* **gravity** — 0 by default (the robots' own controllers compensate it): in free motion with nobody
+  holding the master the law has no restoring term for the arms' common motion, which a gravity
+  estimate's error then accelerates (docs/architecture.md, "Gravity and the common motion");
 * **believed values** — every uncertain value off its true one by ``margin`` (default 20 %), above or
   below as keeps the loop gains through the peer smallest (:func:`_believed`), so that
   ``theta_hat(0) = theta(believed)`` is wrong in both the dynamics and the kinematics, as in the paper's
