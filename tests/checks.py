@@ -85,3 +85,37 @@ def synthetic_result(t, x_m, x_s, f_h=None, f_e=None, **meta):
         **meta,
     }
     return Result(t=t, signals=sig, meta=info)
+
+
+def sampled_run(sc, channel, duration, **kw):
+    """The proposed scheme on ``sc`` in the NumPy sampled engine over ``channel`` for ``duration`` [s]
+    (``kw``: further arguments of ``simulate_sampled``, e.g. ``seed``)."""
+    from teleadapt.sim.build import build_sampled, initial_state
+    from teleadapt.sim.sampled import simulate_sampled
+    from teleadapt.sim.timing import timing_of
+
+    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
+    x0 = initial_state(sc)
+    return simulate_sampled(
+        (master.plant, slave.plant),
+        (ctrl_m, ctrl_s),
+        (x0["q_m"], x0["q_s"]),
+        ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
+        duration,
+        timing_of(sc),
+        channel=channel,
+        **kw,
+    )
+
+
+def reproduce_cli(*args):
+    """``teleadapt reproduce --quiet ARGS`` in a process of its own (the completed process)."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )

@@ -6,14 +6,13 @@ import dataclasses
 import numpy as np
 import pytest
 
+from checks import reproduce_cli, sampled_run
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import ChannelSpec, ScenarioError, load_scenario, parse_scenario
-from teleadapt.sim.build import build_sampled, build_sides, initial_state
+from teleadapt.sim.build import build_sides
 from teleadapt.sim.channel import NetworkChannel, OneSampleChannel, channel_of
 from teleadapt.sim.run import simulate
-from teleadapt.sim.sampled import simulate_sampled
 from teleadapt.sim.signals import Message
-from teleadapt.sim.timing import timing_of
 
 DT = 1e-3
 
@@ -107,18 +106,7 @@ def test_time_varying_delay_is_bounded_and_follows_its_sinusoid():
 
 
 def _run(sc, channel, duration=0.3):
-    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
-    x0 = initial_state(sc)
-    return simulate_sampled(
-        (master.plant, slave.plant),
-        (ctrl_m, ctrl_s),
-        (x0["q_m"], x0["q_s"]),
-        ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
-        duration,
-        timing_of(sc),
-        channel=channel,
-        seed=sc.sensors.seed,
-    )
+    return sampled_run(sc, channel, duration, seed=sc.sensors.seed)
 
 
 def test_zero_delay_reproduces_todays_results():
@@ -184,15 +172,7 @@ def test_channel_section_needs_sampled_timing():
 
 
 def _reproduce(*args):
-    import subprocess
-    import sys
-
-    return subprocess.run(
-        [sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    return reproduce_cli(*args)
 
 
 def test_reproduce_delay_options_override_the_channel(tmp_path):

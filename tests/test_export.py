@@ -2,12 +2,11 @@
 ``teleadapt reproduce --format``."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from checks import reproduce_cli
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.result import CSV_SIGNALS, Result, check_mat_name
@@ -136,12 +135,7 @@ def test_unknown_extension(run, tmp_path):
 
 
 def _reproduce(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "teleadapt.cli", "reproduce", "--quiet", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    return reproduce_cli(*args)
 
 
 def _scenario(tmp_path, name="tiny"):

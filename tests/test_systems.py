@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from checks import sampled_run
 from teleadapt.control.protocol import SampledController
 from teleadapt.fast import as_sampled
 from teleadapt.fast.controller import CompiledSampledPEB
@@ -14,7 +15,6 @@ from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.build import build_sampled, initial_state
 from teleadapt.sim.channel import Channel, IdealChannel, OneSampleChannel
 from teleadapt.sim.run import simulate
-from teleadapt.sim.sampled import simulate_sampled
 from teleadapt.sim.signals import Measurement, Message, signal_key
 from teleadapt.sim.timing import ContinuousTiming, SampledTiming, timing_of
 
@@ -176,18 +176,7 @@ def test_signal_keys_are_the_public_names():
 
 
 def _sampled_run(sc, channel):
-    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
-    x0 = initial_state(sc)
-    return simulate_sampled(
-        (master.plant, slave.plant),
-        (ctrl_m, ctrl_s),
-        (x0["q_m"], x0["q_s"]),
-        ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
-        0.2,
-        timing_of(sc),
-        channel=channel,
-        seed=sc.sensors.seed,
-    )
+    return sampled_run(sc, channel, 0.2, seed=sc.sensors.seed)
 
 
 def test_sampled_engine_takes_a_channel():

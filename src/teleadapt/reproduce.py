@@ -199,11 +199,13 @@ def handle(args) -> int:
     except FolderError as exc:
         return _error(str(exc))
     with folder:
-        if folder.replaced and not args.quiet:
-            print(
-                f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr
-            )
+        _announce_replaced(folder, args.quiet)
         return _run_all(runs, scenarios, folder, args.quiet, args.engine)
+
+
+def _announce_replaced(folder, quiet: bool) -> None:
+    if folder.replaced and not quiet:
+        print(f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr)
 
 
 def _delay_study(args, controllers) -> int:
@@ -223,10 +225,7 @@ def _delay_study(args, controllers) -> int:
     except FolderError as exc:
         return _error(str(exc))
     with folder:
-        if folder.replaced and not args.quiet:
-            print(
-                f"teleadapt: replacing the earlier results in {folder.path} ({folder.replaced} files)", file=sys.stderr
-            )
+        _announce_replaced(folder, args.quiet)
         return run_study(folder, scenarios, controllers or CONTROLLERS, args.quiet)
 
 

@@ -33,27 +33,12 @@ import numba
 import numpy as np
 
 from ..models import cache as kernel_cache
+from ..models.model import _KERNELS as SIDE_KERNELS
 
 __all__ = ["KERNELS", "load_module", "loop_module_source", "module_dir", "numba_kernel", "side_module_source"]
 
-#: Kernels a side module needs, with the argument names of their generated Python form.
-KERNELS = (
-    "h",
-    "J",
-    "J_dot",
-    "M",
-    "C",
-    "G",
-    "Y_d",
-    "Y_M",
-    "Y_k",
-    "J_k",
-    "J_dot_k",
-    "dJ_k",
-    "h_k",
-    "theta_d",
-    "theta_k",
-)
+#: Kernels a side module needs (a side model's, less M_q, C_q, G_q of the robot alone), in the side model's order.
+KERNELS = tuple(k for k in SIDE_KERNELS if k not in ("M_q", "C_q", "G_q"))
 
 _DEF = re.compile(r"^def (\w+)\((.*), out=None\):$")
 _UNPACK = re.compile(r"^    (.+), = (\w+)$")

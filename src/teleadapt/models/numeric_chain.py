@@ -53,8 +53,6 @@ _ZERO_TOLERANCE = 1e-10
 #: ``Y_base theta_base`` must reproduce ``Y_full theta_full`` to this relative residual.
 _CHECK_TOLERANCE = 1e-9
 
-_INTERACTION_TERMS = ("m", "b", "k")
-
 
 def _number(e) -> float | None:
     e = sp.sympify(e)

@@ -64,32 +64,6 @@ class ChainArrays(NamedTuple):
     cols: np.ndarray
     P: np.ndarray
 
-    def to_lists(self) -> dict:
-        return {k: np.asarray(v).tolist() for k, v in self._asdict().items()}
-
-    @classmethod
-    def from_lists(cls, d: dict) -> ChainArrays:
-        ints = {"task", "tool_k", "tool_p", "pi_p", "inter", "mono", "cols"}
-        out = {}
-        for k in cls._fields:
-            a = np.array(d[k], dtype=np.int64 if k in ints else np.float64)
-            out[k] = a
-        out["rot"] = out["rot"].reshape(-1, 3, 3)
-        out["trans"] = out["trans"].reshape(-1, 3)
-        out["axis"] = out["axis"].reshape(-1, 3)
-        out["pi_p"] = out["pi_p"].reshape(-1, 10)
-        out["mono"] = out["mono"].reshape(-1, 3)
-        out["P"] = out["P"].reshape(len(out["cols"]), -1)
-        return cls(**out)
-
-    @property
-    def n(self) -> int:
-        return self.rot.shape[0]
-
-    @property
-    def n_full(self) -> int:
-        return 10 * self.n + self.mono.shape[0]
-
 
 # -- small vector helpers ---------------------------------------------------------------------------------
 @njit(cache=True)
