@@ -22,9 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import sympy as sp
 
-from .models.chain import InertialLink, RigidLink
 from .models.model import ROBOTS as ROBOTS  # re-exported: one registry, the models' own
 from .robot import RobotModel, load_description, load_model  # re-exported: the numeric API lives in robot.py
 
@@ -212,17 +210,6 @@ def check_model(model: RobotModel, *, samples: int = 20, seed: int = 0, pinocchi
     return CheckReport(model.description.name, tuple(lines), header)
 
 
-def _rigid(link, values: dict) -> RigidLink:
-    if not isinstance(link, InertialLink):
-        return link
-    env = {sp.Symbol(k, real=True): v for k, v in values.items()}
-    if float(sp.sympify(link.mass).subs(env)) == 0.0:
-        # a massless link (e.g. a URDF link without <inertial>) has no centre of mass: its inertia about
-        # the frame origin is the one to write (Pinocchio drops the lever of a zero mass)
-        return RigidLink(0.0, (0.0, 0.0, 0.0), tuple(float(sp.sympify(v).subs(env)) for v in link.inertia))
-    return link.to_rigid(values)
-
-
 def _pinocchio_lines(model: RobotModel, states) -> list[CheckLine]:
     name = "Pinocchio: M, C qd + G, G, J"
     chain = model.description.chain
@@ -232,11 +219,11 @@ def _pinocchio_lines(model: RobotModel, states) -> list[CheckLine]:
         return [CheckLine(name, None, EXACT_TOL, "skip", "compares the robot alone, not a combined model")]
     try:
         from .models.pinocchio_ref import PinocchioReference
-        from .models.urdf_writer import chain_to_urdf
+        from .models.urdf_writer import chain_to_urdf, rigid_link
 
         vals = model.values
         text = chain_to_urdf(
-            model.description.name, chain.joints, [_rigid(ln, vals) for ln in chain.links], chain.tool_xyz, vals
+            model.description.name, chain.joints, [rigid_link(ln, vals) for ln in chain.links], chain.tool_xyz, vals
         )
         gvec = model.gravity * np.array(chain.gravity_direction, float)
         ref_engine = PinocchioReference.from_urdf_string(text, gravity=gvec)

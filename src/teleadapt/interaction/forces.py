@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ForceProfile", "ZeroForce", "ConstantForce", "RaisedCosineForce", "FORCE_KINDS"]
+__all__ = ["ForceProfile", "ZeroForce", "ConstantForce", "RaisedCosineForce", "PiecewiseLinearForce", "FORCE_KINDS"]
 
 
 class ForceProfile:
@@ -59,8 +59,26 @@ class RaisedCosineForce(ForceProfile):
         return tuple(i for i, v in enumerate(self.amplitude) if v != 0.0)
 
 
+@dataclass(frozen=True)
+class PiecewiseLinearForce(ForceProfile):
+    """``f*(t)`` interpolated linearly between ``values[i]`` at ``times[i]`` [s], held before the first and
+    after the last: an operator's push, hold, slide and pull."""
+
+    times: tuple[float, ...]  # [s], increasing
+    values: tuple[tuple[float, ...], ...]  # [N], one row per time
+
+    def __call__(self, t: float) -> np.ndarray:
+        v = np.asarray(self.values, dtype=float)
+        return np.array([np.interp(t, self.times, v[:, a]) for a in range(v.shape[1])])
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        v = np.asarray(self.values, dtype=float)
+        return tuple(a for a in range(v.shape[1]) if np.any(v[:, a] != 0.0))
+
+
 #: Names accepted by the ``force.kind`` field of a scenario.
-FORCE_KINDS = ("zero", "constant", "raised_cosine")
+FORCE_KINDS = ("zero", "constant", "raised_cosine", "piecewise")
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,9 @@ from collections.abc import Mapping, Sequence
 
 import sympy as sp
 
-from .chain import RevoluteJoint, RigidLink
+from .chain import InertialLink, RevoluteJoint, RigidLink
 
-__all__ = ["WIDE_LIMIT", "chain_to_urdf", "numeric_chain"]
+__all__ = ["WIDE_LIMIT", "chain_to_urdf", "numeric_chain", "rigid_link"]
 
 WIDE_LIMIT = 1e6  # |position limit| [rad], effort [N m] and velocity [rad/s] written for revolute joints
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
@@ -51,6 +51,18 @@ def _value(entry, where: str, values: Mapping[str, float]) -> float:
     if not math.isfinite(v):
         raise ValueError(f"{where}: evaluates to {v}, not a finite number")
     return v + 0.0  # no negative zero in the file
+
+
+def rigid_link(link, values: dict) -> RigidLink:
+    """``link`` by its mass, centre of mass and inertia about it (an :class:`InertialLink` converted at
+    ``values``).  A massless link has no centre of mass: its inertia about the frame origin is kept, at
+    the origin (Pinocchio and MuJoCo drop the lever of a zero mass)."""
+    if not isinstance(link, InertialLink):
+        return link
+    env = {sp.Symbol(k, real=True): v for k, v in values.items()}
+    if float(sp.sympify(link.mass).subs(env)) == 0.0:
+        return RigidLink(0.0, (0.0, 0.0, 0.0), tuple(float(sp.sympify(v).subs(env)) for v in link.inertia))
+    return link.to_rigid(values)
 
 
 def numeric_chain(joints: Sequence[RevoluteJoint], links: Sequence[RigidLink], tool_xyz, values=None):

@@ -15,7 +15,15 @@ from typing import Any
 
 import numpy as np
 
-from ..interaction.forces import FORCE_KINDS, ConstantForce, ForceProfile, OffsetForce, RaisedCosineForce, ZeroForce
+from ..interaction.forces import (
+    FORCE_KINDS,
+    ConstantForce,
+    ForceProfile,
+    OffsetForce,
+    PiecewiseLinearForce,
+    RaisedCosineForce,
+    ZeroForce,
+)
 from ..models.description import RobotDescription
 from ..options import CONTROLLER_NAMES, PARAMETERIZATIONS, PEER_ACCELERATION
 from .errors import ScenarioError
@@ -36,6 +44,10 @@ __all__ = [
     "TIMING_POLICIES",
     "ChannelSpec",
     "parse_channel",
+    "PlantSpec",
+    "WallSpec",
+    "parse_plant",
+    "PLANT_KINDS",
     "read_scenario_text",
     "gain_matrix",
     "IMPEDANCE_NAMES",
@@ -167,6 +179,40 @@ class ChannelSpec:
         return not (self.delay_ms or self.delay_ms_slave_to_master or self.variation_ms or self.jitter_ms or self.loss)
 
 
+@dataclass(frozen=True)
+class WallSpec:
+    """``[plant.wall]``: the slave's environment as a plate touched through contact (MuJoCo plant).
+
+    The plate's face is normal to task axis ``axis`` (an index), on the ``side`` (+1 or -1) of the
+    slave's start, ``gap`` [m] beyond its tool sphere of radius ``tool_radius`` [m]; it slides along the
+    normal on a joint with the environment's ``k``, ``b`` and ``m``.  ``friction``: the surface's Coulomb
+    coefficient; ``contact_timeconst`` [s]: MuJoCo's contact ``solref`` time constant."""
+
+    axis: int
+    side: float = 1.0
+    gap: float = 0.0  # [m]
+    friction: float = 0.0
+    tool_radius: float = 0.01  # [m]
+    contact_timeconst: float = 0.002  # [s]
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """``plant``: ``kind = "analytic"`` (the model's own equations, RK4) or ``"mujoco"`` (MuJoCo simulates
+    the true robots; ``integrator`` is MuJoCo's, stepping ``timing.dt / timing.substeps``); ``wall``: the
+    slave's environment as a wall (MuJoCo only), else attached as in (8)."""
+
+    kind: str = "analytic"
+    integrator: str = "RK4"
+    wall: WallSpec | None = None
+
+
+#: The plants a scenario can run on, and MuJoCo's integrators it may name.
+PLANT_KINDS = ("analytic", "mujoco")
+MUJOCO_INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+_SIDES = {"positive": 1.0, "negative": -1.0}
+
+
 #: The largest one-way delay a scenario may ask for [ms].
 MAX_DELAY_MS = 10_000.0
 
@@ -225,6 +271,7 @@ class Scenario:
     claims: dict[str, str]  # what the paper says about this scenario, for the report
     settling_threshold: float | None = None  # [task unit]; None: 1 mm, or 1 px in image space (analysis.metrics)
     channel: ChannelSpec = ChannelSpec()  # the communication channel (sampled timing only)
+    plant: PlantSpec = PlantSpec()  # what simulates the true robots
     resolved: bool = False  # True once sim.build.resolve_scenario has derived the start and the estimates
 
     @property
@@ -315,6 +362,22 @@ def _force(value: Any, field: str, dim: int) -> ForceProfile:
     if kind == "constant":
         _no_extra(value, {"kind", "value"}, field)
         return ConstantForce(_vector(_take(value, "value", field), f"{field}.value", dim))
+    if kind == "piecewise":
+        _no_extra(value, {"kind", "times", "values"}, field)
+        times = _take(value, "times", field)
+        rows = _take(value, "values", field)
+        if not isinstance(times, list) or len(times) < 2:
+            raise ScenarioError(f"{field}.times", f"must be a list of at least 2 times [s], got {times!r}")
+        ts = tuple(_number(t, f"{field}.times[{i}]", low=0.0) for i, t in enumerate(times))
+        bad = [i for i in range(1, len(ts)) if not ts[i] > ts[i - 1]]
+        if bad:
+            raise ScenarioError(
+                f"{field}.times[{bad[0]}]", f"must be > the time before it ({ts[bad[0] - 1]:g} s): times increase"
+            )
+        if not isinstance(rows, list) or len(rows) != len(ts):
+            raise ScenarioError(f"{field}.values", f"must be a list of {len(ts)} forces, one per time, got {rows!r}")
+        vals = tuple(_vector(r, f"{field}.values[{i}]", dim) for i, r in enumerate(rows))
+        return PiecewiseLinearForce(ts, vals)
     _no_extra(value, {"kind", "amplitude", "omega"}, field)
     return RaisedCosineForce(
         _vector(_take(value, "amplitude", field), f"{field}.amplitude", dim),
@@ -534,6 +597,7 @@ def parse_scenario(data: dict, *, base_dir: str | Path | None = None) -> Scenari
         "claims",
         "settling_threshold",
         "channel",
+        "plant",
     }
     _no_extra(data, top, "")
     name = _take(data, "name", "")
@@ -628,6 +692,7 @@ def parse_scenario(data: dict, *, base_dir: str | Path | None = None) -> Scenari
         if "settling_threshold" not in data
         else _number(data["settling_threshold"], "settling_threshold", low=0.0, low_open=True),
         channel=parse_channel(data.get("channel", {})),
+        plant=parse_plant(data.get("plant", "analytic"), slave),
     )
     if not scenario.channel.ideal and timing.policy != "sampled":
         raise ScenarioError(
@@ -878,6 +943,48 @@ def parse_channel(t: Any) -> ChannelSpec:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError("channel.seed", f"must be an integer >= 0, got {seed!r}")
     return ChannelSpec(delay, back, variation, period, jitter, loss, burst, seed)
+
+
+def parse_plant(t: Any, slave: SideSpec | None = None) -> PlantSpec:
+    """``plant = "mujoco"`` or a ``[plant]`` table validated into a :class:`PlantSpec` (ScenarioError naming
+    the field); ``slave`` (its task axes and environment) is needed for a wall."""
+    if isinstance(t, str):
+        t = {"kind": t}
+    if not isinstance(t, dict):
+        raise ScenarioError("plant", f"must be one of {list(PLANT_KINDS)} or a table with kind, integrator, wall")
+    _no_extra(t, {"kind", "integrator", "wall"}, "plant")
+    kind = _choice(t.get("kind", "analytic"), "plant.kind", PLANT_KINDS)
+    integrator = _choice(t.get("integrator", "RK4"), "plant.integrator", MUJOCO_INTEGRATORS)
+    w = t.get("wall")
+    if w is None:
+        return PlantSpec(kind, integrator)
+    if kind != "mujoco":
+        raise ScenarioError("plant.wall", "a wall is touched through contact: it needs plant.kind = 'mujoco'")
+    if not isinstance(w, dict):
+        raise ScenarioError("plant.wall", "must be a table with axis, side, gap, friction, tool_radius")
+    _no_extra(w, {"axis", "side", "gap", "friction", "tool_radius", "contact_timeconst"}, "plant.wall")
+    labels = slave.robot.task_labels if slave is not None else ()
+    axis = _choice(_take(w, "axis", "plant.wall"), "plant.wall.axis", labels)
+    if slave is not None and not slave.interaction.m > 0.0:
+        raise ScenarioError(
+            "slave.environment.m",
+            f"a wall is a plate of the environment's mass: must be > 0 kg with [plant.wall], "
+            f"got {slave.interaction.m:g}",
+        )
+    return PlantSpec(
+        kind,
+        integrator,
+        WallSpec(
+            axis=labels.index(axis),
+            side=_SIDES[_choice(w.get("side", "positive"), "plant.wall.side", list(_SIDES))],
+            gap=_number(w.get("gap", 0.0), "plant.wall.gap", low=0.0, high=10.0),
+            friction=_number(w.get("friction", 0.0), "plant.wall.friction", low=0.0, high=10.0),
+            tool_radius=_number(w.get("tool_radius", 0.01), "plant.wall.tool_radius", low=0.0, low_open=True, high=1.0),
+            contact_timeconst=_number(
+                w.get("contact_timeconst", 0.002), "plant.wall.contact_timeconst", low=0.0, low_open=True, high=1.0
+            ),
+        ),
+    )
 
 
 def _friction(t: Any, field: str, n: int, urdf=()) -> tuple[tuple[float, ...], tuple[float, ...]]:

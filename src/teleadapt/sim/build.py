@@ -219,6 +219,28 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
     return sides[0], sides[1]
 
 
+def _mujoco_sides(sc, master: Side, slave: Side) -> tuple[Side, Side]:
+    """Both sides with their plants simulated by MuJoCo (:mod:`teleadapt.sim.mujoco_plant`), stepping
+    ``timing.dt / timing.substeps``; the slave's environment a wall where ``[plant.wall]`` says so."""
+    from .mujoco_plant import MujocoPlant
+
+    sc = resolve_scenario(sc)
+    out = []
+    for spec, side in ((sc.master, master), (sc.slave, slave)):
+        kw = dict(gravity=sc.gravity, dt=sc.timing.dt, substeps=sc.timing.substeps, integrator=sc.plant.integrator)
+        values = spec.robot.values(spec.parameters)
+        try:
+            if spec.kind == "environment" and sc.plant.wall is not None:
+                plant = MujocoPlant.with_wall(side.plant, spec.robot, values, sc.plant.wall, spec.q0, **kw)
+            else:
+                plant = MujocoPlant(side.plant, spec.robot, values, **kw)
+        except ValueError as exc:
+            field, _, message = str(exc).partition(": ")
+            raise ScenarioError(field, message) from None
+        out.append(Side(plant, side.controller))
+    return out[0], out[1]
+
+
 def initial_state(sc) -> dict[str, np.ndarray]:
     """Initial joint angles (true kinematics, the scenario's branch) and initial estimates."""
     sc = resolve_scenario(sc)
@@ -232,6 +254,12 @@ def initial_state(sc) -> dict[str, np.ndarray]:
 
 def build_loop(sc, controller: str) -> tuple[ClosedLoop, np.ndarray]:
     """The continuous closed loop of ``sc`` under ``controller`` and ``X(0)`` (joint velocities zero)."""
+    if sc.plant.kind != "analytic":
+        raise ScenarioError(
+            "plant.kind",
+            f"the {sc.plant.kind} plant steps in sampled time: run the scenario sampled (timing.policy = "
+            "'sampled'; teleadapt.simulate and teleadapt reproduce do so for a continuous one)",
+        )
     master, slave = build_sides(sc, controller)
     loop = ClosedLoop(
         master, slave, peer_acceleration=sc.simulation.peer_acceleration, tau_f=sc.simulation.filter_time_constant
@@ -243,6 +271,8 @@ def build_sampled(sc, controller: str) -> tuple[Side, Side, SampledPEB, SampledP
     """Plants and the real-time-shaped controllers of a sampled-time scenario (``dt`` [s] fixed in them)."""
     master, slave = build_sides(sc, controller)
     tm = sc.timing
+    if sc.plant.kind == "mujoco":
+        master, slave = _mujoco_sides(sc, master, slave)
     ctrls = [
         SampledPEB(
             side.controller,

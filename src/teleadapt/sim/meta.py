@@ -35,12 +35,17 @@ def output_every(sc) -> int:
 def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "numpy") -> dict:
     """``Result.meta`` of a sampled-time run of ``sc`` (``master``, ``slave``: its :class:`Side` objects)."""
     tm = sc.timing
+    method = f"RK4 x{tm.substeps} per sample, ZOH"
+    if sc.plant.kind == "mujoco":
+        method = (
+            f"MuJoCo {sc.plant.integrator}, {tm.substeps} step(s) of {tm.dt / tm.substeps * 1e3:g} ms per sample, ZOH"
+        )
     return {
         "scenario": sc.name,
         "title": sc.title,
         "controller": controller,
         "duration": T,
-        "method": f"RK4 x{tm.substeps} per sample, ZOH",
+        "method": method,
         "rtol": None,
         "atol": None,
         "output_dt": output_every(sc) * tm.dt,
@@ -59,4 +64,23 @@ def sampled_meta(sc, controller: str, T: float, master, slave, engine: str = "nu
         **task_meta(sc),
         "adapt_kinematics": master.controller.adapt_kinematics,
         "channel": dataclasses.asdict(sc.channel),
+        "plant": _plant_meta(sc),
+    }
+
+
+def _plant_meta(sc) -> dict:
+    """What simulated the true robots: ``kind``, and for MuJoCo its version, integrator, timestep [s] and
+    the wall (or None)."""
+    pl = sc.plant
+    if pl.kind == "analytic":
+        return {"kind": "analytic"}
+    from .mujoco_plant import mujoco_module
+
+    return {
+        "kind": pl.kind,
+        "version": mujoco_module().__version__,
+        "integrator": pl.integrator,
+        "timestep": sc.timing.dt / sc.timing.substeps,
+        "substeps": sc.timing.substeps,
+        "wall": None if pl.wall is None else dataclasses.asdict(pl.wall),
     }

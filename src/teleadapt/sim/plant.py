@@ -118,6 +118,10 @@ class Plant:
         """What this side's sensors read of the true state (see :class:`SensorModel`)."""
         return self.sensors.read(rng, q, qd, x, xd)
 
+    def extra_signals(self) -> dict[str, np.ndarray]:
+        """Signals only some plants have (a MuJoCo wall's contact state): none here."""
+        return {}
+
     def interaction_force(self, t: float, x, xd, xdd) -> np.ndarray:
         """``f_h`` (7), the operator's force on the master, or ``f_e`` (8), the slave's on the environment [N]."""
         mi, bi, ki = self.impedance

@@ -17,7 +17,7 @@ from .result import Result
 from .sampled import simulate_sampled, stack_records
 from .timing import ContinuousTiming, SampledTiming, timing_of
 
-__all__ = ["simulate", "output_times", "ENGINES"]
+__all__ = ["simulate", "output_times", "mujoco_sampled", "ENGINES"]
 
 #: The engines :func:`simulate` runs: the NumPy reference, or the Numba-compiled sampled loop.
 ENGINES = ("numpy", "compiled")
@@ -86,6 +86,13 @@ def simulate(
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if sc.plant.kind == "mujoco":
+        if engine == "compiled":
+            raise ValueError(
+                f"engine='compiled' integrates the analytic plant; {sc.name} runs on the MuJoCo plant "
+                "(plant.kind = 'mujoco'): use engine='numpy'"
+            )
+        sc = mujoco_sampled(sc)
     timing = timing_of(sc)
     if engine == "compiled" and not isinstance(timing, SampledTiming):
         raise ValueError(
@@ -146,6 +153,18 @@ def simulate(
     if failure is not None:
         _fail(sc, controller, result, *failure)
     return result
+
+
+def mujoco_sampled(sc):
+    """``sc`` as the MuJoCo plant runs it: a continuous-time scenario becomes its 1 kHz sampled counterpart
+    (:func:`teleadapt.fast.as_sampled`), the title saying so; a sampled one is returned unchanged."""
+    if sc.timing.policy == "sampled":
+        return sc
+    import dataclasses
+
+    from ..fast.engine import as_sampled
+
+    return dataclasses.replace(as_sampled(sc), title=f"{sc.title} (its 1 kHz sampled counterpart)")
 
 
 def _compiled_engine() -> Callable[..., Result]:

@@ -160,6 +160,8 @@ def _record(plants, controllers, states, q, qd, true, taus, t: float, ages) -> d
         )
         sides.append((tag, mdl.kind, record))
     out = record_signals(sides)
-    for tag, age in zip(_TAGS, ages, strict=True):
+    for tag, age, plant in zip(_TAGS, ages, plants, strict=True):
         out[f"received_age_{tag}"] = np.array([age])
+        for key, value in plant.extra_signals().items():  # e.g. a MuJoCo wall's contact state
+            out[f"{key}_{tag}"] = value
     return out
