@@ -88,7 +88,9 @@ def test_the_regressor_is_pinocchios_and_the_base_count_its_rank(name):
     for _ in range(12):
         q, v, a = (rng.uniform(-np.pi, np.pi, desc.n), *(rng.uniform(-1.5, 1.5, desc.n) for _ in range(2)))
         out = np.empty(desc.n * 10 * desc.n)
-        full_regressor(A.rot, A.trans, A.axis, A.gvec, A.task, A.tool0, A.tool_k, A.sigma, A.mono, q, v, v, a, out)
+        full_regressor(
+            A.rot, A.trans, A.axis, A.gvec, A.task, A.tool0, A.tool_k, A.sigma, A.mono, A.iw, q, v, v, a, out
+        )
         ours.append(out.reshape(desc.n, -1))
         theirs.append(_pinocchio_regressor(model, data, q, v, a))
     ours, theirs = np.vstack(ours), np.vstack(theirs)

@@ -164,6 +164,7 @@ def side_buffer(mod, plant: Plant, ctrl: SampledPEB, q0, theta_hat_d0, theta_hat
     put("coulomb", np.broadcast_to(np.asarray(fr.coulomb, float), (mod.N,)))
     put("v_c", fr.v_c)
     put("impedance", plant.impedance)
+    put("impedance_axes", np.ones(mod.MT) if plant.impedance_axes is None else plant.impedance_axes)
     put("operator", float(model.kind == "operator"))
     put("encoder_step", 0.0 if sensors.encoder_counts is None else 2.0 * math.pi / sensors.encoder_counts)
     put("joint_noise_std", sensors.joint_noise_std)

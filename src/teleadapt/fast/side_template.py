@@ -57,6 +57,7 @@ F_IDX, F_C, F_A, F_OMEGA = (
 )
 B_V, F_COUL, V_C = _slot("viscous", N), _slot("coulomb", N), _slot("v_c", 1)
 IMP, OPERATOR = _slot("impedance", 3), _slot("operator", 1)  # (m, b, k); 1: master side (7), 0: slave (8)
+IMP_AXES = _slot("impedance_axes", MT)  # S's diagonal: 1.0 on the task axes m, b, k act along, 0.0 elsewhere
 ENC, J_NOISE, T_NOISE, MEAS_VEL = (
     _slot("encoder_step", 1),
     _slot("joint_noise_std", 1),
@@ -626,7 +627,7 @@ def record(b, t, o_xp, o_xdp, rec, row, col):
     for a in range(MT):
         idx = int(b[F_IDX + a])
         f_star = b[P_T + idx] if idx >= 0 else 0.0  # f*(t), put into P_T by p_at
-        imp = m_i * b[XDD_T + a] + b_i * b[XD_T + a] + k_i * b[X_T + a]
+        imp = b[IMP_AXES + a] * (m_i * b[XDD_T + a] + b_i * b[XD_T + a] + k_i * b[X_T + a])
         rec[row, c + a] = f_star - imp if b[OPERATOR] != 0.0 else f_star + imp
     return v
 

@@ -27,6 +27,7 @@ from .numeric_chain import kernel_function, kernel_shapes, numeric_chain_arrays,
 from .regressor import (
     DynamicParameterization,
     KinematicParameterization,
+    ParameterizationError,
     dynamic_parameterization,
     group_monomials,
     kinematic_parameterization,
@@ -219,8 +220,12 @@ class SideModel:
         )
 
 
-def _interaction(kind: str, m: int, active: tuple[bool, bool, bool], force_axes: tuple[int, ...]) -> Interaction:
-    return Interaction.make(kind, m, mass=active[0], damping=active[1], stiffness=active[2], force_axes=force_axes)
+def _interaction(
+    kind: str, m: int, active: tuple[bool, bool, bool], force_axes: tuple[int, ...], axes: tuple[int, ...] | None = None
+) -> Interaction:
+    return Interaction.make(
+        kind, m, mass=active[0], damping=active[1], stiffness=active[2], force_axes=force_axes, axes=axes
+    )
 
 
 def side_model(
@@ -231,6 +236,7 @@ def side_model(
     active: tuple[bool, bool, bool] = (True, True, True),
     force_axes: tuple[int, ...] = (),
     parameterization: str | None = None,
+    impedance_axes: tuple[int, ...] | None = None,
 ) -> SideModel:
     """Derive and compile one side (cached in-process, and on disk by :mod:`teleadapt.models.cache`).
 
@@ -248,15 +254,33 @@ def side_model(
         Task axes along which an exogenous force ``f*`` acts.
     parameterization
         One of :data:`PARAMETERIZATIONS`; None: :func:`default_parameterization`.
+    impedance_axes
+        Task rows along which the mass, damping and stiffness act (``M_i = m S``, ...); None or every row:
+        all of them, the paper's isotropic ``M_i = m I``.
     """
     desc = resolve_robot(robot)
     if parameterization is None:
         parameterization = default_parameterization(desc)
-    return _side_model(desc, kind, float(gravity), tuple(bool(a) for a in active), tuple(force_axes), parameterization)
+    axes = _impedance_rows(impedance_axes, desc.m)
+    return _side_model(
+        desc, kind, float(gravity), tuple(bool(a) for a in active), tuple(force_axes), parameterization, axes
+    )
+
+
+def _impedance_rows(axes, m: int) -> tuple[int, ...] | None:
+    """``axes`` as sorted distinct task rows; None when it selects every row (``S = I``)."""
+    if axes is None:
+        return None
+    rows = tuple(sorted({int(a) for a in axes}))
+    if not rows or any(not 0 <= a < m for a in rows):
+        raise ValueError(f"impedance_axes must be a non-empty subset of the task rows 0..{m - 1}, got {tuple(axes)}")
+    return None if len(rows) == m else rows
 
 
 @cache
-def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force_axes, parameterization) -> SideModel:
+def _side_model(
+    desc: RobotDescription, kind: str, gravity: float, active, force_axes, parameterization, axes=None
+) -> SideModel:
     if parameterization not in PARAMETERIZATIONS:
         raise ValueError(f"parameterization must be one of {PARAMETERIZATIONS}, got {parameterization!r}")
     if parameterization == "paper" and desc.paper_theta_d is None:
@@ -264,9 +288,16 @@ def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force
             f"{desc.name}: the paper prints no parameter vector for this robot; "
             "use parameterization 'base' or 'grouped'"
         )
+    if parameterization == "paper" and axes is not None:
+        raise ParameterizationError(
+            f"{desc.name}: the paper's parameter vector assumes an isotropic {kind} (M = m I, B = b I, K = k I); "
+            f"with the impedance along task rows {list(axes)} only, use parameterization 'grouped' or 'base'"
+        )
     if parameterization == "base" and numeric_chain_reason(desc) is None:
-        return _numeric_side(desc, kind, gravity, active, force_axes)
+        return _numeric_side(desc, kind, gravity, active, force_axes, axes)
     config = (kind, gravity, active, force_axes, parameterization)
+    if axes is not None:  # only then: the isotropic models keep their cache keys
+        config = (*config, ("impedance_axes", axes))
     derivation = lru_cache(maxsize=1)(lambda: _derive(desc, *config)[1:])
     key = kernel_cache.entry_key(desc.key, config)
     t0 = time.perf_counter()
@@ -282,10 +313,10 @@ def _side_model(desc: RobotDescription, kind: str, gravity: float, active, force
     return side
 
 
-def _numeric_side(desc: RobotDescription, kind: str, gravity: float, active, force_axes) -> SideModel:
+def _numeric_side(desc: RobotDescription, kind: str, gravity: float, active, force_axes, axes=None) -> SideModel:
     """A chain with known geometry by recursive Newton-Euler (:mod:`teleadapt.models.numeric_chain`)."""
     t0 = time.perf_counter()
-    it = _interaction(kind, desc.m, active, force_axes)
+    it = _interaction(kind, desc.m, active, force_axes, axes)
     ch = desc.chain
     assert ch is not None
     used = {str(v) for ln in ch.links for v in link_values(ln)} | {str(v) for v in ch.tool_xyz}
@@ -313,11 +344,12 @@ def _numeric_side(desc: RobotDescription, kind: str, gravity: float, active, for
     )
 
 
-def _derive(desc: RobotDescription, kind, gravity, active, force_axes, parameterization):
+def _derive(desc: RobotDescription, kind, gravity, active, force_axes, parameterization, axes_entry=None):
     from .base import base_parameters
 
     arm = desc.build(gravity)
-    it = _interaction(kind, arm.m, active, force_axes)
+    axes = None if axes_entry is None else axes_entry[1]
+    it = _interaction(kind, arm.m, active, force_axes, axes)
     model = combine(arm, it)
     if parameterization == "paper":
         assert desc.paper_theta_d is not None  # side_model checks it before deriving

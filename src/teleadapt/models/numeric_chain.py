@@ -160,6 +160,7 @@ def numeric_chain_arrays(
     uncertain_tool = [c for c in range(3) if tool_k[c] >= 0]
     mono = np.array(_monomials(active, forces, uncertain_tool), dtype=np.int64).reshape(-1, 3)
     sigma = np.array([float(it.sigma)])
+    iw = np.array(it.selection, dtype=float).reshape(-1)  # S's diagonal over the task rows
     full_names = [str(v) for ln in ch.links for v in link_values(ln)] + [
         _monomial_name(tuple(mo), inter_names, tool_names) for mo in mono
     ]
@@ -171,7 +172,7 @@ def numeric_chain_arrays(
             q = rng.uniform(-np.pi, np.pi, n)
             qd, qdr, qddr = (rng.uniform(-2.0, 2.0, n) for _ in range(3))
             out = np.empty(n * n_full)
-            full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, out)
+            full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, out)
             rows.append(out.reshape(n, n_full))
         return np.vstack(rows)
 
@@ -228,6 +229,7 @@ def numeric_chain_arrays(
         mono=mono,
         cols=np.array(kept, dtype=np.int64),
         P=coeff,
+        iw=iw,
     )
     return arrays, tuple(names)
 

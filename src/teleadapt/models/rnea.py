@@ -46,7 +46,9 @@ class ChainArrays(NamedTuple):
     ``mono`` (r, 3): the interaction monomials ``(term, alpha, beta)``, term 0, 1, 2 for m, b, k and
     ``3 + i`` for ``f*_i``, alpha and beta 0 for the constant one or ``1 + c`` for tool coordinate ``c``
     (beta -1 for a force term).  ``cols`` (p_d,): the regressor columns kept; ``P`` (p_d, 10 n + r): the
-    base parameters ``theta_d = P theta_full``.
+    base parameters ``theta_d = P theta_full``.  ``iw`` (m,): the diagonal of the selection ``S`` of the
+    operator's or environment's impedance, 1.0 on the task rows its ``m, b, k`` act along, 0.0 elsewhere
+    (``M_i = m S``; all ones: the paper's isotropic ``M_i = m I``); ``f*`` is not weighted.
     """
 
     rot: np.ndarray
@@ -63,6 +65,7 @@ class ChainArrays(NamedTuple):
     mono: np.ndarray
     cols: np.ndarray
     P: np.ndarray
+    iw: np.ndarray
 
 
 # -- small vector helpers ---------------------------------------------------------------------------------
@@ -432,8 +435,9 @@ def _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd):
 
 
 @njit(cache=True)
-def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static, out):
-    """The interaction monomials' regressor columns ``out`` (n, r); ``static`` 0 leaves out k and f*."""
+def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static, out):
+    """The interaction monomials' regressor columns ``out`` (n, r); ``static`` 0 leaves out k and f*.
+    The impedance monomials (m, b, k) sum over the task rows weighted by ``iw`` (``J^T S J``, ...)."""
     n = rot.shape[0]
     m = task.shape[0]
     Bs, Bds, hs = _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd)
@@ -461,9 +465,9 @@ def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, q, 
         for i in range(n):
             acc = 0.0
             for r in range(m):
-                acc += Bs[al, r, i] * u[r]
+                acc += iw[r] * Bs[al, r, i] * u[r]
                 if al != be:
-                    acc += Bs[be, r, i] * v[r]
+                    acc += iw[r] * Bs[be, r, i] * v[r]
             out[i, j] = acc
 
 
@@ -489,14 +493,14 @@ def _full_theta(pi_p, tool_p, inter, mono, p):
 
 
 @njit(cache=True)
-def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static):
+def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static):
     n = rot.shape[0]
     Y = np.empty((n, 10 * n + mono.shape[0]))
     g = gvec * (1.0 if static != 0 else 0.0)
     _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y[:, : 10 * n])
     if mono.shape[0] > 0:
         _interaction_columns(
-            rot, trans, axis, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, static, Y[:, 10 * n :]
+            rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static, Y[:, 10 * n :]
         )
     return Y
 
@@ -505,15 +509,15 @@ def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q,
 # Five compiled functions serve every kernel (a mode argument picks the quantity): each compiled entry
 # point carries its own optimised copy of the recursions, so fewer of them compile several times faster.
 @njit(cache=True)
-def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, mode, q, qd, qdr, qddr, out):
+def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, mode, q, qd, qdr, qddr, out):
     """mode 0: ``Y_d`` (n, p_d); 1: ``Y_M`` (n, n, p_d), ``Y_M[j]`` the regressor of ``M e_j`` (``qd``,
     ``qdr``, ``qddr`` unused); 2: the full regressor before the base reduction, (n, 10 n + r)."""
     n, pd = rot.shape[0], cols.shape[0]
     if mode == 2:
-        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
+        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1)
         out[:] = Y.ravel()
     elif mode == 0:
-        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, 1)
+        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1)
         for i in range(n):
             for j in range(pd):
                 out[i * pd + j] = Y[i, cols[j]]
@@ -523,16 +527,16 @@ def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, mo
         for j in range(n):
             e[:] = 0.0
             e[j] = 1.0
-            Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, z, z, e, 0)
+            Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, z, z, e, 0)
             for i in range(n):
                 for c in range(pd):
                     out[(j * n + i) * pd + c] = Y[i, cols[c]]
 
 
-def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, q, qd, qdr, qddr, out):
+def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, out):
     """Every column, before the base-parameter reduction: (n, 10 n + r), flat in ``out``."""
     cols = np.zeros(0, dtype=np.int64)
-    regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, 2, q, qd, qdr, qddr, out)
+    regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, 2, q, qd, qdr, qddr, out)
 
 
 @njit(cache=True)
@@ -606,10 +610,10 @@ def _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q
 
 
 @njit(cache=True)
-def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, mode, robot_only, q, qd, p, out):
+def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, iw, mode, robot_only, q, qd, p, out):
     """The plant at true values ``p``: mode 0 ``M`` (n, n), 1 ``C(q, qd)`` (n, n), 2 ``G`` (n,); of the robot
-    alone where ``robot_only`` is 1, else with the operator's or environment's terms.  ``qd`` is unused in
-    modes 0 and 2."""
+    alone where ``robot_only`` is 1, else with the operator's or environment's terms (``m J^T S J``, ...,
+    ``S = diag(iw)``).  ``qd`` is unused in modes 0 and 2."""
     n = rot.shape[0]
     pi = _inertial_values(pi_p, p)
     z = np.zeros(n)
@@ -620,7 +624,7 @@ def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, mo
             Jm, Jdm, hm, coef, f = _interaction_matrices(
                 rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n
             )
-            tau += Jm.T @ (coef[2] * hm + sigma[0] * f)
+            tau += Jm.T @ (coef[2] * (iw * hm) + sigma[0] * f)
         out[:] = tau
         return
     e = np.zeros(n)
@@ -636,17 +640,18 @@ def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, mo
         A[:, j] = tau
     if robot_only == 0:
         Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, vel, p, n)
+        JS = Jm.T * iw  # J^T S
         if mode == 0:
-            A += coef[0] * (Jm.T @ Jm)
+            A += coef[0] * (JS @ Jm)
         else:
-            A += coef[1] * (Jm.T @ Jm) + coef[0] * (Jm.T @ Jdm)
+            A += coef[1] * (JS @ Jm) + coef[0] * (JS @ Jdm)
     out[:] = A.ravel()
 
 
 _GEOMETRY = ("rot", "trans", "axis")
 _TASK = (*_GEOMETRY, "task", "tool0")
-_REGRESSOR = (*_GEOMETRY, "gvec", "task", "tool0", "tool_k", "sigma", "mono", "cols")
-_PLANT = (*_GEOMETRY, "gvec", "task", "tool0", "tool_p", "pi_p", "inter", "sigma")
+_REGRESSOR = (*_GEOMETRY, "gvec", "task", "tool0", "tool_k", "sigma", "mono", "cols", "iw")
+_PLANT = (*_GEOMETRY, "gvec", "task", "tool0", "tool_p", "pi_p", "inter", "sigma", "iw")
 
 #: The kernels of a side model: the function, the :class:`ChainArrays` fields it takes first, then its
 #: inputs (a name: the kernel's argument; a number: a constant; ``q`` standing in for an unused argument).

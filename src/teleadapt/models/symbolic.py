@@ -16,7 +16,9 @@ and then the combined master/operator or slave/environment model of Section 2.4:
     C   = C_q + J^T B_i J + J^T M_i J_dot
     G   = G_q + J^T K_i h + sigma J^T f_i*
 
-with ``sigma = -1`` for the operator (7) and ``sigma = +1`` for the environment (8).
+with ``sigma = -1`` for the operator (7) and ``sigma = +1`` for the environment (8), and ``M_i = m S``,
+``B_i = b S``, ``K_i = k S`` with ``S`` the diagonal 0/1 selection of the task axes the impedance acts
+along (``S = I``, the paper's isotropic case, unless the scenario names ``axes``).
 """
 
 from __future__ import annotations
@@ -176,9 +178,11 @@ def inertia_arm(
 
 @dataclass(frozen=True)
 class Interaction:
-    """Symbols of an LTI operator (7) or environment (8) with ``M_i = m I, B_i = b I, K_i = k I``.
+    """Symbols of an LTI operator (7) or environment (8) with ``M_i = m S, B_i = b S, K_i = k S``.
 
-    ``sigma`` is -1 for the operator (force f_h = f_h* - (...)) and +1 for the environment.
+    ``sigma`` is -1 for the operator (force f_h = f_h* - (...)) and +1 for the environment.  ``S`` is the
+    diagonal 0/1 selection of the task rows ``axes`` (None: every row, ``S = I``); the exogenous force
+    ``f*`` acts along its own axes regardless.
     """
 
     kind: str  # "operator" or "environment"
@@ -186,6 +190,13 @@ class Interaction:
     b: sp.Expr
     k: sp.Expr
     f_star: tuple[sp.Expr, ...]  # one entry per task axis; 0 on axes with no exogenous force
+    axes: tuple[int, ...] | None = None  # task rows the impedance acts along; None: all
+
+    @property
+    def selection(self) -> tuple[float, ...]:
+        """The diagonal of ``S``: 1.0 on the task rows the impedance acts along, 0.0 elsewhere."""
+        m = len(self.f_star)
+        return tuple(1.0 if self.axes is None or r in self.axes else 0.0 for r in range(m))
 
     @property
     def sigma(self) -> int:
@@ -210,10 +221,12 @@ class Interaction:
         damping: bool = True,
         stiffness: bool = True,
         force_axes: tuple[int, ...] = (),
+        axes: tuple[int, ...] | None = None,
     ) -> Interaction:
         """Symbols ``m_h, b_h, k_h, f_h1_star, ...`` (operator) or ``m_e, ...`` (environment).
 
         A term that is switched off is the constant 0, so that it does not appear as a parameter.
+        ``axes``: the task rows along which ``m, b, k`` act (None or every row: all, ``S = I``).
         """
         if kind not in ("operator", "environment"):
             raise ValueError(f"interaction kind must be 'operator' or 'environment', got {kind!r}")
@@ -221,6 +234,15 @@ class Interaction:
         bad = [a for a in force_axes if not 0 <= a < task_dim]
         if bad:
             raise ValueError(f"force_axes must lie in [0, {task_dim - 1}] (task dimension {task_dim}), got {bad}")
+        if axes is not None:
+            axes = tuple(sorted(set(int(a) for a in axes)))
+            if not axes or any(not 0 <= a < task_dim for a in axes):
+                raise ValueError(
+                    f"impedance axes must be a non-empty subset of [0, {task_dim - 1}] (task dimension {task_dim}), "
+                    f"got {axes}"
+                )
+            if len(axes) == task_dim:
+                axes = None  # every axis: the isotropic model, the same expressions
 
         def sym(name: str, on: bool) -> sp.Expr:
             return sp.Symbol(name, real=True) if on else sp.Integer(0)
@@ -231,6 +253,7 @@ class Interaction:
             b=sym(f"b_{s}", damping),
             k=sym(f"k_{s}", stiffness),
             f_star=tuple(sym(f"f_{s}{i + 1}_star", i in force_axes) for i in range(task_dim)),
+            axes=axes,
         )
 
 
@@ -257,9 +280,13 @@ def combine(arm: SymbolicArm, interaction: Interaction) -> CombinedModel:
     if it.is_free:  # nothing to fold in: keep the arm's expressions as they are
         return CombinedModel(arm, it, arm.M, arm.C, arm.G)
     f_star = sp.Matrix(it.f_star)
-    M = arm.M + it.m * (J.T * J)
-    C = arm.C + it.b * (J.T * J) + it.m * (J.T * Jd)
-    G = arm.G + it.k * (J.T * h) + it.sigma * (J.T * f_star)
+    if it.axes is None:  # S = I: the paper's isotropic operator or environment
+        JS = J.T
+    else:  # J^T S: the columns of J^T (rows of J) the impedance acts along
+        JS = J.T * sp.diag(*(sp.Integer(int(w)) for w in it.selection))
+    M = arm.M + it.m * (JS * J)
+    C = arm.C + it.b * (JS * J) + it.m * (JS * Jd)
+    G = arm.G + it.k * (JS * h) + it.sigma * (J.T * f_star)
     numeric = any(isinstance(a, sp.Float) for a in M.atoms(sp.Number))
 
     # trigsimp keeps symbolic models readable but is very slow on floating-point entries (a URDF)

@@ -53,13 +53,22 @@ TIMING_POLICIES = ("continuous", "sampled")
 
 @dataclass(frozen=True)
 class InteractionSpec:
-    """Operator (master side) or environment (slave side): ``M = m I, B = b I, K = k I`` and ``f*(t)``."""
+    """Operator (master side) or environment (slave side): ``M = m S, B = b S, K = k S`` and ``f*(t)``.
+
+    ``S`` is the diagonal 0/1 selection of the task axes ``axes`` along which the impedance acts (a wall
+    pushes back along its normal only); None: every axis, ``S = I`` as printed in (7)-(8).
+    """
 
     m: float  # [kg]
     b: float  # [N s/m]
     k: float  # [N/m]
     force: ForceProfile  # f*(t) as given in the scenario
     anchor: str  # "origin": K x as printed in (7)-(8); "initial": K (x - x(0)), the spring at rest at t = 0
+    axes: tuple[int, ...] | None = None  # task rows the impedance acts along (sorted); None: all of them
+
+    def selects(self, axis: int) -> bool:
+        """Whether the impedance ``(m, b, k)`` acts along task axis ``axis``."""
+        return self.axes is None or axis in self.axes
 
     @property
     def active(self) -> tuple[bool, bool, bool]:
@@ -100,7 +109,9 @@ class SideSpec:
         if self.x0 is None:
             raise ValueError("the start x0 is derived from q0: resolve the scenario first (sim.build.resolve_scenario)")
         sign = 1.0 if self.kind == "operator" else -1.0
-        return OffsetForce(it.force, tuple(sign * it.k * x for x in self.x0))
+        return OffsetForce(
+            it.force, tuple(sign * it.k * x if it.selects(a) else 0.0 for a, x in enumerate(self.x0))
+        )
 
 
 @dataclass(frozen=True)
@@ -322,18 +333,35 @@ def _force(value: Any, field: str, dim: int) -> ForceProfile:
     )
 
 
-def _interaction(table: Any, field: str, dim: int) -> InteractionSpec:
+def _impedance_axes(value: Any, field: str, labels: tuple[str, ...]) -> tuple[int, ...] | None:
+    """Task-axis names (the robot's ``task_labels``) as sorted task rows; all of them: None (``S = I``)."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or not value:
+        raise ScenarioError(field, f"must be a non-empty list of task-axis names from {list(labels)}, got {value!r}")
+    bad = [v for v in value if v not in labels]
+    if bad:
+        raise ScenarioError(field, f"names task axes {bad} this side does not have; allowed names are {list(labels)}")
+    if len(set(value)) != len(value):
+        raise ScenarioError(field, f"must name each task axis at most once, got {value!r}")
+    rows = tuple(sorted(labels.index(v) for v in value))
+    return None if len(rows) == len(labels) else rows
+
+
+def _interaction(table: Any, field: str, dim: int, labels: tuple[str, ...] = ()) -> InteractionSpec:
     if table is None:
         return InteractionSpec(0.0, 0.0, 0.0, ZeroForce(dim), "origin")
     if not isinstance(table, dict):
-        raise ScenarioError(field, "must be a table with fields m, b, k, force, anchor")
-    _no_extra(table, {"m", "b", "k", "force", "anchor"}, field)
+        raise ScenarioError(field, "must be a table with fields m, b, k, force, anchor, axes")
+    _no_extra(table, {"m", "b", "k", "force", "anchor", "axes"}, field)
+    labels = labels or tuple(f"x{i + 1}" for i in range(dim))
     return InteractionSpec(
         m=_number(_take(table, "m", field, 0.0), f"{field}.m", low=0.0),
         b=_number(_take(table, "b", field, 0.0), f"{field}.b", low=0.0),
         k=_number(_take(table, "k", field, 0.0), f"{field}.k", low=0.0),
         force=_force(_take(table, "force", field, {"kind": "zero"}), f"{field}.force", dim),
         anchor=_choice(_take(table, "anchor", field, "origin"), f"{field}.anchor", _ANCHORS),
+        axes=_impedance_axes(table.get("axes"), f"{field}.axes", labels),
     )
 
 
@@ -396,7 +424,7 @@ def _side(table: Any, tag: str, robot: Any, base_dir: Path | None) -> SideSpec:
     seed = _vector(table["ik_seed"], f"{tag}.ik_seed", desc.n) if "ik_seed" in table else None
     if seed is not None and x0 is None:
         raise ScenarioError(f"{tag}.ik_seed", "seeds the inverse kinematics of x0; with q0 there is none")
-    interaction = _interaction(table.get(contact), f"{tag}.{contact}", desc.m)
+    interaction = _interaction(table.get(contact), f"{tag}.{contact}", desc.m, desc.task_labels)
     believed = None
     if "believed" in table:
         believed = _believed(table["believed"], f"{tag}.believed", desc, contact)

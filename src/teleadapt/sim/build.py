@@ -56,6 +56,7 @@ def side_models(sc) -> tuple[SideModel, SideModel]:
                     active=spec.interaction.active,
                     force_axes=spec.force.axes,
                     parameterization=sc.parameterization,
+                    impedance_axes=spec.interaction.axes,
                 )
             )
         except ParameterizationError as exc:
@@ -212,6 +213,7 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
             p=model.parameter_vector(values),
             force=spec.force,
             impedance=(it.m, it.b, it.k),
+            impedance_axes=None if it.axes is None else np.array([float(it.selects(a)) for a in range(model.m)]),
             friction=Friction(viscous=spec.friction[0], coulomb=spec.friction[1]),
             sensors=sensors,
         )

@@ -56,7 +56,8 @@ class Plant:
 
     ``p`` holds the true physical values of ``model``'s parameters (the exogenous-force slots are filled
     from ``force`` at each instant, see :meth:`p_at`); ``impedance = (m, b, k)`` are the scalar mass
-    [kg], damping [N s/m] and stiffness [N/m] of the operator or environment.
+    [kg], damping [N s/m] and stiffness [N/m] of the operator or environment, acting along the task axes
+    ``impedance_axes`` selects (``S``, a 0/1 weight per task axis; None: every axis, ``S = I``).
     """
 
     model: SideModel
@@ -65,6 +66,7 @@ class Plant:
     impedance: tuple[float, float, float]
     friction: Friction = Friction()
     sensors: SensorModel = SensorModel()
+    impedance_axes: np.ndarray | None = None  # (m,) 1.0 where m, b, k act, 0.0 elsewhere; None: all ones
 
     def p_at(self, t: float) -> np.ndarray:
         """True parameter values at time ``t`` [s], with ``f*(t)`` in its slots."""
@@ -119,9 +121,13 @@ class Plant:
         return self.sensors.read(rng, q, qd, x, xd)
 
     def interaction_force(self, t: float, x, xd, xdd) -> np.ndarray:
-        """``f_h`` (7), the operator's force on the master, or ``f_e`` (8), the slave's on the environment [N]."""
+        """``f_h`` (7), the operator's force on the master, or ``f_e`` (8), the slave's on the environment [N]:
+        ``f* -/+ S (m xdd + b xd + k x)``, the impedance along the selected axes only."""
         mi, bi, ki = self.impedance
         f_star = self.force(t)
+        imp = mi * xdd + bi * xd + ki * x
+        if self.impedance_axes is not None:
+            imp = np.asarray(self.impedance_axes, dtype=float) * imp
         if self.model.kind == "operator":
-            return f_star - (mi * xdd + bi * xd + ki * x)
-        return f_star + mi * xdd + bi * xd + ki * x
+            return f_star - imp
+        return f_star + imp

@@ -36,6 +36,8 @@ def _structure(sc: Scenario) -> tuple:
         sc.duration,
         sc.master.interaction.active,
         sc.slave.interaction.active,
+        sc.master.interaction.axes,
+        sc.slave.interaction.axes,
         sc.master.force.axes,
         sc.slave.force.axes,
     )
