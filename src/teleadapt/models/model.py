@@ -295,7 +295,7 @@ def _side_model(
         )
     if parameterization == "base" and numeric_chain_reason(desc) is None:
         return _numeric_side(desc, kind, gravity, active, force_axes, axes)
-    config = (kind, gravity, active, force_axes, parameterization)
+    config: tuple = (kind, gravity, active, force_axes, parameterization)
     if axes is not None:  # only then: the isotropic models keep their cache keys
         config = (*config, ("impedance_axes", axes))
     derivation = lru_cache(maxsize=1)(lambda: _derive(desc, *config)[1:])

@@ -109,9 +109,7 @@ class SideSpec:
         if self.x0 is None:
             raise ValueError("the start x0 is derived from q0: resolve the scenario first (sim.build.resolve_scenario)")
         sign = 1.0 if self.kind == "operator" else -1.0
-        return OffsetForce(
-            it.force, tuple(sign * it.k * x if it.selects(a) else 0.0 for a, x in enumerate(self.x0))
-        )
+        return OffsetForce(it.force, tuple(sign * it.k * x if it.selects(a) else 0.0 for a, x in enumerate(self.x0)))
 
 
 @dataclass(frozen=True)
