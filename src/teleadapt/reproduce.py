@@ -117,6 +117,14 @@ def add_parser(subparsers) -> None:
     )
     rep.add_argument("--jitter", type=float, default=None, metavar="MS", help="jitter [ms] (as --delay)")
     rep.add_argument("--loss", type=float, default=None, metavar="P", help="packet loss probability (as --delay)")
+    rep.add_argument(
+        "--plant",
+        choices=("analytic", "mujoco"),
+        default=None,
+        help="what simulates the true robots, overriding each scenario's plant: analytic (the model's own "
+        "equations; a wall becomes its spring along the wall's normal, attached) or mujoco (pip install "
+        "'teleadapt[mujoco]'; a continuous scenario then runs as its 1 kHz sampled counterpart)",
+    )
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=handle)
 
@@ -177,6 +185,7 @@ def handle(args) -> int:
             if controllers:
                 sc = dataclasses.replace(sc, controllers=controllers)
             sc = _with_channel(sc, args)
+            sc = _with_plant(sc, getattr(args, "plant", None), args.engine)
             if args.engine == "compiled" and sc.timing.policy == "continuous":
                 from .fast.engine import as_sampled
 
@@ -244,6 +253,24 @@ def _controllers(given) -> tuple[str, ...] | str | None:
         if c in names[:i]:
             return f"--controllers: {c!r} is given twice; list each controller once"
     return tuple(names)
+
+
+def _with_plant(sc, plant: str | None, engine: str):
+    """``sc`` on the plant ``--plant`` names (None: its own); on MuJoCo, sampled (see
+    :func:`teleadapt.sim.run.mujoco_sampled`)."""
+    from .scenarios.schema import PlantSpec, ScenarioError
+
+    if plant == "analytic":
+        sc = dataclasses.replace(sc, plant=PlantSpec())
+    elif plant == "mujoco":
+        sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="mujoco"))
+    if sc.plant.kind != "mujoco":
+        return sc
+    if engine == "compiled":
+        raise ScenarioError("--engine", "compiled integrates the analytic plant; the MuJoCo plant runs with numpy")
+    from .sim.run import mujoco_sampled
+
+    return mujoco_sampled(sc)
 
 
 def _with_channel(sc, args):
@@ -374,6 +401,8 @@ def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list
     figs = [("position", plots.position_figure), ("estimates", plots.estimates_figure)]
     if any(sc.master.interaction.active) or any(sc.slave.interaction.active):
         figs.append(("force", plots.force_figure))
+    if "contact_s" in r.signals:
+        figs.append(("contact", plots.contact_figure))
     for tag, make in figs:
         folder.save_figure(f"{stem}_{tag}.png", make(r))
         files.append(f"{stem}_{tag}.png")

@@ -21,6 +21,7 @@ from ..sim.result import force_unit
 
 __all__ = [
     "CLEARLY_LARGER",
+    "contact_events",
     "TRANSPARENCY_ERROR_SIGN",
     "axis_settling_times",
     "decay_rate",
@@ -192,7 +193,16 @@ def summary(r) -> dict:
         "solver": {
             k: r.meta.get(k) for k in ("timing", "method", "rtol", "atol", "nfev", "wall_s", "peer_acceleration", "dt")
         },
+        **({"contact_events": contact_events(r)} if "contact_s" in r.signals else {}),
     }
+
+
+def contact_events(r) -> list[dict]:
+    """When a wall's contact closes and opens (a MuJoCo wall, signal ``contact_s``): ``[{"time_s": t,
+    "event": "closes" | "opens"}, ...]`` at the first recorded sample of each new state."""
+    c = r["contact_s"][:, 0] > 0.5
+    change = np.flatnonzero(c[1:] != c[:-1]) + 1
+    return [{"time_s": float(r.t[i]), "event": "closes" if c[i] else "opens"} for i in change]
 
 
 def force_tracking_claims(proposed: dict, baseline: dict) -> dict:

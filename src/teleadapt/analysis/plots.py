@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ..sim.result import force_unit
-from .metrics import display_unit, environment_force, settling_threshold, transparency_error
+from .metrics import contact_events, display_unit, environment_force, settling_threshold, transparency_error
 
 __all__ = ["position_figure", "force_figure", "estimates_figure", "comparison_figure", "fit_title"]
 
@@ -98,6 +98,31 @@ def force_figure(r):
     axs[m].grid(True, alpha=0.3)
     axs[m].legend(loc="best")
     _finish(fig, axs, _run_title(r, "Force tracking"))
+    return fig
+
+
+def contact_figure(r):
+    """A wall's contact (MuJoCo plant): the slave's and master's positions along each axis, the contact
+    force ``f_e`` of the tool on the wall, and the plate's displacement, with the intervals in contact
+    shaded and the moments contact closes (solid) and opens (dotted) marked."""
+    m = r["x_s"].shape[1]
+    fig, axs = _stacked(m + 2)
+    curves = [(r["x_m"], "-", "master $x_m$"), (r["x_s"], "--", "slave $x_s$")]
+    _per_axis(axs[:m], r, curves, "", _unit(r))
+    for name, column in zip(_task_names(r, m), r["f_e"].T, strict=False):
+        axs[m].plot(r.t, column, label=f"$f_e$ {name}")
+    axs[m].set_ylabel("contact force [N]")
+    axs[m].legend(loc="best")
+    axs[m + 1].plot(r.t, 1e3 * r["wall_x_s"][:, 0], color="k")
+    axs[m + 1].set_ylabel("wall [mm]")
+    touching = r["contact_s"][:, 0] > 0.5
+    for ax in axs:
+        ax.fill_between(r.t, 0, 1, where=touching, transform=ax.get_xaxis_transform(), color="0.85", step="post")
+        ax.grid(True, alpha=0.3)
+    for ev in contact_events(r):
+        for ax in axs:
+            ax.axvline(ev["time_s"], color="k", lw=0.6, ls="-" if ev["event"] == "closes" else ":")
+    _finish(fig, axs, _run_title(r, "Contact with the wall (shaded: touching)"))
     return fig
 
 

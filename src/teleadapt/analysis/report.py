@@ -189,6 +189,31 @@ def _scenario_table(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
     ch = getattr(sc, "channel", None)
     if ch is not None and not ch.ideal:
         out += ["", channel_text(ch)]
+    out += plant_lines(sc, runs)
+    return out
+
+
+def plant_lines(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
+    """What simulated the true robots, and, with a MuJoCo wall, when contact closed and opened per run."""
+    pl = getattr(sc, "plant", None)
+    if pl is None or pl.kind == "analytic":
+        return []
+    step_ms = sc.timing.dt / sc.timing.substeps * 1e3
+    text = f"Plant: MuJoCo ({pl.integrator}, {sc.timing.substeps} step(s) of {step_ms:g} ms per sample)"
+    if pl.wall is not None:
+        w = pl.wall
+        text += (
+            f"; the environment a wall normal to {sc.task_labels[w.axis]}, {w.gap * 1e3:g} mm from the tool at the "
+            f"start, surface friction {w.friction:g}, "
+            + ("modelled by the controllers as (8)" if w.modeled else "not modelled by the controllers")
+        )
+    out = ["", text + "."]
+    for c, m in runs:
+        if _has_result(m) and "contact_events" in m:
+            ev = m["contact_events"]
+            shown = ", ".join(f"{e['event']} {e['time_s']:.2f} s" for e in ev[:12]) or "no change"
+            more = f" (and {len(ev) - 12} more)" if len(ev) > 12 else ""
+            out.append(f"- {c}: contact {shown}{more}.")
     return out
 
 

@@ -13,6 +13,7 @@ __all__ = [
     "ROBOT_SCENARIOS",
     "URDF_SCENARIOS",
     "DELAY_SCENARIOS",
+    "MUJOCO_SCENARIOS",
     "BUILTIN_SCENARIOS",
 ]
 
@@ -27,7 +28,16 @@ URDF_SCENARIOS = ("panda_ur5",)
 #: Studies over a delaying, lossy channel (issue 13, docs/delay.md): the paper's law is not meant to converge
 #: there, so they are not among the scenarios every controller must settle.
 DELAY_SCENARIOS = ("delay_free_motion",)
-BUILTIN_SCENARIOS = PAPER_SCENARIOS + ("contact_motion_anchored",) + ROBOT_SCENARIOS + URDF_SCENARIOS + DELAY_SCENARIOS
+#: On the MuJoCo plant (issue 14): a wall always touched, and one touched, slid along and left.
+MUJOCO_SCENARIOS = ("contact_wall", "make_break_contact")
+BUILTIN_SCENARIOS = (
+    PAPER_SCENARIOS
+    + ("contact_motion_anchored",)
+    + ROBOT_SCENARIOS
+    + URDF_SCENARIOS
+    + DELAY_SCENARIOS
+    + MUJOCO_SCENARIOS
+)
 
 
 def builtin_path(name: str) -> Path:

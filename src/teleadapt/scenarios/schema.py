@@ -195,7 +195,8 @@ class WallSpec:
     The plate's face is normal to task axis ``axis`` (an index), on the ``side`` (+1 or -1) of the
     slave's start, ``gap`` [m] beyond its tool sphere of radius ``tool_radius`` [m]; it slides along the
     normal on a joint with the environment's ``k``, ``b`` and ``m``.  ``friction``: the surface's Coulomb
-    coefficient; ``contact_timeconst`` [s]: MuJoCo's contact ``solref`` time constant."""
+    coefficient; ``contact_timeconst`` [s]: MuJoCo's contact ``solref`` time constant; ``modeled``: whether the
+    controllers carry the environment's terms (the paper's always-attached (8)) or the robot's alone."""
 
     axis: int
     side: float = 1.0
@@ -203,6 +204,7 @@ class WallSpec:
     friction: float = 0.0
     tool_radius: float = 0.01  # [m]
     contact_timeconst: float = 0.002  # [s]
+    modeled: bool = True  # False: the controllers' model leaves the environment out (an unknown wall)
 
 
 @dataclass(frozen=True)
@@ -988,7 +990,10 @@ def parse_plant(t: Any, slave: SideSpec | None = None) -> PlantSpec:
         raise ScenarioError("plant.wall", "a wall is touched through contact: it needs plant.kind = 'mujoco'")
     if not isinstance(w, dict):
         raise ScenarioError("plant.wall", "must be a table with axis, side, gap, friction, tool_radius")
-    _no_extra(w, {"axis", "side", "gap", "friction", "tool_radius", "contact_timeconst"}, "plant.wall")
+    _no_extra(w, {"axis", "side", "gap", "friction", "tool_radius", "contact_timeconst", "modeled"}, "plant.wall")
+    modeled = w.get("modeled", True)
+    if not isinstance(modeled, bool):
+        raise ScenarioError("plant.wall.modeled", f"must be true or false, got {modeled!r}")
     labels = slave.robot.task_labels if slave is not None else ()
     axis = _choice(_take(w, "axis", "plant.wall"), "plant.wall.axis", labels)
     if slave is not None and not slave.interaction.m > 0.0:
@@ -1009,6 +1014,7 @@ def parse_plant(t: Any, slave: SideSpec | None = None) -> PlantSpec:
             contact_timeconst=_number(
                 w.get("contact_timeconst", 0.002), "plant.wall.contact_timeconst", low=0.0, low_open=True, high=1.0
             ),
+            modeled=modeled,
         ),
     )
 

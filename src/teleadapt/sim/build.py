@@ -46,17 +46,20 @@ START_JACOBIAN_CONDITION = 1e8
 def side_models(sc) -> tuple[SideModel, SideModel]:
     """Compiled master/operator and slave/environment models for a scenario."""
     out = []
+    wall = sc.plant.wall
     for spec in (sc.master, sc.slave):
+        # a wall the controllers do not model: the slave's model is the robot's alone
+        unmodeled = spec.kind == "environment" and wall is not None and not wall.modeled
         try:
             out.append(
                 side_model(
                     spec.robot,
                     spec.kind,
                     gravity=sc.gravity,
-                    active=spec.interaction.active,
-                    force_axes=spec.force.axes,
+                    active=(False, False, False) if unmodeled else spec.interaction.active,
+                    force_axes=() if unmodeled else spec.force.axes,
                     parameterization=sc.parameterization,
-                    impedance_axes=spec.interaction.axes,
+                    impedance_axes=None if unmodeled else spec.interaction.axes,
                 )
             )
         except ParameterizationError as exc:
@@ -84,7 +87,7 @@ def resolve_scenario(sc):
         th_d = spec.theta_hat_d0
         if th_d is None:
             p_hat = model.parameter_vector(_side_values(spec, _robot_values(spec, spec.believed), spec.believed))
-            f0 = spec.force(0.0)  # the exogenous force f*(0) (a grip's anchor included): believed as it is
+            f0 = _believed_force(spec)
             for axis, idx in enumerate(model.force_index):
                 if idx >= 0:
                     p_hat[idx] = f0[axis]
@@ -101,6 +104,21 @@ def resolve_scenario(sc):
         _check_start_jacobians(spec.robot, name, spec.x0, spec.q0, spec.parameters, th_k)
         sides.append(dataclasses.replace(spec, theta_hat_d0=th_d, theta_hat_k0=th_k))
     return dataclasses.replace(sc, master=sides[0], slave=sides[1], gains=gains, resolved=True)
+
+
+def _believed_force(spec) -> np.ndarray:
+    """``f*(0)`` as the controller believes it: the exogenous force as it is, a spring anchored at ``x(0)``
+    folded in with the believed stiffness (``K_believed x(0)``, the offset the believed spring cancels
+    at the start: with the true ``K`` there, a believed ``K`` that differs would leave a force of
+    ``(K - K_believed) x(0)`` at rest)."""
+    it = spec.interaction
+    f0 = np.array(it.force(0.0), float)
+    if it.anchor == "initial":
+        key = IMPEDANCE_NAMES[spec.kind][2]
+        k = float((spec.believed or {}).get(key, it.k))
+        sign = 1.0 if spec.kind == "operator" else -1.0
+        f0 = f0 + np.array([sign * k * x if it.selects(a) else 0.0 for a, x in enumerate(spec.x0)])
+    return f0
 
 
 def _robot_given(spec, given: dict | None) -> dict:

@@ -16,6 +16,8 @@ zero while contact is open.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..scenarios.schema import MUJOCO_INTEGRATORS, WallSpec
@@ -91,8 +93,8 @@ class MujocoPlant:
             gravity=float(gravity) * np.asarray(chain.gravity_direction, float),
             timestep=self.timestep,
             integrator=integrator,
-            damping=base.friction.viscous,
-            frictionloss=base.friction.coulomb,
+            damping=_per_joint(base.friction.viscous, self.n),
+            frictionloss=_per_joint(base.friction.coulomb, self.n),
             attached_mass=m_i if wall is None else 0.0,
             wall=wall,
         )
@@ -108,12 +110,17 @@ class MujocoPlant:
         self._contact = (np.zeros(3), 0)  # (force of the tool on the plate, world [N]; contact points)
         if m_i > 0.0 and wall is None:
             self._check_point_mass(values)
+            if base.impedance_axes is not None and not np.all(base.impedance_axes == 1.0):
+                raise ValueError(
+                    f"{_TABLE[self.model.kind]}.axes: the MuJoCo plant welds the mass m at the tool, where it "
+                    "acts along every axis; with m > 0 the impedance must act along all task axes"
+                )
 
     @classmethod
     def with_wall(cls, base: Plant, description, values: dict, wall: WallSpec, q0, **kw) -> MujocoPlant:
         """The slave's plant with the environment ``base.impedance`` as the wall ``wall`` (a
         :class:`~teleadapt.scenarios.schema.WallSpec`), its face placed from the tool point at ``q0`` [rad]."""
-        free = cls(base, description, values, **kw)
+        free = cls(dataclasses.replace(base, impedance=(0.0, 0.0, 0.0)), description, values, **kw)  # geometry only
         free._set(np.asarray(q0, float), np.zeros(free.n))
         free._kinematics()
         geometry = wall_geometry(wall, free.S, free.mj_data.site_xpos[free._site].copy(), base.impedance)
@@ -229,7 +236,10 @@ class MujocoPlant:
         x, J = self._site_task()
         _, b_i, k_i = self.base.impedance
         sigma = -1.0 if self.model.kind == "operator" else 1.0
-        f_task = -sigma * self.base.force(t) - (b_i * (J @ d.qvel[: self.n]) + k_i * x)
+        spring = b_i * (J @ d.qvel[: self.n]) + k_i * x
+        if self.base.impedance_axes is not None:
+            spring = self.base.impedance_axes * spring
+        f_task = -sigma * self.base.force(t) - spring
         d.qfrc_applied[: self.n] += J.T @ f_task
 
     def _read_contact(self) -> None:
@@ -268,6 +278,15 @@ class MujocoPlant:
                     "which moves along directions outside the task axes; set m = 0 or choose task_axes that "
                     "cover the tool's motion"
                 )
+
+
+def _per_joint(values, n: int) -> list[float]:
+    """One friction value per joint (the all-zero default of :class:`~teleadapt.sim.friction.Friction` has
+    two, whatever the robot)."""
+    values = [float(v) for v in values]
+    if len(values) != n and not any(values):
+        return [0.0] * n
+    return values
 
 
 def wall_geometry(wall: WallSpec, S: np.ndarray, x_tool: np.ndarray, impedance) -> WallGeometry:

@@ -1,0 +1,163 @@
+"""The MuJoCo plant (issue 14): MuJoCo's model equals teleadapt's, free motion and an always-touched wall
+match the analytic plant, and contact opens and closes where the operator makes it.
+
+MuJoCo is a real dependency of these tests (the ``mujoco`` extra, installed by the README's test
+command): nothing here is skipped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import tomllib
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import teleadapt as ta
+from teleadapt.analysis.metrics import contact_events
+from teleadapt.fast.engine import as_sampled
+from teleadapt.models.model import ROBOTS
+from teleadapt.scenarios.schema import PlantSpec, ScenarioError, parse_scenario, read_scenario_text
+from teleadapt.sim.build import build_sampled, resolve_scenario
+from teleadapt.sim.mujoco_plant import MujocoPlant
+
+
+def _so100():
+    from teleadapt.robot import load_description
+
+    robots = Path(
+        importlib.metadata.distribution("example-robot-data").locate_file(
+            "cmeel.prefix/share/example-robot-data/robots"
+        )
+    )
+    return load_description(robots / "so_arm_description/urdf/so100.urdf")
+
+
+def _scenario(name: str):
+    return ta.load_scenario(ta.builtin_scenario(name))
+
+
+def _on(sc, kind: str):
+    return dataclasses.replace(
+        sc, plant=PlantSpec(kind) if kind == "analytic" else dataclasses.replace(sc.plant, kind=kind)
+    )
+
+
+def _mujoco_side(desc, values, gravity, parameterization, kind="environment"):
+    """A bare MujocoPlant of one robot (no operator or environment) and the analytic model's M, C, G."""
+    from teleadapt.interaction.forces import ZeroForce
+    from teleadapt.models.model import side_model
+    from teleadapt.sim.plant import Plant
+
+    model = side_model(desc, kind, gravity=gravity, active=(False, False, False), parameterization=parameterization)
+    base = Plant(model=model, p=model.parameter_vector(values), force=ZeroForce(model.m), impedance=(0.0, 0.0, 0.0))
+    return MujocoPlant(base, desc, values, gravity=gravity, dt=1e-3, substeps=1), model, base.p
+
+
+@pytest.mark.parametrize("robot", ["two_link_planar", "spatial_three_dof", "so100"])
+def test_mass_matrix_and_bias_forces_equal_teleadapts(robot):
+    """mj_fullM and qfrc_bias against M(q) and C(q, qd) qd + G(q) at random states, with gravity (the SO-100:
+    a real URDF, through the recursive Newton-Euler model)."""
+    desc = _so100() if robot == "so100" else ROBOTS[robot]
+    values = desc.values({})
+    # a URDF's "base" vector comes from the recursive Newton-Euler path (seconds); "grouped" would derive it
+    plant, model, p = _mujoco_side(desc, values, 9.81, "base" if robot == "so100" else "grouped")
+    rng = np.random.default_rng(3)
+    d, n = plant.mj_data, desc.n
+    for _ in range(10):
+        q, qd = rng.uniform(-np.pi, np.pi, n), rng.uniform(-2.0, 2.0, n)
+        plant._set(q, qd)
+        mujoco.mj_forward(plant.mj_model, d)
+        M = np.zeros((plant.mj_model.nv, plant.mj_model.nv))
+        mujoco.mj_fullM(plant.mj_model, d, M)
+        M_ref = model.M(q, p)
+        bias_ref = model.C(q, qd, p) @ qd + model.G(q, p)
+        scale = max(1.0, np.abs(M_ref).max())
+        assert np.abs(M[:n, :n] - M_ref).max() <= 1e-9 * scale
+        assert np.abs(d.qfrc_bias[:n] - bias_ref).max() <= 1e-9 * max(1.0, np.abs(bias_ref).max())
+        x, xd, J = plant.task(0.0, q, qd)
+        assert np.allclose(x, model.h(q, p), atol=1e-12) and np.allclose(J, model.J(q, p), atol=1e-12)
+
+
+def test_free_motion_matches_the_analytic_plant_over_20_s():
+    sc = as_sampled(_scenario("free_motion"))
+    ref = ta.simulate(sc, "proposed", duration=20.0)
+    mj = ta.simulate(_on(sc, "mujoco"), "proposed", duration=20.0)
+    for key in ("x_m", "x_s"):
+        assert np.abs(mj[key] - ref[key]).max() < 1e-4  # < 0.1 mm
+    assert mj.meta["plant"]["kind"] == "mujoco" and mj.meta["plant"]["timestep"] == pytest.approx(1e-3)
+
+
+def test_free_motion_of_a_3_dof_urdf_robot_matches(tmp_path):
+    """A 3-DOF spatial arm written as a URDF and read back (the URDF path), with gravity, 20 s."""
+    sc = as_sampled(_scenario("spatial3_free_motion"))
+    ref = ta.simulate(sc, "proposed", duration=20.0)
+    mj = ta.simulate(_on(sc, "mujoco"), "proposed", duration=20.0)
+    assert np.abs(mj["x_s"] - ref["x_s"]).max() < 1e-4
+    assert np.abs(mj["x_m"] - ref["x_m"]).max() < 1e-4
+
+
+def test_a_continuous_scenario_runs_as_its_sampled_counterpart():
+    r = ta.simulate(_on(_scenario("free_motion"), "mujoco"), "proposed", duration=0.2)
+    assert r.meta["timing"] == "sampled" and "sampled counterpart" in r.meta["title"]
+    assert "MuJoCo RK4" in r.meta["method"]
+
+
+@pytest.mark.parametrize("controller", ["proposed", "delay_robust"])
+def test_an_always_touched_wall_matches_the_spring_environment(controller):
+    sc = _scenario("contact_wall")
+    mj = ta.simulate(sc, controller)
+    ref = ta.simulate(_on(sc, "analytic"), controller)
+    assert np.all(mj["contact_s"][1:, 0] == 1.0)  # touching from the first push on
+    for key in ("x_m", "x_s"):
+        assert np.abs(mj[key] - ref[key]).max() < 1e-3  # < 1 mm
+    # the contact force is the spring's: k_e (x - x(0)) + b_e xd + m_e xdd along x, none along y
+    assert np.abs(mj["f_e"][:, 0] - ref["f_e"][:, 0]).max() < 0.05 * np.abs(ref["f_e"][:, 0]).max()
+    assert np.all(mj["f_e"][:, 1] == 0.0)
+
+
+@pytest.mark.parametrize("controller", ["proposed", "baseline", "delay_robust"])
+def test_make_break_contact_opens_and_closes_when_the_operator_says(controller):
+    r = ta.simulate(_scenario("make_break_contact"), controller)
+    finite = all(np.all(np.isfinite(v)) for v in r.signals.values())
+    assert finite and r.t[-1] == pytest.approx(20.0)
+    ev = contact_events(r)
+    closes = [e["time_s"] for e in ev if e["event"] == "closes"]
+    assert closes and 1.0 < closes[0] < 3.0  # the push (1-3 s) brings the slave onto the wall
+    c = r["contact_s"][:, 0]
+    assert np.all(c[r.t < 1.0] == 0.0)  # 5 mm of free space before the push
+    if controller != "baseline":  # the baseline loses the slave during the slide (docs: the MuJoCo plant)
+        hold = (r.t > 3.0) & (r.t < 11.0)
+        assert np.all(c[hold] == 1.0)  # closed while holding and sliding
+        assert np.all(c[r.t > 14.0] == 0.0)  # open for good once the operator has pulled away
+        assert any(e["event"] == "opens" and 11.0 < e["time_s"] < 14.0 for e in ev)
+
+
+def test_the_wall_needs_mujoco_and_a_plate_mass():
+    text = read_scenario_text(ta.builtin_scenario("make_break_contact"))
+
+    def parse(t):
+        return parse_scenario(tomllib.loads(t))
+
+    with pytest.raises(ScenarioError, match=r"plant\.wall.*mujoco"):
+        parse(text.replace('kind = "mujoco"', 'kind = "analytic"'))
+    with pytest.raises(ScenarioError, match=r"slave\.environment\.m"):
+        parse(text.replace("m = 0.1                              # kg", "m = 0.0"))
+    with pytest.raises(ScenarioError, match=r"plant\.wall\.axis"):
+        parse(text.replace('axis = "x"', 'axis = "z"'))
+    with pytest.raises(ScenarioError, match=r"plant\.integrator"):
+        parse(text.replace('integrator = "RK4"', 'integrator = "leapfrog"'))
+
+
+def test_a_robot_without_a_chain_is_refused_with_the_reason():
+    sc = _on(_scenario("rehab_experiment"), "mujoco")
+    with pytest.raises(ScenarioError, match="not a serial chain"):
+        build_sampled(resolve_scenario(sc), "proposed")
+
+
+def test_the_compiled_engine_refuses_the_mujoco_plant():
+    with pytest.raises(ValueError, match="MuJoCo plant"):
+        ta.simulate(_scenario("make_break_contact"), "proposed", engine="compiled", duration=0.1)
