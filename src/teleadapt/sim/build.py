@@ -257,7 +257,7 @@ def _mujoco_sides(sc, master: Side, slave: Side) -> tuple[Side, Side]:
         except ValueError as exc:
             field, _, message = str(exc).partition(": ")
             raise ScenarioError(field, message) from None
-        out.append(Side(plant, side.controller))
+        out.append(Side(plant, side.controller))  # type: ignore[arg-type]  # the Plant interface, duck-typed
     return out[0], out[1]
 
 

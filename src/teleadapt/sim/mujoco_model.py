@@ -46,8 +46,8 @@ class WallGeometry:
     plate's slide joint [N/m, N s/m, kg], surface ``friction`` (Coulomb coefficient), ``tool_radius`` [m]
     and ``contact_timeconst`` [s] (MuJoCo's ``solref``)."""
 
-    normal: tuple[float, float, float]
-    x_tool: tuple[float, float, float]
+    normal: tuple[float, ...]  # (3,)
+    x_tool: tuple[float, ...]  # (3,) [m]
     gap: float
     k: float
     b: float
@@ -153,8 +153,16 @@ def _wall(world: ET.Element, last: ET.Element, tool, wall: WallGeometry) -> None
     solref = f"{_f(wall.contact_timeconst)} 1"
     condim = "3" if wall.friction > 0.0 else "1"
     friction = f"{_f(wall.friction)} 0.005 0.0001"
-    common = {"contype": "1", "conaffinity": "1", "condim": condim, "solref": solref, "friction": friction}
-    ET.SubElement(last, "geom", name="tool_tip", type="sphere", pos=_vec(tool), size=_f(wall.tool_radius), **common)
+    common: dict[str, str] = {
+        "contype": "1",
+        "conaffinity": "1",
+        "condim": condim,
+        "solref": solref,
+        "friction": friction,
+    }
+    ET.SubElement(
+        last, "geom", name="tool_tip", type="sphere", pos=_vec(tool), size=_f(wall.tool_radius), attrib=common
+    )
     n = np.asarray(wall.normal, float)
     centre = np.asarray(wall.x_tool, float) + n * (wall.tool_radius + wall.gap + _PLATE_HALF[0])
     # the plate's frame: its x axis along the normal
@@ -169,7 +177,7 @@ def _wall(world: ET.Element, last: ET.Element, tool, wall: WallGeometry) -> None
     ET.SubElement(
         plate, "joint", name="wall_slide", type="slide", axis="1 0 0", stiffness=_f(wall.k), damping=_f(wall.b)
     )
-    ET.SubElement(plate, "geom", name="wall_plate", type="box", size=_vec(_PLATE_HALF), **common)
+    ET.SubElement(plate, "geom", name="wall_plate", type="box", size=_vec(_PLATE_HALF), attrib=common)
 
 
 def _mat_quat(R: np.ndarray) -> np.ndarray:
