@@ -163,3 +163,23 @@ def test_a_robot_without_a_chain_is_refused_with_the_reason():
 def test_the_compiled_engine_refuses_the_mujoco_plant():
     with pytest.raises(ValueError, match="MuJoCo plant"):
         ta.simulate(_scenario("make_break_contact"), "proposed", engine="compiled", duration=0.1)
+
+
+def test_a_blown_up_state_is_not_reset_silently():
+    """MuJoCo resets the data to qpos0 on a non-finite acceleration unless told not to: the plant keeps
+    the non-finite state, so the loop's finiteness check stops the run and says when."""
+    sc = resolve_scenario(_scenario("make_break_contact"))
+    slave = build_sampled(sc, "proposed")[1].plant
+    q, qd = slave.step(0.0, np.array(sc.slave.q0), np.zeros(2), np.full(2, 1e200), 1e-3, 4)
+    assert not np.all(np.isfinite(q)) and slave.mj_data.time == pytest.approx(1e-3)
+
+
+def test_the_papers_attached_operator_and_environment_match():
+    """contact_motion's springs (7)-(8) on MuJoCo (welded masses, applied spring-dampers held over each
+    1 ms step) against the analytic plant: 2 s at 1 kHz."""
+    sc = as_sampled(_scenario("contact_motion"))
+    ref = ta.simulate(sc, "proposed", duration=2.0)
+    mj = ta.simulate(_on(sc, "mujoco"), "proposed", duration=2.0)
+    for key in ("x_m", "x_s"):
+        assert np.abs(mj[key] - ref[key]).max() < 1e-4
+    assert np.abs(mj["f_h"] - ref["f_h"]).max() < 0.05 * np.abs(ref["f_h"]).max()

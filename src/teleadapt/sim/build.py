@@ -112,13 +112,8 @@ def _believed_force(spec) -> np.ndarray:
     at the start: with the true ``K`` there, a believed ``K`` that differs would leave a force of
     ``(K - K_believed) x(0)`` at rest)."""
     it = spec.interaction
-    f0 = np.array(it.force(0.0), float)
-    if it.anchor == "initial":
-        key = IMPEDANCE_NAMES[spec.kind][2]
-        k = float((spec.believed or {}).get(key, it.k))
-        sign = 1.0 if spec.kind == "operator" else -1.0
-        f0 = f0 + np.array([sign * k * x if it.selects(a) else 0.0 for a, x in enumerate(spec.x0)])
-    return f0
+    k = float((spec.believed or {}).get(IMPEDANCE_NAMES[spec.kind][2], it.k))
+    return np.asarray(dataclasses.replace(spec, interaction=dataclasses.replace(it, k=k)).force(0.0), float)
 
 
 def _robot_given(spec, given: dict | None) -> dict:

@@ -122,7 +122,9 @@ def side_mjcf(
     root = ET.Element("mujoco", model=str(name))
     ET.SubElement(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false")
     opt = ET.SubElement(root, "option", timestep=_f(timestep), integrator=integrator, gravity=_vec(gravity))
-    ET.SubElement(opt, "flag", contact="enable" if wall is not None else "disable")
+    # no automatic reset: a state that blows up must reach the loop's own finiteness check, not restart
+    # silently from qpos0
+    ET.SubElement(opt, "flag", contact="enable" if wall is not None else "disable", autoreset="disable")
     world = ET.SubElement(root, "worldbody")
     parent = world
     for i, (jt, ln) in enumerate(zip(joints, links, strict=True), start=1):
