@@ -161,8 +161,13 @@ def test_a_robot_without_a_chain_is_refused_with_the_reason():
 
 
 def test_the_compiled_engine_refuses_the_mujoco_plant():
-    with pytest.raises(ValueError, match="MuJoCo plant"):
-        ta.simulate(_scenario("make_break_contact"), "proposed", engine="compiled", duration=0.1)
+    from teleadapt.fast import simulate_compiled
+
+    sc = _scenario("make_break_contact")
+    with pytest.raises(ValueError, match="integrates the analytic plant"):
+        ta.simulate(sc, "proposed", engine="compiled", duration=0.1)
+    with pytest.raises(ValueError, match="integrates the analytic plant"):
+        simulate_compiled(sc, "proposed", duration=0.1)  # not silently on the analytic plant
 
 
 def test_a_blown_up_state_is_not_reset_silently():

@@ -190,6 +190,9 @@ def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(tmp_path, scenarios):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # a runner started in the background (nohup ... &) ignores SIGINT, and a child inherits that: give
+        # the child the default disposition, so that Python installs its KeyboardInterrupt handler
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 300
     while not (out / "good_baseline.csv").exists():

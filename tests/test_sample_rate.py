@@ -23,7 +23,7 @@ from teleadapt.control.tuning import (
     velocity_loop_rate,
 )
 from teleadapt.fast import as_sampled, simulate_compiled
-from teleadapt.scenarios.catalog import BUILTIN_SCENARIOS, DELAY_SCENARIOS, builtin_path
+from teleadapt.scenarios.catalog import BUILTIN_SCENARIOS, DELAY_SCENARIOS, MUJOCO_SCENARIOS, builtin_path
 from teleadapt.scenarios.schema import load_scenario
 
 DT = 1e-3  # [s]: a 1 kHz controller
@@ -48,7 +48,8 @@ def _settles(sc) -> float | None:
     return settling_time(r, threshold)
 
 
-@pytest.mark.parametrize("name", [n for n in BUILTIN_SCENARIOS if n not in DELAY_SCENARIOS])  # test_delay.py
+# the delay scenarios: test_delay.py; the MuJoCo ones (sampled already, no compiled plant): test_mujoco.py
+@pytest.mark.parametrize("name", [n for n in BUILTIN_SCENARIOS if n not in DELAY_SCENARIOS + MUJOCO_SCENARIOS])
 def test_builtin_scenario_converges_at_1khz_with_encoders(name):
     sc = load_scenario(builtin_path(name))
     t_settle = _settles(sc)

@@ -210,6 +210,11 @@ def _prepare(sc, controller: str):
             f"{sc.name}: the compiled engine runs sampled-data scenarios (timing.policy = 'sampled'); "
             "use teleadapt.fast.as_sampled(scenario) for a continuous one"
         )
+    if sc.plant.kind != "analytic":
+        raise ValueError(
+            f"{sc.name}: the compiled engine integrates the analytic plant; this scenario runs on the "
+            f"{sc.plant.kind} plant (plant.kind = {sc.plant.kind!r}): use engine='numpy'"
+        )
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     loop, sm, ss = loop_module(master.model, slave.model)
     x0 = initial_state(sc)

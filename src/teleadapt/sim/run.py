@@ -86,12 +86,7 @@ def simulate(
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-    if sc.plant.kind == "mujoco":
-        if engine == "compiled":
-            raise ValueError(
-                f"engine='compiled' integrates the analytic plant; {sc.name} runs on the MuJoCo plant "
-                "(plant.kind = 'mujoco'): use engine='numpy'"
-            )
+    if sc.plant.kind == "mujoco" and engine == "numpy":  # the compiled engine refuses it (fast.engine)
         sc = mujoco_sampled(sc)
     timing = timing_of(sc)
     if engine == "compiled" and not isinstance(timing, SampledTiming):
