@@ -199,7 +199,12 @@ def test_realtime_step_allocates_no_arrays(rehab):
 
     Calibration on this machine: the same loop with a law that returns fresh arrays (the previous
     implementation) raised it by 2.9 kB; the in-place one by 0.7 kB (NumPy scalars while unpacking).
+    Measured as the smallest of three windows after a traced warm-up, with the garbage collector off:
+    one CI run of the full suite measured 2.4 kB in a single window without a warm-up (not reproduced
+    here, where it is 0.7 kB; a garbage collection or a first traced call inside the window is the
+    likely cause), while a step that allocates raises every window.
     """
+    import gc
     import tracemalloc
 
     from teleadapt.sim.build import build_sampled, initial_state
@@ -212,15 +217,22 @@ def test_realtime_step_allocates_no_arrays(rehab):
     peer = Message(x=x - 0.05, xd=np.zeros(2))
     for k in range(50):
         ctrl.step(k * 1e-3, meas, peer, state)
+    rises = []
+    was_enabled = gc.isenabled()
+    gc.disable()
     tracemalloc.start()
     try:
-        base = tracemalloc.get_traced_memory()[0]
-        tracemalloc.reset_peak()
-        for k in range(1000):
-            meas.q += 1e-5
-            meas.x += 1e-5
-            ctrl.step(k * 1e-3, meas, peer, state)
-        peak = tracemalloc.get_traced_memory()[1]
+        for window in range(4):
+            base = tracemalloc.get_traced_memory()[0]
+            tracemalloc.reset_peak()
+            for k in range(1000):
+                meas.q += 1e-5
+                meas.x += 1e-5
+                ctrl.step(k * 1e-3, meas, peer, state)
+            if window > 0:  # the first window is the traced warm-up
+                rises.append(tracemalloc.get_traced_memory()[1] - base)
     finally:
         tracemalloc.stop()
-    assert peak - base < 1500
+        if was_enabled:
+            gc.enable()
+    assert min(rises) < 1500, rises
