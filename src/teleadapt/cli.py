@@ -114,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .bench.cli import add_parser as add_bench
 
     add_bench(sub)
+    from .play.cli import add_parser as add_play
+
+    add_play(sub)
     return parser
 
 

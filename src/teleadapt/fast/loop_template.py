@@ -164,6 +164,70 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
     return status, k
 
 
+def live_init(bm, bs, msg_m, msg_s):
+    """Start a live run (:mod:`teleadapt.play`): what :func:`run` does before its first sample.
+
+    ``msg_m``, ``msg_s`` (``2 MT`` each) receive the messages each receiver holds at the start.
+    """
+    SM.true_task(bm, 0.0)
+    SS.true_task(bs, 0.0)
+    _copy(bm, SM.Q, bm, SM.M_Q, SM.N)
+    _copy(bm, SM.X_T, bm, SM.M_X, SM.MT)
+    _copy(bs, SS.Q, bs, SS.M_Q, SS.N)
+    _copy(bs, SS.X_T, bs, SS.M_X, SS.MT)
+    SM.controller_init(bm)
+    SS.controller_init(bs)
+    _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)
+    _copy(bs, SS.X_EST, msg_s, 0, 2 * SS.MT)
+
+
+def live_advance(bm, bs, k0, steps, dt, substeps, delay_m, delay_s, ring_m, ring_s, msg_m, msg_s, held):
+    """Advance a live run from sample ``k0`` by ``steps`` samples; returns ``(status, samples done)``.
+
+    The same sample as :func:`run` (read, deliver, step both controllers, send, hold the torques over
+    ``substeps`` RK4 steps), resumable: the state stays in the buffers, the channel in ``ring_m``,
+    ``ring_s`` (rows: the messages sent at sample ``j`` in row ``j % rows``), ``msg_m``, ``msg_s`` (what
+    each receiver holds) and ``held`` (the send samples of those, -1: the initial one).  The channel is a
+    constant delay of ``delay_m``, ``delay_s`` >= 1 samples, which may change between calls; a receiver
+    keeps the newest message, so a shorter delay delivers at once and a longer one holds the last.  Rows
+    must exceed the delay.  Sensor noise is drawn from Numba's generator.  Afterwards the true task
+    signals are those of the state reached (sample ``k0 + done``).
+    """
+    per_m, per_s = SM.noise_per_sample(bm), SS.noise_per_sample(bs)
+    fresh = np.empty(per_m + per_s)
+    rows_m, rows_s = ring_m.shape[0], ring_s.shape[0]
+    status, done = OK, 0
+    for k in range(k0, k0 + steps):
+        t = k * dt
+        SM.true_task(bm, t)
+        SS.true_task(bs, t)
+        for i in range(per_m + per_s):
+            fresh[i] = np.random.standard_normal()
+        SS.sense(bs, fresh, SM.sense(bm, fresh, 0))
+        if k - delay_m > held[0]:  # the master's message sent delay_m samples ago arrives now
+            held[0] = k - delay_m
+            _copy(ring_m[held[0] % rows_m], 0, msg_m, 0, 2 * SM.MT)
+        if k - delay_s > held[1]:
+            held[1] = k - delay_s
+            _copy(ring_s[held[1] % rows_s], 0, msg_s, 0, 2 * SS.MT)
+        _copy(msg_s, 0, bm, SM.M_XP, SM.MT)
+        _copy(msg_s, SS.MT, bm, SM.M_XDP, SM.MT)
+        _copy(msg_m, 0, bs, SS.M_XP, SS.MT)
+        _copy(msg_m, SM.MT, bs, SS.M_XDP, SS.MT)
+        if not (SM.controller_step(bm) and SS.controller_step(bs)):
+            status = SINGULAR
+            break
+        _copy(bm, SM.X_EST, ring_m[k % rows_m], 0, 2 * SM.MT)
+        _copy(bs, SS.X_EST, ring_s[k % rows_s], 0, 2 * SS.MT)
+        if not (SM.advance(bm, t, dt, substeps) and SS.advance(bs, t, dt, substeps)):
+            status = NONFINITE
+            break
+        done += 1
+    SM.true_task(bm, (k0 + done) * dt)
+    SS.true_task(bs, (k0 + done) * dt)
+    return status, done
+
+
 def batch(bm_all, bs_all, steps, dt, substeps, seeds, threshold, metrics):
     """:func:`run` for every row of ``bm_all``, ``bs_all`` (one run each), in parallel over the cores.
 

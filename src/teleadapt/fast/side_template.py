@@ -96,6 +96,11 @@ SQ, SQD = _slot("stage_q", N), _slot("stage_qd", N)
 K1Q, K1V, K2Q, K2V = _slot("k1q", N), _slot("k1v", N), _slot("k2q", N), _slot("k2v", N)
 K3Q, K3V, K4Q, K4V = _slot("k3q", N), _slot("k3v", N), _slot("k4q", N), _slot("k4v", N)
 TH_D_TRUE, TH_K_TRUE = _slot("theta_d_true", PD), _slot("theta_k_true", W)
+# a person's hand (teleadapt.play): a spring-damper from the point HAND_X to the tool, an external force
+# f = k (x_hand - x) - b xd [N] on the true plant (J^T f), which the side model does not contain
+HAND_ON, HAND_X, HAND_K, HAND_B = _slot("hand_on", 1), _slot("hand_x", MT), _slot("hand_k", 1), _slot("hand_b", 1)
+HAND_F = _slot("hand_force", MT)  # f at the last evaluation [N]
+H_X, H_XD, H_J = _slot("hand_stage_x", MT), _slot("hand_stage_xd", MT), _slot("hand_stage_J", MT * N)
 SIZE = _end[0]
 REDUNDANT = MT < N
 #: Signals :func:`record` writes per sample, in order (name, width); the sim.result names with _m / _s.
@@ -507,7 +512,23 @@ def acceleration(b, o_q, o_qd, o_qdd):
         if b[F_COUL + i] != 0.0:
             friction -= b[F_COUL + i] * math.tanh(v / b[V_C])
         b[RHS + i] = b[TAU + i] - acc - b[GG + i] + friction
+    if b[HAND_ON] > 0.0:
+        hand_force(b, o_q, o_qd)
+        for i in range(N):
+            acc = 0.0
+            for a in range(MT):
+                acc += b[H_J + a * N + i] * b[HAND_F + a]
+            b[RHS + i] += acc
     return solve(b, MM, RHS, o_qdd)
+
+
+def hand_force(b, o_q, o_qd):
+    """The hand's force ``k (x_hand - x) - b xd`` [N] at a joint state into ``HAND_F`` (and ``H_J = J``)."""
+    k_h(b, o_q, P_T, H_X)
+    k_J(b, o_q, P_T, H_J)
+    mat_vec(b, H_J, MT, N, o_qd, H_XD)
+    for a in range(MT):
+        b[HAND_F + a] = b[HAND_K] * (b[HAND_X + a] - b[H_X + a]) - b[HAND_B] * b[H_XD + a]
 
 
 def _stage(b, o_q, o_qd, o_kq, o_kv, h):
