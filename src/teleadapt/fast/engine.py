@@ -37,6 +37,7 @@ from ..interaction.forces import (
     ConstantForce,
     ForceProfile,
     OffsetForce,
+    PiecewiseLinearForce,
     RaisedCosineForce,
     ZeroForce,
 )
@@ -82,7 +83,7 @@ def loop_module(master: SideModel, slave: SideModel):
 
 def _force_terms(force: ForceProfile, m: int) -> tuple[np.ndarray, np.ndarray, float]:
     """``(F_C, F_A, omega)`` with ``f*(t) = F_C + F_A (1 - cos(omega t))``."""
-    if isinstance(force, ZeroForce):
+    if isinstance(force, ZeroForce | PiecewiseLinearForce):  # a piecewise force: its knots, _piecewise_terms
         return np.zeros(m), np.zeros(m), 0.0
     if isinstance(force, ConstantForce):
         return np.array(force.value, float), np.zeros(m), 0.0
@@ -92,9 +93,24 @@ def _force_terms(force: ForceProfile, m: int) -> tuple[np.ndarray, np.ndarray, f
         c, a, w = _force_terms(force.base, m)
         return c + np.array(force.offset, float), a, w
     raise TypeError(
-        f"the compiled engine supports zero, constant and raised-cosine forces (with an offset), "
-        f"not {type(force).__name__}"
+        f"the compiled engine supports zero, constant, raised-cosine and piecewise-linear forces (with an "
+        f"offset), not {type(force).__name__}"
     )
+
+
+def _piecewise_terms(force: ForceProfile, m: int, most: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """``(count, times, values)`` of a piecewise-linear force (or one with an offset), padded to ``most``
+    knots; ``count = 0`` for any other force."""
+    base = force.base if isinstance(force, OffsetForce) else force
+    times, values = np.zeros(most), np.zeros((most, m))
+    if not isinstance(base, PiecewiseLinearForce):
+        return 0, times, values
+    n = len(base.times)
+    if n > most:
+        raise ValueError(f"the compiled engine takes piecewise forces of at most {most} knots, got {n}")
+    times[:n] = base.times
+    values[:n] = np.asarray(base.values, float)
+    return n, times, values
 
 
 def _put(mod, b: np.ndarray, name: str, value) -> None:
@@ -159,6 +175,20 @@ def side_buffer(mod, plant: Plant, ctrl: SampledPEB, q0, theta_hat_d0, theta_hat
     put("force_constant", f_c)
     put("force_amplitude", f_a)
     put("force_omega", omega)
+    n_pw, t_pw, v_pw = _piecewise_terms(plant.force, model.m, mod.PW_MAX)
+    put("force_pw_count", float(n_pw))
+    put("force_pw_times", t_pw)
+    put("force_pw_values", v_pw)
+    wall = plant.wall
+    put("wall_on", float(wall is not None))
+    if wall is not None:
+        put("wall_axis", float(wall.axis))
+        put("wall_side", wall.side)
+        put("wall_position", wall.position)
+        put("wall_k", wall.k)
+        put("wall_b", wall.b)
+        put("wall_friction", wall.friction)
+        put("wall_v_c", wall.v_c)
     fr = plant.friction
     put("viscous", np.broadcast_to(np.asarray(fr.viscous, float), (mod.N,)))
     put("coulomb", np.broadcast_to(np.asarray(fr.coulomb, float), (mod.N,)))

@@ -55,9 +55,27 @@ F_IDX, F_C, F_A, F_OMEGA = (
     _slot("force_amplitude", MT),
     _slot("force_omega", 1),
 )
+# a piecewise-linear f*(t) (interaction.forces.PiecewiseLinearForce, np.interp): FORCE_PW_COUNT knots (0: none)
+# at FORCE_PW_TIMES [s], values row-major (knot, axis) [N]; f*(t) = interpolated + F_C
+PW_MAX = 32  # the most knots
+PW_N, PW_T, PW_V = _slot("force_pw_count", 1), _slot("force_pw_times", PW_MAX), _slot("force_pw_values", PW_MAX * MT)
 B_V, F_COUL, V_C = _slot("viscous", N), _slot("coulomb", N), _slot("v_c", 1)
 IMP, OPERATOR = _slot("impedance", 3), _slot("operator", 1)  # (m, b, k); 1: master side (7), 0: slave (8)
 IMP_AXES = _slot("impedance_axes", MT)  # S's diagonal: 1.0 on the task axes m, b, k act along, 0.0 elsewhere
+# a penalty wall (sim.contact.PenaltyWall): on (1.0) or not (0.0), task axis index, side (+1/-1), face
+# position [m], k [N/m], b [N s/m], Coulomb coefficient, friction smoothing speed [m/s]
+WALL_ON, WALL_AXIS, WALL_SIDE, WALL_POS = (
+    _slot("wall_on", 1),
+    _slot("wall_axis", 1),
+    _slot("wall_side", 1),
+    _slot("wall_position", 1),
+)
+WALL_K, WALL_B = _slot("wall_k", 1), _slot("wall_b", 1)
+WALL_MU, WALL_VC = _slot("wall_friction", 1), _slot("wall_v_c", 1)
+WALL_F = _slot("wall_force", MT)  # f_e [N] of the wall at the sample state (true_task)
+# the wall's scratch: task position, velocity, Jacobian and force at an RK4 stage
+WALL_XS, WALL_XDS = _slot("wall_x_stage", MT), _slot("wall_xd_stage", MT)
+WALL_JS, WALL_FS = _slot("wall_J_stage", MT * N), _slot("wall_f_stage", MT)
 ENC, J_NOISE, T_NOISE, MEAS_VEL = (
     _slot("encoder_step", 1),
     _slot("joint_noise_std", 1),
@@ -482,6 +500,23 @@ def controller_step(b):
 
 
 # -- plant, sensors and the true task signals (sim.sampled, sim.friction) ------------------------------
+def interp(b, a, t):
+    """The piecewise-linear force's axis ``a`` at ``t`` [s], as ``np.interp`` computes it (held outside)."""
+    n = int(b[PW_N])
+    if t < b[PW_T]:
+        return b[PW_V + a]
+    if t >= b[PW_T + n - 1]:
+        return b[PW_V + (n - 1) * MT + a]
+    j = 0
+    while b[PW_T + j + 1] <= t:
+        j += 1
+    y0 = b[PW_V + j * MT + a]
+    if b[PW_T + j] == t:
+        return y0
+    slope = (b[PW_V + (j + 1) * MT + a] - y0) / (b[PW_T + j + 1] - b[PW_T + j])
+    return slope * (t - b[PW_T + j]) + y0
+
+
 def p_at(b, t):
     """True values at time ``t`` into ``P_T``: ``P`` with ``f*(t)`` in its slots."""
     for i in range(NP):
@@ -490,11 +525,42 @@ def p_at(b, t):
         idx = int(b[F_IDX + a])
         if idx >= 0:  # a zero amplitude adds exactly 0.0: skip the cosine
             amp = b[F_A + a]
-            b[P_T + idx] = b[F_C + a] + amp * (1.0 - math.cos(b[F_OMEGA] * t)) if amp != 0.0 else b[F_C + a]
+            if b[PW_N] > 0.0:  # OffsetForce(PiecewiseLinearForce): base(t) + offset
+                b[P_T + idx] = interp(b, a, t) + b[F_C + a]
+            else:
+                b[P_T + idx] = b[F_C + a] + amp * (1.0 - math.cos(b[F_OMEGA] * t)) if amp != 0.0 else b[F_C + a]
+
+
+def wall_force(b, o_q, o_qd, o_f):
+    """The wall's force ``f_e`` [N] (``sim.contact.PenaltyWall.force``) at the joint state ``(o_q, o_qd)``
+    into ``o_f``, with the true kinematics at ``P_T``; leaves ``J`` in ``WALL_JS``."""
+    k_h(b, o_q, P_T, WALL_XS)
+    k_J(b, o_q, P_T, WALL_JS)
+    mat_vec(b, WALL_JS, MT, N, o_qd, WALL_XDS)
+    for i in range(MT):
+        b[o_f + i] = 0.0
+    a = int(b[WALL_AXIS])
+    side = b[WALL_SIDE]
+    pen = side * (b[WALL_XS + a] - b[WALL_POS])
+    if pen <= 0.0:
+        return
+    f_n = max(0.0, b[WALL_K] * pen + b[WALL_B] * side * b[WALL_XDS + a])
+    b[o_f + a] = side * f_n
+    speed2 = 0.0
+    for i in range(MT):
+        if i != a:
+            speed2 += b[WALL_XDS + i] * b[WALL_XDS + i]
+    if b[WALL_MU] != 0.0 and speed2 > 0.0:
+        speed = math.sqrt(speed2)
+        g = b[WALL_MU] * f_n * math.tanh(speed / b[WALL_VC]) / speed
+        for i in range(MT):
+            if i != a:
+                b[o_f + i] = g * b[WALL_XDS + i]
 
 
 def acceleration(b, o_q, o_qd, o_qdd):
-    """``qdd = M^-1 (tau - C qd - G + tau_friction)`` at ``P_T`` with the held torque ``TAU``; False if singular."""
+    """``qdd = M^-1 (tau - C qd - G + tau_friction - J^T f_wall)`` at ``P_T`` with the held torque ``TAU``
+    (the wall's term where ``WALL_ON``); False if singular."""
     k_M(b, o_q, P_T, MM)
     k_C(b, o_q, o_qd, P_T, CC)
     k_G(b, o_q, P_T, GG)
@@ -507,6 +573,13 @@ def acceleration(b, o_q, o_qd, o_qdd):
         if b[F_COUL + i] != 0.0:
             friction -= b[F_COUL + i] * math.tanh(v / b[V_C])
         b[RHS + i] = b[TAU + i] - acc - b[GG + i] + friction
+    if b[WALL_ON] != 0.0:  # - J^T f_e
+        wall_force(b, o_q, o_qd, WALL_FS)
+        for i in range(N):
+            acc = 0.0
+            for a in range(MT):
+                acc += b[WALL_JS + a * N + i] * b[WALL_FS + a]
+            b[RHS + i] -= acc
     return solve(b, MM, RHS, o_qdd)
 
 
@@ -555,11 +628,14 @@ def advance(b, t, dt, substeps):
 
 
 def true_task(b, t):
-    """``P_T``, ``x = h(q)``, ``J``, ``xd = J qd`` of the true plant at ``t``."""
+    """``P_T``, ``x = h(q)``, ``J``, ``xd = J qd`` of the true plant at ``t``, and the wall's force there into
+    ``WALL_F`` (with a wall)."""
     p_at(b, t)
     k_h(b, Q, P_T, X_T)
     k_J(b, Q, P_T, J_T)
     mat_vec(b, J_T, MT, N, QD, XD_T)
+    if b[WALL_ON] != 0.0:
+        wall_force(b, Q, QD, WALL_F)
 
 
 def sense(b, noise, o_noise):
@@ -624,6 +700,10 @@ def record(b, t, o_xp, o_xdp, rec, row, col):
             rec[row, c + i] = b[o + i]
         c += size
     m_i, b_i, k_i = b[IMP], b[IMP + 1], b[IMP + 2]
+    if b[WALL_ON] != 0.0:  # the wall's force at the sample state (true_task), as Plant.interaction_force
+        for a in range(MT):
+            rec[row, c + a] = b[WALL_F + a]
+        return v
     for a in range(MT):
         idx = int(b[F_IDX + a])
         f_star = b[P_T + idx] if idx >= 0 else 0.0  # f*(t), put into P_T by p_at
@@ -642,6 +722,7 @@ INLINE = (
     "mat_vec",
     "mat_t_vec",
     "p_at",
+    "interp",
     "_stage",
     "acceleration",
     "solve",

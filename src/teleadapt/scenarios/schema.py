@@ -190,13 +190,17 @@ class ChannelSpec:
 
 @dataclass(frozen=True)
 class WallSpec:
-    """``[plant.wall]``: the slave's environment as a plate touched through contact (MuJoCo plant).
+    """``[plant.wall]``: the slave's environment as a wall touched through contact.
 
-    The plate's face is normal to task axis ``axis`` (an index), on the ``side`` (+1 or -1) of the
-    slave's start, ``gap`` [m] beyond its tool sphere of radius ``tool_radius`` [m]; it slides along the
-    normal on a joint with the environment's ``k``, ``b`` and ``m``.  ``friction``: the surface's Coulomb
+    MuJoCo plant: a plate whose face is normal to task axis ``axis`` (an index), on the ``side`` (+1 or -1)
+    of the slave's start, ``gap`` [m] beyond its tool sphere of radius ``tool_radius`` [m]; it slides along
+    the normal on a joint with the environment's ``k``, ``b`` and ``m``.  ``friction``: the surface's Coulomb
     coefficient; ``contact_timeconst`` [s]: MuJoCo's contact ``solref`` time constant; ``modeled``: whether the
-    controllers carry the environment's terms (the paper's always-attached (8)) or the robot's alone."""
+    controllers carry the environment's terms (the paper's always-attached (8)) or the robot's alone.
+
+    Analytic plant: a penalty wall (:class:`teleadapt.sim.contact.PenaltyWall`) with the environment's ``k``
+    and ``b`` (its ``m`` is not used), its face ``gap`` [m] beyond the slave's start tool point (a point:
+    ``tool_radius`` and ``contact_timeconst`` are MuJoCo's only)."""
 
     axis: int
     side: float = 1.0
@@ -211,7 +215,8 @@ class WallSpec:
 class PlantSpec:
     """``plant``: ``kind = "analytic"`` (the model's own equations, RK4) or ``"mujoco"`` (MuJoCo simulates
     the true robots; ``integrator`` is MuJoCo's, stepping ``timing.dt / timing.substeps``); ``wall``: the
-    slave's environment as a wall (MuJoCo only), else attached as in (8)."""
+    slave's environment as a wall (a MuJoCo plate, or a penalty wall on the analytic plant), else attached
+    as in (8)."""
 
     kind: str = "analytic"
     integrator: str = "RK4"
@@ -986,8 +991,6 @@ def parse_plant(t: Any, slave: SideSpec | None = None) -> PlantSpec:
     w = t.get("wall")
     if w is None:
         return PlantSpec(kind, integrator)
-    if kind != "mujoco":
-        raise ScenarioError("plant.wall", "a wall is touched through contact: it needs plant.kind = 'mujoco'")
     if not isinstance(w, dict):
         raise ScenarioError("plant.wall", "must be a table with axis, side, gap, friction, tool_radius")
     _no_extra(w, {"axis", "side", "gap", "friction", "tool_radius", "contact_timeconst", "modeled"}, "plant.wall")
@@ -996,7 +999,7 @@ def parse_plant(t: Any, slave: SideSpec | None = None) -> PlantSpec:
         raise ScenarioError("plant.wall.modeled", f"must be true or false, got {modeled!r}")
     labels = slave.robot.task_labels if slave is not None else ()
     axis = _choice(_take(w, "axis", "plant.wall"), "plant.wall.axis", labels)
-    if slave is not None and not slave.interaction.m > 0.0:
+    if kind == "mujoco" and slave is not None and not slave.interaction.m > 0.0:
         raise ScenarioError(
             "slave.environment.m",
             f"a wall is a plate of the environment's mass: must be > 0 kg with [plant.wall], "

@@ -17,10 +17,12 @@ import numpy as np
 from ..control.peb import PEBGains, make_controller
 from ..control.robust import BoxProjection, DampedInverse
 from ..control.sampled import SampledPEB
+from ..interaction.forces import ZeroForce
 from ..models.model import SideModel, numeric_inverse_kinematics, side_model
 from ..models.regressor import ParameterizationError
 from ..scenarios.schema import IMPEDANCE_NAMES, ScenarioError, check_bounds, gain_matrix
 from .closed_loop import ClosedLoop, Side
+from .contact import PenaltyWall
 from .diagnosis import condition_number
 from .friction import Friction
 from .plant import Plant, SensorModel
@@ -208,6 +210,12 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
     for spec, model, tag in zip((sc.master, sc.slave), side_models(sc), ("m", "s"), strict=True):
         it = spec.interaction
         values = _side_values(spec, spec.parameters)
+        force, impedance, wall = spec.force, (it.m, it.b, it.k), None
+        if spec.kind == "environment" and sc.plant.wall is not None and sc.plant.kind == "analytic":
+            wall = _penalty_wall(sc.plant.wall, spec)
+            # only the wall acts on the true slave: no attached environment (a modelled one has zero values)
+            values.update({key: 0.0 for key in IMPEDANCE_NAMES[spec.kind] if key in values})
+            force, impedance = ZeroForce(len(spec.x0)), (0.0, 0.0, 0.0)
         gains = PEBGains(alpha=g[f"alpha_{tag}"], K=g[f"K_{tag}"], L_d=g[f"L_{tag}d"], L_k=g[f"L_{tag}k"])
         null = {"joint_damping": g["joint_damping"]}
         if model.m < model.n:
@@ -224,14 +232,23 @@ def build_sides(sc, controller: str) -> tuple[Side, Side]:
         plant = Plant(
             model=model,
             p=model.parameter_vector(values),
-            force=spec.force,
-            impedance=(it.m, it.b, it.k),
+            force=force,
+            impedance=impedance,
             impedance_axes=None if it.axes is None else np.array([float(it.selects(a)) for a in range(model.m)]),
             friction=Friction(viscous=spec.friction[0], coulomb=spec.friction[1]),
             sensors=sensors,
+            wall=wall,
         )
         sides.append(Side(plant, law))
     return sides[0], sides[1]
+
+
+def _penalty_wall(wall, spec) -> PenaltyWall:
+    """The analytic plant's wall of ``[plant.wall]``: the environment's ``k``, ``b`` (its ``m`` unused), the
+    face ``gap`` [m] beyond the slave's start tool point ``x0`` (resolved) on the wall's side."""
+    it = spec.interaction
+    position = float(spec.x0[wall.axis]) + wall.side * wall.gap
+    return PenaltyWall(axis=wall.axis, side=wall.side, position=position, k=it.k, b=it.b, friction=wall.friction)
 
 
 def _mujoco_sides(sc, master: Side, slave: Side) -> tuple[Side, Side]:

@@ -72,8 +72,8 @@ def _plant_meta(sc) -> dict:
     """What simulated the true robots: ``kind``, and for MuJoCo its version, integrator, timestep [s] and
     the wall (or None)."""
     pl = sc.plant
-    if pl.kind == "analytic":
-        return {"kind": "analytic"}
+    if pl.kind == "analytic":  # a wall here is a penalty wall
+        return {"kind": "analytic"} if pl.wall is None else {"kind": "analytic", "wall": dataclasses.asdict(pl.wall)}
     from .mujoco_plant import mujoco_module
 
     return {

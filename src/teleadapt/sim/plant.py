@@ -16,6 +16,7 @@ import numpy as np
 
 from ..interaction.forces import ForceProfile
 from ..models.model import SideModel
+from .contact import PenaltyWall
 from .friction import Friction
 from .signals import Measurement
 
@@ -58,6 +59,8 @@ class Plant:
     from ``force`` at each instant, see :meth:`p_at`); ``impedance = (m, b, k)`` are the scalar mass
     [kg], damping [N s/m] and stiffness [N/m] of the operator or environment, acting along the task axes
     ``impedance_axes`` selects (``S``, a 0/1 weight per task axis; None: every axis, ``S = I``).
+    ``wall``: a unilateral penalty wall the slave's tool touches (:class:`~teleadapt.sim.contact.PenaltyWall`);
+    its force ``f_e`` enters as ``- J^T f_e`` and is the plant's interaction force.
     """
 
     model: SideModel
@@ -67,6 +70,7 @@ class Plant:
     friction: Friction = Friction()
     sensors: SensorModel = SensorModel()
     impedance_axes: np.ndarray | None = None  # (m,) 1.0 where m, b, k act, 0.0 elsewhere; None: all ones
+    wall: PenaltyWall | None = None
 
     def p_at(self, t: float) -> np.ndarray:
         """True parameter values at time ``t`` [s], with ``f*(t)`` in its slots."""
@@ -78,10 +82,19 @@ class Plant:
         return p
 
     def acceleration(self, t: float, q, qd, tau) -> np.ndarray:
-        """``qdd = M^-1 (tau - C qd - G + tau_friction)`` [rad/s^2] under torque ``tau`` [N m]."""
+        """``qdd = M^-1 (tau - C qd - G + tau_friction - J^T f_wall)`` [rad/s^2] under torque ``tau`` [N m]
+        (``f_wall``: the wall's force at ``x = h(q)``, ``xd = J qd``, with a wall only)."""
         mdl = self.model
         p = self.p_at(t)
         rhs = tau - mdl.C(q, qd, p) @ qd - mdl.G(q, p) + self.friction.torque(qd)
+        if self.wall is not None:
+            J = mdl.J(q, p)
+            f = self.wall.force(mdl.h(q, p), J @ qd)
+            for i in range(len(rhs)):  # rhs -= J^T f, summed in the compiled engine's order
+                acc = 0.0
+                for a in range(len(f)):
+                    acc += J[a, i] * f[a]
+                rhs[i] -= acc
         return np.linalg.solve(mdl.M(q, p), rhs)
 
     def step(self, t: float, q, qd, tau, dt: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +139,10 @@ class Plant:
 
     def interaction_force(self, t: float, x, xd, xdd) -> np.ndarray:
         """``f_h`` (7), the operator's force on the master, or ``f_e`` (8), the slave's on the environment [N]:
-        ``f* -/+ S (m xdd + b xd + k x)``, the impedance along the selected axes only."""
+        ``f* -/+ S (m xdd + b xd + k x)``, the impedance along the selected axes only; with a wall, the
+        wall's force at ``(x, xd)`` (:meth:`~teleadapt.sim.contact.PenaltyWall.force`)."""
+        if self.wall is not None:
+            return self.wall.force(x, xd)
         mi, bi, ki = self.impedance
         f_star = self.force(t)
         imp = mi * xdd + bi * xd + ki * x
