@@ -138,14 +138,14 @@ def test_make_break_contact_opens_and_closes_when_the_operator_says(controller):
         assert any(e["event"] == "opens" and 11.0 < e["time_s"] < 14.0 for e in ev)
 
 
-def test_the_wall_needs_mujoco_and_a_plate_mass():
+def test_the_mujoco_wall_needs_a_plate_mass():
     text = read_scenario_text(ta.builtin_scenario("make_break_contact"))
 
     def parse(t):
         return parse_scenario(tomllib.loads(t))
 
-    with pytest.raises(ScenarioError, match=r"plant\.wall.*mujoco"):
-        parse(text.replace('kind = "mujoco"', 'kind = "analytic"'))
+    # on the analytic plant the wall is a penalty wall (tests/test_contact_analytic.py), with no plate
+    assert parse(text.replace('kind = "mujoco"', 'kind = "analytic"')).plant.wall is not None
     with pytest.raises(ScenarioError, match=r"slave\.environment\.m"):
         parse(text.replace("m = 0.1                              # kg", "m = 0.0"))
     with pytest.raises(ScenarioError, match=r"plant\.wall\.axis"):

@@ -122,7 +122,7 @@ def add_parser(subparsers) -> None:
         choices=("analytic", "mujoco"),
         default=None,
         help="what simulates the true robots, overriding each scenario's plant: analytic (the model's own "
-        "equations; a wall becomes its spring along the wall's normal, attached) or mujoco (pip install "
+        "equations; a wall becomes a penalty wall with the environment's k and b) or mujoco (pip install "
         "'teleadapt[mujoco]'; a continuous scenario then runs as its 1 kHz sampled counterpart)",
     )
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -258,10 +258,10 @@ def _controllers(given) -> tuple[str, ...] | str | None:
 def _with_plant(sc, plant: str | None, engine: str):
     """``sc`` on the plant ``--plant`` names (None: its own); on MuJoCo, sampled (see
     :func:`teleadapt.sim.run.mujoco_sampled`)."""
-    from .scenarios.schema import PlantSpec, ScenarioError
+    from .scenarios.schema import ScenarioError
 
-    if plant == "analytic":
-        sc = dataclasses.replace(sc, plant=PlantSpec())
+    if plant == "analytic":  # a wall stays, as the analytic plant's penalty wall
+        sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="analytic"))
     elif plant == "mujoco":
         sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="mujoco"))
     if sc.plant.kind != "mujoco":

@@ -194,12 +194,15 @@ def _scenario_table(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
 
 
 def plant_lines(sc, runs: list[tuple[str, dict | None]]) -> list[str]:
-    """What simulated the true robots, and, with a MuJoCo wall, when contact closed and opened per run."""
+    """What simulated the true robots (a line for MuJoCo, or for an analytic plant with a penalty wall), and,
+    with a MuJoCo wall, when contact closed and opened per run."""
     pl = getattr(sc, "plant", None)
-    if pl is None or pl.kind == "analytic":
+    if pl is None or (pl.kind == "analytic" and pl.wall is None):
         return []
     step_ms = sc.timing.dt / sc.timing.substeps * 1e3
     text = f"Plant: MuJoCo ({pl.integrator}, {sc.timing.substeps} step(s) of {step_ms:g} ms per sample)"
+    if pl.kind == "analytic":
+        text = "Plant: analytic, the environment's k and b as a penalty wall"
     if pl.wall is not None:
         w = pl.wall
         text += (
