@@ -66,7 +66,10 @@ def _play(args) -> int:
     config = uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", ws="websockets-sansio")
     server = uvicorn.Server(config)
     _announce(server, args.host)
-    server.run()  # Ctrl-C: uvicorn closes the sockets and returns
+    try:
+        server.run()
+    except KeyboardInterrupt:  # uvicorn shuts down on Ctrl-C, then raises the signal again for its caller
+        pass
     print("teleadapt play: stopped", flush=True)
     return 0
 

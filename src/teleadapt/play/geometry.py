@@ -46,6 +46,9 @@ class ArmDrawing:
         self._tool = np.asarray(tool, float)
         S, offset = chain.task_map(values)
         self.S, self.offset = np.asarray(S, float), np.asarray(offset, float)
+        #: An upper bound of the tool's distance from the base [task unit]: the lengths of the links in line.
+        lever = [np.linalg.norm(o) for o in self._origins] + [np.linalg.norm(self._tool)]
+        self.reach = float(np.linalg.norm(self.S, 2) * sum(lever))
 
     def points(self, q) -> np.ndarray:
         """Base, every joint origin and the tool point at joint angles ``q`` [rad], in task coordinates."""

@@ -38,10 +38,10 @@ LIMITS = {
     "delay_ms": (0.0, 500.0),  # one-way delay of each direction [ms]
     "alpha": (0.05, 20.0),  # [1/s]
     "K": (1.0, 2000.0),  # feedback gain, both sides [N m s/rad per task unit, as gains.K_m]
-    "L_k": (0.0, 200.0),  # kinematic adaptation gain, both sides
+    "L_k": (0.0, 5.0),  # kinematic adaptation gain, both sides
 }
-#: Largest distance [task unit] between master and slave, or of the hand from the start, before a run is
-#: called diverged (it is stopped and reported; reset starts it again).
+#: Largest distance [task unit] between master and slave before a run is called diverged (stopped and
+#: reported; reset starts it again), for a robot drawn without a chain; with one it is the arm's reach.
 DIVERGED_ERROR = 10.0
 HAND_K, HAND_B = 300.0, 10.0  # the hand's spring [N/m] and damper [N s/m] by default
 _RING = 1024  # messages kept per sender: more than the largest delay in samples (500 ms at 1 kHz)
@@ -127,6 +127,7 @@ class LiveSession:
         for spec in (sc.master, sc.slave):
             chain = spec.robot.chain
             self._drawings.append(None if chain is None else ArmDrawing(chain, spec.robot.values(spec.parameters)))
+        self.reach = max([d.reach for d in self._drawings if d is not None], default=DIVERGED_ERROR)
         from ..sim.build import build_sampled
 
         master, slave, _, _ = build_sampled(sc, self.settings.controller)
@@ -195,8 +196,8 @@ class LiveSession:
             raise PlayError("hand", f"must be {self.sm.MT} numbers, got {x!r}") from None
         if v.shape != (self.sm.MT,) or not np.all(np.isfinite(v)):
             raise PlayError("hand", f"must be {self.sm.MT} finite numbers, got {x!r}")
-        if np.linalg.norm(v - self.x0_m) > DIVERGED_ERROR:
-            raise PlayError("hand", f"must lie within {DIVERGED_ERROR:g} {self.task_unit} of the start")
+        if np.linalg.norm(v - self.x0_m) > 2.0 * self.reach:
+            raise PlayError("hand", f"must lie within {2.0 * self.reach:g} {self.task_unit} of the start")
         self.hand = v
         self._set_hand_force()
 
@@ -259,8 +260,8 @@ class LiveSession:
             self._fail(why)
         else:
             e = self.view(self.bm, self.sm, "x_true") - self.view(self.bs, self.ss, "x_true")
-            if not np.linalg.norm(e) < DIVERGED_ERROR:
-                self._fail(f"master and slave are more than {DIVERGED_ERROR:g} {self.task_unit} apart")
+            if not np.linalg.norm(e) < self.reach:
+                self._fail(f"master and slave are more than {self.reach:g} {self.task_unit} (the reach) apart")
         return int(done)
 
     def _fail(self, why: str) -> None:
@@ -326,11 +327,7 @@ class LiveSession:
         """What the page needs once: names, sizes, limits, the wall and a view box [task unit]."""
         pts = np.array(self._points(0, self.bm, self.sm) + self._points(1, self.bs, self.ss))
         center = pts[0] if self._drawings[0] is not None else self.x0_m
-        reach = []
-        for d, mod in ((self._drawings[0], self.sm), (self._drawings[1], self.ss)):
-            if d is not None:  # the arm stretched out (all joints at zero) from its base
-                pts0 = d.points(np.zeros(mod.N))
-                reach.append(float(np.linalg.norm(pts0 - pts0[0], axis=1).max()))
+        reach = [d.reach for d in self._drawings if d is not None]
         half = 1.15 * max(reach + [float(np.abs(pts - center).max()), 1e-3])
         return {
             "scenario": self.scenario.name,
