@@ -123,3 +123,20 @@ def test_contact_closes_on_the_push_holds_the_slave_at_the_wall_and_opens_on_the
     assert np.all(pen > 0.0) and np.all(pen < 0.03)  # held at the wall: f_n / k of a few N on 1000 N/m
     assert np.allclose(pen, f[hold] / 1000.0, atol=1e-3)  # the penetration is the spring's (b_e xd small)
     assert np.all(r["f_e"][r.t > 14.0] == 0.0)
+
+
+def test_plant_analytic_keeps_the_wall_and_an_always_touched_one_is_the_spring():
+    """``reproduce --plant analytic`` keeps ``[plant.wall]`` as the penalty wall; contact_wall's (touched from
+    the start, pushed on) then matches the attached spring (8) up to the plate mass m_e = 0.1 kg it lacks
+    (measured over the full 10 s: 0.19 mm in x_s, 0.19 N of 64 N in f_e)."""
+    from teleadapt.reproduce import _with_plant
+    from teleadapt.scenarios.schema import PlantSpec
+
+    sc = ta.load_scenario(ta.builtin_scenario("contact_wall"))
+    on = _with_plant(sc, "analytic", "numpy")
+    assert on.plant.kind == "analytic" and on.plant.wall == sc.plant.wall
+    wall = ta.simulate(on, "proposed", duration=2.0)
+    spring = ta.simulate(dataclasses.replace(sc, plant=PlantSpec()), "proposed", duration=2.0)
+    assert np.all(wall["f_e"][1:, 0] > 0.0)  # never leaves the wall
+    assert np.abs(wall["x_s"] - spring["x_s"]).max() < 1e-3
+    assert np.abs(wall["f_e"] - spring["f_e"]).max() < 0.05 * np.abs(spring["f_e"]).max()
