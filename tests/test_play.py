@@ -53,13 +53,12 @@ def test_drawn_tool_point_is_the_true_task_position(name):
 
 def test_live_loop_is_the_batch_loop(free_motion):
     """Without the hand, the live loop's samples, in chunks of any size, are the compiled run's: the 1 kHz
-    free motion's state after 1.5 s is the same to the last bit of rounding (1e-12)."""
-    from teleadapt.fast.engine import as_sampled
-
-    sc = resolve_scenario(as_sampled(free_motion))
+    free motion (master and slave start 0.2 m apart) after 1.5 s is the same to rounding (1e-12)."""
+    s = LiveSession(free_motion)
+    sc = s.scenario  # sampled at 1 kHz, the operator's scripted force left out (the hand replaces it)
+    assert np.linalg.norm(np.array(sc.master.x0) - np.array(sc.slave.x0)) > 0.1
     ref = simulate_compiled(sc, "proposed", duration=1.5)
-    s = LiveSession(sc)
-    s.view(s.bm, s.sm, "hand_on")[:] = 0.0  # the scenario's own operator force, no hand
+    s.view(s.bm, s.sm, "hand_on")[:] = 0.0  # no hand: the loop the batch runs
     for chunk in (1, 7, 100, 392, 1000):
         s.advance(chunk)
     assert s.k == 1500

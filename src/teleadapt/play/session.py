@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..interaction.forces import ZeroForce
 from ..scenarios.catalog import BUILTIN_SCENARIOS, builtin_path
 from ..scenarios.schema import ScenarioError, load_scenario
 from .geometry import ArmDrawing
@@ -38,7 +39,7 @@ LIMITS = {
     "delay_ms": (0.0, 500.0),  # one-way delay of each direction [ms]
     "alpha": (0.05, 20.0),  # [1/s]
     "K": (1.0, 2000.0),  # feedback gain, both sides [N m s/rad per task unit, as gains.K_m]
-    "L_k": (0.0, 5.0),  # kinematic adaptation gain, both sides
+    "L_k": (0.0, 100.0),  # kinematic adaptation gain, both sides
 }
 #: Largest distance [task unit] between master and slave before a run is called diverged (stopped and
 #: reported; reset starts it again), for a robot drawn without a chain; with one it is the arm's reach.
@@ -82,6 +83,9 @@ def _playable(sc):
 
     if sc.plant.kind != "analytic":  # the compiled engine integrates the analytic plant (a wall stays a wall)
         sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="analytic"))
+    # the person is the operator: the file's own f_h*(t) (a push the paper's studies script) is left out
+    it = dataclasses.replace(sc.master.interaction, force=ZeroForce(sc.master.robot.m))
+    sc = dataclasses.replace(sc, master=dataclasses.replace(sc.master, interaction=it))
     return resolve_scenario(as_sampled(sc))
 
 
@@ -115,7 +119,7 @@ class LiveSession:
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
                 raise PlayError(name, f"must be a finite number >= 0, got {v!r}")
         self.hand_k, self.hand_b = float(hand_k), float(hand_b)
-        self._prepared = {}
+        self._prepared: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.settings = Settings(
             controller=self._check_controller(controller),
             delay_ms=0.0,
@@ -162,7 +166,8 @@ class LiveSession:
         self.held = np.full(2, -1, np.int64)
         self.loop.live_init(self.bm, self.bs, self.msg_m, self.msg_s)
         self.k = 0
-        self.status, self.failure = "running", None
+        self.status: str = "running"
+        self.failure: str | None = None
         self.x0_m = self.view(self.bm, self.sm, "x_true").copy()
         self.hand = self.x0_m.copy()
         self._set_hand_force()

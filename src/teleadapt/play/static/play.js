@@ -46,7 +46,7 @@
   // -- views: one canvas per pair of task axes ---------------------------------------------------------
   function makeView(axes, labels, center, half) {
     const canvas = document.createElement("canvas");
-    canvas.width = axes.length === 1 || labels.length === 2 ? 560 : 400;
+    canvas.width = axes.length === 1 || labels.length === 2 ? 540 : 400;
     canvas.height = canvas.width;
     canvas.title = `drag: the hand in ${axes.map((a) => labels[a]).join("-")}`;
     $("canvases").appendChild(canvas);
