@@ -16,7 +16,7 @@ import pytest
 
 from teleadapt.fast.engine import simulate_compiled
 from teleadapt.play.geometry import ArmDrawing
-from teleadapt.play.session import LIMITS, LiveSession, PlayError, default_scenario_path, load_play_scenario
+from teleadapt.play.session import LiveSession, PlayError, default_scenario_path, load_play_scenario
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import ScenarioError, load_scenario
 from teleadapt.sim.build import resolve_scenario, side_models
@@ -170,13 +170,18 @@ def test_bad_hand_positions_are_refused(session, x):
 
 
 def test_good_settings_take_effect_in_the_buffers(session):
+    """The scenario's gains stand until the page sets one; then it is value * I on both sides, kept by reset."""
+    sc = session.scenario
+    np.testing.assert_array_equal(session.view(session.bs, session.ss, "L_k"), np.ravel(sc.gains["L_sk"]))
     session.apply("alpha", "4.5")
     session.apply("K", 120)
     session.apply("L_k", 0)
     assert session.view(session.bm, session.sm, "alpha")[0] == 4.5
     assert session.view(session.bs, session.ss, "K")[0] == 120.0
     assert not session.view(session.bs, session.ss, "L_k").any()
-    assert LIMITS["delay_ms"] == (0.0, 500.0)
+    session.reset()
+    assert session.view(session.bm, session.sm, "alpha")[0] == 4.5
+    assert not session.view(session.bm, session.sm, "L_k").any()
 
 
 def test_a_failed_run_is_reported_and_reset(session):

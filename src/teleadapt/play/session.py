@@ -104,12 +104,14 @@ class LiveSession:
     """A live run of scenario ``sc`` under the controllers of :data:`CONTROLLERS`.
 
     ``advance(steps)`` runs ``steps`` samples of ``dt`` [s]; ``frame()`` is what the page draws.  After a
-    failure (singular ``J_hat``, a non-finite state, or master and slave :data:`DIVERGED_ERROR` apart)
-    ``status`` is ``"failed"`` and ``failure`` says when and why; :meth:`reset` starts again.
+    failure (singular ``J_hat``, a non-finite state, or master and slave further apart than the arm's
+    reach) ``status`` is ``"failed"`` and ``failure`` says when and why; :meth:`reset` starts again.
+    The scenario's own gains stay as they are (matrices, per side) until the page sets one; a gain set
+    from the page is ``value * I`` on both sides.
     """
 
     def __init__(self, sc, controller: str = "proposed", hand_k: float = HAND_K, hand_b: float = HAND_B):
-        from ..fast.engine import loop_module
+        from ..fast.engine import _prepare
 
         self.scenario = _playable(sc)
         sc = self.scenario
@@ -120,6 +122,7 @@ class LiveSession:
                 raise PlayError(name, f"must be a finite number >= 0, got {v!r}")
         self.hand_k, self.hand_b = float(hand_k), float(hand_b)
         self._prepared: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._set_by_page: set[str] = set()  # the gains the page has set (written into every reset)
         self.settings = Settings(
             controller=self._check_controller(controller),
             delay_ms=0.0,
@@ -132,10 +135,8 @@ class LiveSession:
             chain = spec.robot.chain
             self._drawings.append(None if chain is None else ArmDrawing(chain, spec.robot.values(spec.parameters)))
         self.reach = max([d.reach for d in self._drawings if d is not None], default=DIVERGED_ERROR)
-        from ..sim.build import build_sampled
-
-        master, slave, _, _ = build_sampled(sc, self.settings.controller)
-        self.loop, self.sm, self.ss = loop_module(master.model, slave.model)
+        self.loop, self.sm, self.ss, _, _, bm, bs = _prepare(sc, self.settings.controller)
+        self._prepared[self.settings.controller] = (bm, bs)
         self.task_labels = tuple(sc.master.robot.task_labels)
         self.task_unit = sc.task_unit
         self.reset()
@@ -178,11 +179,15 @@ class LiveSession:
         return b[off : off + size]
 
     def _write_gains(self) -> None:
+        """The gains the page has set, into both sides' law slots (``value * I`` for a matrix)."""
         s = self.settings
         for b, mod in ((self.bm, self.sm), (self.bs, self.ss)):
-            self.view(b, mod, "alpha")[:] = s.alpha
-            self.view(b, mod, "K")[:] = (s.K * np.eye(mod.MT)).ravel()
-            self.view(b, mod, "L_k")[:] = (s.L_k * np.eye(mod.W)).ravel()
+            if "alpha" in self._set_by_page:
+                self.view(b, mod, "alpha")[:] = s.alpha
+            if "K" in self._set_by_page:
+                self.view(b, mod, "K")[:] = (s.K * np.eye(mod.MT)).ravel()
+            if "L_k" in self._set_by_page:
+                self.view(b, mod, "L_k")[:] = (s.L_k * np.eye(mod.W)).ravel()
 
     def _set_hand_force(self) -> None:
         """The hand's spring-damper into the master's buffer (the plant's ``hand_*`` slots)."""
@@ -225,6 +230,7 @@ class LiveSession:
             raise PlayError(field, f"must be a number in [{low:g}, {high:g}], got {value!r}")
         setattr(self.settings, field, v)
         if field != "delay_ms":
+            self._set_by_page.add(field)
             self._write_gains()
 
     def _switch_controller(self, name: str) -> None:
