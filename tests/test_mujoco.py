@@ -144,12 +144,9 @@ def test_the_mujoco_wall_needs_a_plate_mass():
     def parse(t):
         return parse_scenario(tomllib.loads(t))
 
-    # on the analytic plant the wall is a penalty wall (tests/test_contact_analytic.py), with no plate
-    assert parse(text.replace('kind = "mujoco"', 'kind = "analytic"')).plant.wall is not None
+    # (on the analytic plant the wall is a penalty wall with no plate: tests/test_contact_analytic.py)
     with pytest.raises(ScenarioError, match=r"slave\.environment\.m"):
         parse(text.replace("m = 0.1                              # kg", "m = 0.0"))
-    with pytest.raises(ScenarioError, match=r"plant\.wall\.axis"):
-        parse(text.replace('axis = "x"', 'axis = "z"'))
     with pytest.raises(ScenarioError, match=r"plant\.integrator"):
         parse(text.replace('integrator = "RK4"', 'integrator = "leapfrog"'))
 

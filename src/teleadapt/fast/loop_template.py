@@ -56,6 +56,16 @@ def _arrive(d, k, arrivals, steps):
         arrivals[k + off] = max(arrivals[k + off], k)
 
 
+def _step_controllers(bm, bs, msg_m, msg_s):
+    """Both controllers step with the peer message each holds (``msg_s``: the slave's, read by the master);
+    False if an estimated Jacobian is singular."""
+    _copy(msg_s, 0, bm, SM.M_XP, SM.MT)
+    _copy(msg_s, SS.MT, bm, SM.M_XDP, SM.MT)
+    _copy(msg_m, 0, bs, SS.M_XP, SS.MT)
+    _copy(msg_m, SM.MT, bs, SS.M_XDP, SS.MT)
+    return SM.controller_step(bm) and SS.controller_step(bs)
+
+
 def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, metrics, d_m, d_s):
     """Advance one master-slave run ``steps`` samples of ``dt`` [s]; returns ``(status, sample)``.
 
@@ -108,11 +118,7 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
         if arr_s[k] > held_s:
             held_s = arr_s[k]
             _copy(ring_s[held_s % ring_len_s], 0, msg_s, 0, 2 * SS.MT)
-        _copy(msg_s, 0, bm, SM.M_XP, SM.MT)
-        _copy(msg_s, SS.MT, bm, SM.M_XDP, SM.MT)
-        _copy(msg_m, 0, bs, SS.M_XP, SS.MT)
-        _copy(msg_m, SM.MT, bs, SS.M_XDP, SS.MT)
-        if not (SM.controller_step(bm) and SS.controller_step(bs)):
+        if not _step_controllers(bm, bs, msg_m, msg_s):
             status = SINGULAR
             break
         e2 = 0.0
@@ -210,11 +216,7 @@ def live_advance(bm, bs, k0, steps, dt, substeps, delay_m, delay_s, ring_m, ring
         if k - delay_s > held[1]:
             held[1] = k - delay_s
             _copy(ring_s[held[1] % rows_s], 0, msg_s, 0, 2 * SS.MT)
-        _copy(msg_s, 0, bm, SM.M_XP, SM.MT)
-        _copy(msg_s, SS.MT, bm, SM.M_XDP, SM.MT)
-        _copy(msg_m, 0, bs, SS.M_XP, SS.MT)
-        _copy(msg_m, SM.MT, bs, SS.M_XDP, SS.MT)
-        if not (SM.controller_step(bm) and SS.controller_step(bs)):
+        if not _step_controllers(bm, bs, msg_m, msg_s):
             status = SINGULAR
             break
         _copy(bm, SM.X_EST, ring_m[k % rows_m], 0, 2 * SM.MT)
