@@ -158,13 +158,13 @@ def test_a_drag_moves_the_master_within_a_second_and_the_slave_follows(tab, shot
     f0 = tab.frame()
     target = tab.drag([-0.10, 0.12])
     t_release = tab.frame()["t"]
-    tab.page.wait_for_function(
-        f"Math.hypot(window.state.frame.master.x[0] - {f0['master']['x'][0]}, "
-        f"window.state.frame.master.x[1] - {f0['master']['x'][1]}) > 0.05",
-        timeout=5000,
-    )
-    moved_at = tab.frame()["t"]
-    assert moved_at - t_release < 1.0  # simulated time runs with the wall clock (previous test)
+    for side in ("master", "slave"):  # both arms visibly move (5 cm) within a second of the drag
+        x0 = f0[side]["x"]
+        tab.page.wait_for_function(
+            f"Math.hypot(window.state.frame.{side}.x[0] - {x0[0]}, window.state.frame.{side}.x[1] - {x0[1]}) > 0.05",
+            timeout=5000,
+        )
+        assert tab.frame()["t"] - t_release < 1.0, side  # simulated time runs with the wall clock (first test)
     tab.wait_sim(3.0)
     f = tab.frame()
     assert f["hand"] == pytest.approx(target, abs=2e-3)
