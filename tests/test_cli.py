@@ -148,6 +148,9 @@ def test_bench_targets_are_judged_against_the_issue_limits():
         "contact_40s_ms": True,
         "contact_40s_ratio": False,
         "batch_steps_per_s": True,
+        "step_6dof_vs_pinocchio": None,  # no peer figure in this result
     }
+    res["controller_step"][1]["ratio_pinocchio"] = 3.0
+    assert {t["target"]: t["met"] for t in _targets(res)}["step_6dof_vs_pinocchio"] is False
     res["controller_step"].pop()
     assert {t["target"]: t["met"] for t in _targets(res)}["step_6dof_us"] is None  # --quick: not measured

@@ -33,7 +33,9 @@ TARGETS = (
     ("step_6dof_us", "6-DOF controller step callable from Python [us]", 5.0, "max"),
     ("contact_40s_ms", "40 s contact motion at 1 kHz after warm-up [ms]", 10.0, "max"),
     ("contact_40s_ratio", "40 s contact motion, speed-up over NumPy in the same run", 100.0, "min"),
-    ("batch_steps_per_s", "2-DOF closed-loop batch throughput [steps/s]", 2e7, "min"),
+    # issue 5 asked for 2e7 robot-steps/s; a closed-loop step advances two robots, so 1e7 closed-loop steps/s
+    ("batch_steps_per_s", "2-DOF closed-loop batch throughput [closed-loop steps/s = 2 robot-steps/s]", 1e7, "min"),
+    ("step_6dof_vs_pinocchio", "6-DOF step, speed-up over the Pinocchio peer called from Python", 4.0, "min"),
 )
 
 
@@ -59,7 +61,22 @@ def _wall(fn, repeats: int) -> float:
     return statistics.median(out)
 
 
-def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) -> dict:
+def _peer_us(description, values: dict, gravity: float, q0, calls: int) -> float | None:
+    """The Pinocchio peer's step (:mod:`teleadapt.bench.peer`) on the same robot [us]; None without Pinocchio."""
+    from .peer import PinocchioSlotineLi, pinocchio_model
+
+    try:
+        model = pinocchio_model(description, values, gravity)
+    except (ImportError, ValueError):
+        return None
+    S, _ = description.chain.task_map(values)
+    peer = PinocchioSlotineLi(model, S)
+    q, qd = np.array(q0, float), np.full(len(q0), 0.01)
+    x_peer, xd_peer = np.zeros(len(S)), np.full(len(S), 0.01)
+    return _per_call_us(lambda: peer.step(q, qd, x_peer, xd_peer), calls)
+
+
+def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say, peer=None) -> dict:
     from ..control.sampled import SampledPEB
     from ..fast.controller import CompiledSampledPEB
     from ..sim.signals import Measurement, Message
@@ -74,17 +91,22 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) 
     rng = np.random.default_rng(0)
     q = np.array(q0, float) + rng.normal(0.0, 1e-3, n)
     meas = Measurement(q=q, x=np.array(x0, float) + 1e-3)
-    peer = Message(x=np.array(x0, float), xd=np.full(m, 0.01))
-    y = np.concatenate([meas.q, meas.x, peer.x, peer.xd])
+    peer_msg = Message(x=np.array(x0, float), xd=np.full(m, 0.01))
+    y = np.concatenate([meas.q, meas.x, peer_msg.x, peer_msg.xd])
     st_fast.step_packed(y)  # compiles (or loads) step_packed
     # Every call repeats one sample's computation on an evolving state; the estimates drift by the
     # update laws, which is the work a real step does.
-    ref_us = _per_call_us(lambda: ref.step(0.0, meas, peer, st_ref), max(calls // 20, 200))
+    ref_us = _per_call_us(lambda: ref.step(0.0, meas, peer_msg, st_ref), max(calls // 20, 200))
     packed_us = _per_call_us(lambda: st_fast.step_packed(y), calls)
-    step_us = _per_call_us(lambda: fast.step(0.0, meas, peer, st_fast), calls)
+    step_us = _per_call_us(lambda: fast.step(0.0, meas, peer_msg, st_fast), calls)
+    peer_us = None
+    if peer is not None:
+        description, values, gravity = peer
+        peer_us = _peer_us(description, values, gravity, q0, max(calls // 10, 200))
+    versus = "" if peer_us is None else f" | Pinocchio peer {peer_us:6.1f} us: x{peer_us / packed_us:,.1f}"
     say(
         f"  step {label}: NumPy {ref_us:8.1f} us | compiled {packed_us:6.3f} us packed, {step_us:6.3f} us "
-        f"via Measurement | x{ref_us / packed_us:,.0f}"
+        f"via Measurement | x{ref_us / packed_us:,.0f}{versus}"
     )
     return {
         "model": label,
@@ -96,6 +118,8 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say) 
         "compiled_packed_us": packed_us,
         "compiled_measurement_us": step_us,
         "ratio": ref_us / packed_us,
+        "pinocchio_us": peer_us,
+        "ratio_pinocchio": None if peer_us is None else peer_us / packed_us,
         "warmup_s": warm,
     }
 
@@ -128,6 +152,7 @@ def _controller_steps(quick: bool, say) -> list[dict]:
                 x0["theta_hat_mk"],
                 calls,
                 say,
+                peer=(sc.master.robot, sc.master.robot.values(sc.master.parameters), sc.gravity),
             )
         )
     if not quick:
@@ -139,7 +164,8 @@ def _controller_steps(quick: bool, say) -> list[dict]:
         q0 = np.array(desc.home, float)
         p = model.parameter_vector(desc.values({}))
         th_d, th_k = model.theta_d(p), model.theta_k(p)
-        out.append(_step_case("6-DOF", law, 1e-3, q0, model.h(q0, p), th_d, th_k, calls, say))
+        peer = (desc, desc.values({}), 9.81)
+        out.append(_step_case("6-DOF", law, 1e-3, q0, model.h(q0, p), th_d, th_k, calls, say, peer=peer))
     return out
 
 
@@ -267,6 +293,9 @@ def _targets(res: dict) -> list[dict]:
         "contact_40s_ms": res["contact_motion_1khz"]["compiled_metrics_only_s"] * 1e3,
         "contact_40s_ratio": res["contact_motion_1khz"]["ratio_metrics_only"],
         "batch_steps_per_s": max(b["steps_per_s"] for b in res["batch"]),
+        "step_6dof_vs_pinocchio": next(
+            (c.get("ratio_pinocchio") for c in res["controller_step"] if c["model"] == "6-DOF"), None
+        ),
     }
     out = []
     for key, what, limit, sense in TARGETS:
@@ -306,7 +335,8 @@ def run_suite(quick: bool = False, say=print) -> dict:
     for t in res["targets"]:
         v = "not measured (--quick)" if t["value"] is None else f"{t['value']:,.3g}"
         mark = "-" if t["met"] is None else ("met" if t["met"] else "NOT met")
-        say(f"  target {t['what']}: {v} ({'<=' if t['target'].endswith(('us', 'ms')) else '>='} {t['limit']:g}) {mark}")
+        sense = "<=" if t["target"].endswith(("us", "ms")) else ">="
+        say(f"  target {t['what']}: {v} ({sense} {t['limit']:g}) {mark}")
     res["meta"]["wall_s"] = time.perf_counter() - t0
     return res
 
