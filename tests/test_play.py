@@ -187,12 +187,13 @@ def test_good_settings_take_effect_in_the_buffers(session):
 def test_a_failed_run_is_reported_and_reset(session):
     """A state that is no longer finite stops the run with its time and cause; reset starts again."""
     session.advance(100)
-    session.view(session.bs, session.ss, "qd")[:] = np.inf
+    session.view(session.bs, session.ss, "qd")[:] = np.nan
     session.advance(100)
     f = session.frame()
     assert f["status"] == "failed" and "non-finite" in f["failure"] and "t = 0.1" in f["failure"]
     assert session.advance(100) == 0
-    json.dumps(f)  # the page still gets a frame it can parse (no NaN tokens)
+    json.dumps(f, allow_nan=False)  # the page still gets a frame it can parse (JSON has no NaN)
+    assert None in f["slave"]["theta_hat_k"] or None in f["f_e"] or None in sum(f["slave"]["points"], [])
     session.reset()
     assert session.status == "running" and session.k == 0
     session.advance(100)

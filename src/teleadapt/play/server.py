@@ -59,8 +59,13 @@ class PlayServer:
             return
         self.active += 1
         try:
-            session = await asyncio.to_thread(self.make_session)
-            await ws.send_json({"type": "hello", **session.describe()})
+            try:
+                session = await asyncio.to_thread(self.make_session)
+            except Exception as exc:  # a scenario the server cannot run: say so on the page
+                await _send(ws, _error("session", f"cannot start a session: {exc}"))
+                await ws.close()
+                return
+            await _send(ws, {"type": "hello", **session.describe()})
             await self._run(ws, session)
         except _Gone:
             pass
@@ -128,7 +133,7 @@ class _Gone(Exception):
 
 async def _send(ws, obj: dict) -> None:
     try:
-        await ws.send_text(json.dumps(obj))
+        await ws.send_text(json.dumps(obj, allow_nan=False))
     except Exception as exc:  # the socket closed under us
         raise _Gone from exc
 

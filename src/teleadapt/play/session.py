@@ -48,6 +48,17 @@ HAND_K, HAND_B = 300.0, 10.0  # the hand's spring [N/m] and damper [N s/m] by de
 _RING = 1024  # messages kept per sender: more than the largest delay in samples (500 ms at 1 kHz)
 
 
+def _finite(obj):
+    """``obj`` (dicts, lists, numbers) with every NaN or infinity replaced by None."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 class PlayError(ValueError):
     """A value from the page that cannot be used: ``field`` and a message with the allowed range."""
 
@@ -288,7 +299,11 @@ class LiveSession:
         return drawing.points(self.view(b, mod, "q")).tolist()
 
     def frame(self) -> dict:
-        """The state as JSON-ready numbers: positions [task unit], forces [N], estimates, status."""
+        """The state as JSON-ready numbers: positions [task unit], forces [N], estimates, status (a number
+        that is not finite, after a failure, is None: JSON has no NaN)."""
+        return _finite(self._frame())
+
+    def _frame(self) -> dict:
         bm, bs, sm, ss = self.bm, self.bs, self.sm, self.ss
         x_m, x_s = self.view(bm, sm, "x_true"), self.view(bs, ss, "x_true")
         xd_m = self.view(bm, sm, "xd_true")

@@ -6,6 +6,8 @@
   const $ = (id) => document.getElementById(id);
   const COLORS = { master: "#2b6cb0", slave: "#dd7a1f", hand: "#2f9e44", contact: "#c0392b", wall: "#5a6472" };
   const WINDOW_S = 10; // seconds of history in the plots
+  const norm = (v) => Math.sqrt(v.reduce((a, x) => a + x * x, 0)); // null (not finite) gives NaN: not drawn
+  const fmt = (v) => (v === null ? "—" : v.toFixed(3));
   const state = {
     connected: false, hello: null, frame: null, frames: 0, error: null, errors: [], oks: [], full: null,
     rtt_ms: null, views: [], trace: [], // trace: the last 2000 frames' (t, x_m, x_s, contact)
@@ -135,8 +137,8 @@
     $("status").textContent =
       `controller: ${f.controller}\ndelay: ${f.settings.delay_ms} ms each way\n` +
       `contact: ${f.contact === null ? "no wall" : f.contact ? "closed" : "open"}\n` +
-      `θ̂k master: ${f.master.theta_hat_k.map((v) => v.toFixed(3)).join(", ")}\n` +
-      `θ̂k slave: ${f.slave.theta_hat_k.map((v) => v.toFixed(3)).join(", ")}`;
+      `θ̂k master: ${f.master.theta_hat_k.map(fmt).join(", ")}\n` +
+      `θ̂k slave: ${f.slave.theta_hat_k.map(fmt).join(", ")}`;
     if (f.status === "failed") showMessage(f.failure, false);
     draw(f);
     plots();
@@ -166,8 +168,6 @@
   $("pause").addEventListener("click", () => send({ type: "pause", value: !(state.frame && state.frame.paused) }));
 
   // -- drawing ----------------------------------------------------------------------------------------
-  const norm = (v) => Math.sqrt(v.reduce((a, x) => a + x * x, 0));
-
   function arrow(ctx, from, to, color) {
     const dx = to[0] - from[0], dy = to[1] - from[1];
     const len = Math.hypot(dx, dy);
