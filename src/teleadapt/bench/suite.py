@@ -166,6 +166,31 @@ def _controller_steps(quick: bool, say) -> list[dict]:
         th_d, th_k = model.theta_d(p), model.theta_k(p)
         peer = (desc, desc.values({}), 9.81)
         out.append(_step_case("6-DOF", law, 1e-3, q0, model.h(q0, p), th_d, th_k, calls, say, peer=peer))
+        out.extend(_urdf_steps(calls, say))
+    return out
+
+
+def _urdf_steps(calls: int, say) -> list[dict]:
+    """The published Panda (7 joints) and UR5 (6) of the ``panda_ur5`` scenario, on the numeric RNEA path
+    that URDF robots take (how the step grows with the joints on that path)."""
+    from ..fast import as_sampled
+    from ..scenarios.catalog import builtin_path
+    from ..scenarios.schema import load_scenario
+    from ..sim.build import build_sampled, initial_state
+
+    sc = as_sampled(load_scenario(builtin_path("panda_ur5")))
+    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed")
+    x0 = initial_state(sc)
+    out = []
+    for side, ctrl, tag, spec, label in (
+        (master, ctrl_m, "m", sc.master, "7-DOF Panda URDF (RNEA path)"),
+        (slave, ctrl_s, "s", sc.slave, "6-DOF UR5 URDF (RNEA path)"),
+    ):
+        q0 = x0[f"q_{tag}"]
+        x = side.model.h(q0, side.plant.p)
+        peer = (spec.robot, spec.robot.values(spec.parameters), sc.gravity)
+        th_d, th_k = x0[f"theta_hat_{tag}d"], x0[f"theta_hat_{tag}k"]
+        out.append(_step_case(label, ctrl.law, sc.timing.dt, q0, x, th_d, th_k, calls // 4, say, peer=peer))
     return out
 
 
@@ -221,7 +246,7 @@ def _batch(quick: bool, say) -> list[dict]:
     ref_rate = steps / _wall(lambda: simulate(one, "proposed", duration=T), 1)
     rng = np.random.default_rng(1)
     out = []
-    for B in (1, 100, 1000) if quick else (1, 100, 10000):
+    for B in (1, 100, 1000) if quick else (1, 100, 1000, 10000):
         runs = [
             dataclasses.replace(
                 base,
