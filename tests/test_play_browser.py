@@ -264,3 +264,20 @@ def test_ctrl_c_stops_the_server_cleanly():
     out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0, out
     assert "stopped" in out and "Traceback" not in out
+
+
+def test_a_port_in_use_is_named():
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        res = subprocess.run(
+            [sys.executable, "-m", "teleadapt.cli", "play", "--port", str(port)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    assert res.returncode == 2, res
+    assert f"could not listen on 127.0.0.1:{port}" in res.stderr and "Traceback" not in res.stderr

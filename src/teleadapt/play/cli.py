@@ -70,6 +70,14 @@ def _play(args) -> int:
         server.run()
     except KeyboardInterrupt:  # uvicorn shuts down on Ctrl-C, then raises the signal again for its caller
         pass
+    except SystemExit:  # uvicorn exits when it cannot start (its own line says why)
+        pass
+    if not server.started:
+        print(
+            f"teleadapt play: could not listen on {args.host}:{args.port} (in use? --port 0 picks a free one)",
+            file=sys.stderr,
+        )
+        return 2
     print("teleadapt play: stopped", flush=True)
     return 0
 
