@@ -205,6 +205,30 @@ def test_compiled_step_projects_like_sampled_peb_when_the_boxes_bind():
     assert on_bound > 50  # the boxes really bind
 
 
+def test_a_sensor_at_rest_leaves_no_subnormal_numbers_in_either_step():
+    """An encoder at rest repeats its reading exactly: the filtered velocities decay to zero, not into
+    the subnormal numbers (where, rounded, they stayed at 5e-324 and made every step several times slower)."""
+    sc = _scenario("contact_motion")
+    master, _, ctrl, _ = build_sampled(sc, "proposed")
+    fast = CompiledSampledPEB.from_sampled(ctrl)
+    x0 = initial_state(sc)
+    q0 = x0["q_m"]
+    h0 = master.model.h(q0, master.p)
+    st_ref = ctrl.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    st_fast = fast.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    meas = Measurement(q=q0 + 1e-3, x=h0 + 1e-3)  # one step away from the initial reading, then at rest
+    peer = Message(x=h0, xd=np.full(2, 0.01))
+    for k in range(3000):  # 0.73 ** 2400 < 5e-324: without the flush, the decay ends subnormal
+        ctrl.step(k * ctrl.dt, meas, peer, st_ref)
+        fast.step(k * ctrl.dt, meas, peer, st_fast)
+    tiny = np.finfo(float).tiny  # the smallest normal number
+    for name, v in (("NumPy qd_est", st_ref.qd_est), ("NumPy xd_sensor", st_ref.xd_sensor)):
+        assert np.all(v == 0.0), (name, v)
+    subnormal = (st_fast.buffer != 0.0) & (np.abs(st_fast.buffer) < tiny)
+    assert not np.any(subnormal), [k for k, (o, n) in st_fast.module.LAYOUT.items() if np.any(subnormal[o : o + n])]
+    np.testing.assert_allclose(st_fast.tau, st_ref.tau, rtol=1e-11, atol=1e-13)
+
+
 def test_compiled_step_raises_on_singular_jacobian_estimate():
     sc = _scenario("contact_motion")
     _, _, ctrl, _ = build_sampled(sc, "proposed")

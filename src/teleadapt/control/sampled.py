@@ -43,6 +43,13 @@ from .peb import AdaptivePEB, Workspace
 
 __all__ = ["Measurement", "Message", "SampledState", "SampledPEB"]
 
+#: A filtered velocity or acceleration below this magnitude is set to zero.  A sensor at rest repeats its
+#: reading exactly (an encoder's quantized value), so the filter state decays geometrically into the
+#: subnormal numbers and, rounded, stays at the smallest one for ever; every operation on a subnormal costs
+#: tens to hundreds of cycles (the compiled 2-DOF step took 1.7 us instead of 0.3 us).  1e-150 keeps even
+#: products of two filtered values normal; it is far below any velocity a sensor can resolve.
+TINY = 1e-150
+
 
 @dataclass
 class SampledState:
@@ -146,11 +153,14 @@ class SampledPEB:
 
     @staticmethod
     def _filtered_difference(a: float, y, y_prev, v, dt: float, scratch) -> None:
-        """``v = a v + (1 - a) (y - y_prev) / dt`` in place."""
+        """``v = a v + (1 - a) (y - y_prev) / dt`` in place; an entry below :data:`TINY` becomes zero."""
         np.subtract(y, y_prev, out=scratch)
         scratch *= (1.0 - a) / dt
         v *= a
         v += scratch
+        np.abs(v, out=scratch)  # flush (see TINY), without a mask array: v *= (|v| >= TINY)
+        np.greater_equal(scratch, TINY, out=scratch)
+        v *= scratch
 
     def step(
         self, t: float, meas: Measurement, received: Message, state: SampledState

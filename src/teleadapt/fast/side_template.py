@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 # --- template ---
+TINY = 1e-150  # control.sampled.TINY: filtered values below it are flushed to zero
 LAYOUT = {}
 _end = [0]
 
@@ -440,10 +441,14 @@ def lyapunov(b, o_thd, o_thk):
 
 # -- the sampled controller (control.sampled.SampledPEB) -----------------------------------------------
 def filtered_difference(b, a, o_y, o_y_prev, o_v, size, dt):
-    """``v = a v + (1 - a) (y - y_prev) / dt``."""
+    """``v = a v + (1 - a) (y - y_prev) / dt``; an entry below ``TINY`` becomes (signed) zero, as in
+    ``SampledPEB._filtered_difference`` (no subnormal state at rest)."""
     g = (1.0 - a) / dt
     for i in range(size):
-        b[o_v + i] = b[o_v + i] * a + (b[o_y + i] - b[o_y_prev + i]) * g
+        v = b[o_v + i] * a + (b[o_y + i] - b[o_y_prev + i]) * g
+        if abs(v) < TINY:
+            v *= 0.0
+        b[o_v + i] = v
 
 
 def controller_init(b):
