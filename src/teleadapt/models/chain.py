@@ -323,8 +323,10 @@ def chain_arm(
     h = [tip[a] for a in task_axes]
     G = [red(tr.dq(U, k)) for k in range(n)]
     dM = [[[red(tr.dq(M[a][b], k)) for b in range(n)] for a in range(n)] for k in range(n)]
+    # reduced too: the three derivatives cancel in part, and in floating point leave round-off terms (for the
+    # UR5-like arm they were half of C and of Y_d, 56 % of Y_d's generated source)
     C = [
-        [sum(((dM[i][k][j] + dM[j][k][i] - dM[k][i][j]) * tr.qd[i] for i in range(n)), zero) / 2 for j in range(n)]
+        [red(sum(((dM[i][k][j] + dM[j][k][i] - dM[k][i][j]) * tr.qd[i] for i in range(n)), zero) / 2) for j in range(n)]
         for k in range(n)
     ]
     J = [[red(tr.dq(hr, k)) for k in range(n)] for hr in h]
