@@ -14,7 +14,9 @@ Units
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
 import platform
 import statistics
@@ -61,8 +63,29 @@ def _wall(fn, repeats: int) -> float:
     return statistics.median(out)
 
 
-def _peer_us(description, values: dict, gravity: float, q0, calls: int) -> float | None:
-    """The Pinocchio peer's step (:mod:`teleadapt.bench.peer`) on the same robot [us]; None without Pinocchio."""
+def _cycle(items: list):
+    """A function returning the next of ``items`` at every call, round and round."""
+    it = itertools.cycle(items)
+    return lambda: next(it)
+
+
+def _moving_samples(q0: np.ndarray, x0: np.ndarray, dt: float, count: int = 1000) -> list:
+    """``count`` samples ``(Measurement, Message)`` of a slow motion about ``q0``: every joint swings 0.05 rad
+    at 0.5 Hz, the task reading and the peer's message move 1 cm; velocities are not measured."""
+    from ..sim.signals import Measurement, Message
+
+    n, m = q0.size, x0.size
+    out = []
+    for k in range(count):
+        s, c = math.sin(math.pi * k * dt), math.cos(math.pi * k * dt)
+        meas = Measurement(q=q0 + 0.05 * s * np.linspace(1.0, 0.5, n), x=x0 + 0.01 * s)
+        out.append((meas, Message(x=x0 + 0.01 * c, xd=np.full(m, -0.01 * math.pi * s))))
+    return out
+
+
+def _peer_us(description, values: dict, gravity: float, samples: list, calls: int) -> float | None:
+    """The Pinocchio peer's step (:mod:`teleadapt.bench.peer`) on the same robot and samples [us], with the
+    joint velocity of the samples' motion; None without Pinocchio."""
     from .peer import PinocchioSlotineLi, pinocchio_model
 
     try:
@@ -71,9 +94,11 @@ def _peer_us(description, values: dict, gravity: float, q0, calls: int) -> float
         return None
     S, _ = description.chain.task_map(values)
     peer = PinocchioSlotineLi(model, S)
-    q, qd = np.array(q0, float), np.full(len(q0), 0.01)
-    x_peer, xd_peer = np.zeros(len(S)), np.full(len(S), 0.01)
-    return _per_call_us(lambda: peer.step(q, qd, x_peer, xd_peer), calls)
+    states = []
+    for (meas, msg), (after, _) in zip(samples, samples[1:] + samples[:1], strict=True):
+        states.append((meas.q, (after.q - meas.q) * 1e3, msg.x[: len(S)], msg.xd[: len(S)]))
+    nxt = _cycle(states)
+    return _per_call_us(lambda: peer.step(*nxt()), calls)
 
 
 def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say, peer=None) -> dict:
@@ -88,21 +113,19 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say, 
     st_fast = fast.init(q0, x0, th_d, th_k)
     warm = time.perf_counter() - t
     st_ref = ref.init(q0, x0, th_d, th_k)
-    rng = np.random.default_rng(0)
-    q = np.array(q0, float) + rng.normal(0.0, 1e-3, n)
-    meas = Measurement(q=q, x=np.array(x0, float) + 1e-3)
-    peer_msg = Message(x=np.array(x0, float), xd=np.full(m, 0.01))
-    y = np.concatenate([meas.q, meas.x, peer_msg.x, peer_msg.xd])
-    st_fast.step_packed(y)  # compiles (or loads) step_packed
-    # Every call repeats one sample's computation on an evolving state; the estimates drift by the
-    # update laws, which is the work a real step does.
-    ref_us = _per_call_us(lambda: ref.step(0.0, meas, peer_msg, st_ref), max(calls // 20, 200))
-    packed_us = _per_call_us(lambda: st_fast.step_packed(y), calls)
-    step_us = _per_call_us(lambda: fast.step(0.0, meas, peer_msg, st_fast), calls)
+    # The arm moves: every call takes the next of a cycle of samples of a slow sinusoid (a sensor at rest
+    # would time a different computation: zero velocities), and the estimates evolve by the update laws.
+    samples = _moving_samples(np.array(q0, float), np.array(x0, float), dt)
+    ys = [np.concatenate([meas.q, meas.x, msg.x, msg.xd]) for meas, msg in samples]
+    st_fast.step_packed(ys[0])  # compiles (or loads) step_packed
+    nxt_ref, nxt_y, nxt_fast = _cycle(samples), _cycle(ys), _cycle(samples)
+    ref_us = _per_call_us(lambda: ref.step(0.0, *nxt_ref(), st_ref), max(calls // 20, 200))
+    packed_us = _per_call_us(lambda: st_fast.step_packed(nxt_y()), calls)
+    step_us = _per_call_us(lambda: fast.step(0.0, *nxt_fast(), st_fast), calls)
     peer_us = None
     if peer is not None:
         description, values, gravity = peer
-        peer_us = _peer_us(description, values, gravity, q0, max(calls // 10, 200))
+        peer_us = _peer_us(description, values, gravity, samples, max(calls // 10, 200))
     versus = "" if peer_us is None else f" | Pinocchio peer {peer_us:6.1f} us: x{peer_us / packed_us:,.1f}"
     say(
         f"  step {label}: NumPy {ref_us:8.1f} us | compiled {packed_us:6.3f} us packed, {step_us:6.3f} us "
@@ -227,6 +250,66 @@ def _contact_motion(quick: bool, say) -> dict:
         "ratio_metrics_only": ref / bare,
         "warmup_s": warm,
     }
+
+
+def _part_loops(mod):
+    """Compiled loops that repeat one part of a closed-loop sample of side module ``mod`` ``n`` times."""
+    import numba
+
+    @numba.njit
+    def controller(b, n):
+        for _ in range(n):
+            mod.controller_step(b)
+
+    @numba.njit
+    def plant(b, n, t, dt, substeps):
+        for _ in range(n):
+            mod.advance(b, t, dt, substeps)
+
+    @numba.njit
+    def signals(b, n, t):
+        for _ in range(n):
+            mod.true_task(b, t)
+
+    return controller, plant, signals
+
+
+def _sample_breakdown(contact: dict, say) -> dict:
+    """Where one closed-loop sample of the contact motion goes [ns]: each side's controller step, plant
+    advance (RK4, the scenario's substeps) and true task signals, each repeated in a compiled loop from the
+    state the run has after 1 s (apart, these may sum to more than the sample in the run, which overlaps them)."""
+    from ..fast import as_sampled, prepare_batch
+    from ..scenarios.catalog import builtin_path
+    from ..scenarios.schema import load_scenario
+
+    sc = as_sampled(load_scenario(builtin_path("contact_motion")))
+    job = prepare_batch([sc], "proposed", duration=1.0)
+    job.run(threads=1)
+    dt, sub, reps = sc.timing.dt, sc.timing.substeps, 2000
+    parts: dict[str, float] = {}
+    for tag, mod, b0 in (("m", job.loop.SM, job.bm_all[0]), ("s", job.loop.SS, job.bs_all[0])):
+        controller, plant, signals = _part_loops(mod)
+        for name, fn, args in (
+            ("controller", controller, ()),
+            ("plant", plant, (1.0, dt, sub)),
+            ("signals", signals, (1.0,)),
+        ):
+            fn(b0.copy(), 2, *args)  # compile
+
+            def once(fn=fn, args=args):
+                fn(b0.copy(), reps, *args)
+
+            parts[f"{name}_{tag}_ns"] = _wall(once, 5) / reps * 1e9
+    sample = contact["compiled_metrics_only_s"] / (round(contact["duration_s"] / contact["dt_s"]) + 1) * 1e9
+    parts["parts_ns"] = sum(parts.values())
+    parts["sample_ns"] = sample
+    say(
+        f"  one contact-motion sample: {sample:.0f} ns in the run; apart, controllers {parts['controller_m_ns']:.0f} + "
+        f"{parts['controller_s_ns']:.0f} ns, plants (RK4 x {sub}) {parts['plant_m_ns']:.0f} + "
+        f"{parts['plant_s_ns']:.0f} ns, true task signals {parts['signals_m_ns']:.0f} + "
+        f"{parts['signals_s_ns']:.0f} ns: {parts['parts_ns']:.0f} ns (sensors, channel and metrics not timed)"
+    )
+    return parts
 
 
 def _batch(quick: bool, say) -> list[dict]:
@@ -354,6 +437,7 @@ def run_suite(quick: bool = False, say=print) -> dict:
     }
     res["controller_step"] = _controller_steps(quick, say)
     res["contact_motion_1khz"] = _contact_motion(quick, say)
+    res["sample_breakdown"] = _sample_breakdown(res["contact_motion_1khz"], say)
     res["batch"] = _batch(quick, say)
     res["second_process"] = _second_process(say)
     res["targets"] = _targets(res)
