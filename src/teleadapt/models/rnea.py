@@ -69,6 +69,32 @@ class ChainArrays(NamedTuple):
 
 
 # -- small vector helpers ---------------------------------------------------------------------------------
+# Products are loops, not ``@``: in compiled code ``@`` calls BLAS, whose per-call overhead (about 0.2 us)
+# made a 6-joint arm's task kernel cost 5 us for some forty 3 x 3 products.
+@njit(cache=True)
+def _mm(A, B):
+    """``A @ B`` for small matrices."""
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            for j in range(B.shape[1]):
+                out[i, j] += a * B[k, j]
+    return out
+
+
+@njit(cache=True)
+def _mv(A, x):
+    """``A @ x`` for a small matrix and a vector."""
+    out = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for k in range(A.shape[1]):
+            acc += A[i, k] * x[k]
+        out[i] = acc
+    return out
+
+
 @njit(cache=True)
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -92,7 +118,7 @@ def _joint_rotation(rot, axis, q):
     Ra[2, 0] = kz * kx * v - ky * s
     Ra[2, 1] = kz * ky * v + kx * s
     Ra[2, 2] = c + kz * kz * v
-    return rot @ Ra
+    return _mm(rot, Ra)
 
 
 # -- kinematics in the base frame -------------------------------------------------------------------------
@@ -111,13 +137,13 @@ def _kinematics(rot, trans, axis, q, qd):
     pd = np.zeros(3)
     tmp = np.empty(3)
     for k in range(n):
-        step = R @ trans[k]
+        step = _mv(R, trans[k])
         _cross(w, step, tmp)
         for r in range(3):
             o[k, r] = p[r] + step[r]
             od[k, r] = pd[r] + tmp[r]
-        Rf = R @ rot[k]
-        zk = Rf @ axis[k]
+        Rf = _mm(R, rot[k])
+        zk = _mv(Rf, axis[k])
         _cross(w, zk, tmp)
         for r in range(3):
             z[k, r] = zk[r]
@@ -125,7 +151,7 @@ def _kinematics(rot, trans, axis, q, qd):
             p[r] = o[k, r]
             pd[r] = od[k, r]
             w[r] += zk[r] * qd[k]
-        R = R @ _joint_rotation(rot[k], axis[k], q[k])
+        R = _mm(R, _joint_rotation(rot[k], axis[k], q[k]))
     return z, o, zd, od, R, p, w, pd
 
 
@@ -168,7 +194,7 @@ def _tool_terms(rot, trans, axis, q, qd, a):
     offset basis: ``b`` (3, 3) with column c = R e_c, ``B`` (3, 3, n) = d b_c / dq, ``Bd`` its rate."""
     n = rot.shape[0]
     z, o, zd, od, R, p, w, pd = _kinematics(rot, trans, axis, q, qd)
-    Ra = R @ a
+    Ra = _mv(R, a)
     tmp = np.empty(3)
     _cross(w, Ra, tmp)
     P = p + Ra
@@ -221,14 +247,14 @@ def _forward(rot, trans, axis, q, qd, qdr, qddr, g):
         E[i] = Ei
         r_ = trans[i]
         _cross(r_, w, t)
-        v = Ei @ (v - t)
+        v = _mv(Ei, v - t)
         _cross(r_, wr, t)
-        vr = Ei @ (vr - t)
+        vr = _mv(Ei, vr - t)
         _cross(r_, aw, t)
-        al = Ei @ (al - t)
-        w = Ei @ w
-        wr = Ei @ wr
-        aw = Ei @ aw
+        al = _mv(Ei, al - t)
+        w = _mv(Ei, w)
+        wr = _mv(Ei, wr)
+        aw = _mv(Ei, aw)
         for c in range(3):
             w[c] += axis[i, c] * qd[i]
             wr[c] += axis[i, c] * qdr[i]
@@ -444,8 +470,8 @@ def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw,
     wm = np.empty((4, m))  # B qddr + Bd qdr
     wb = np.empty((4, m))  # B qdr
     for a in range(4):
-        wm[a] = Bs[a] @ qddr + Bds[a] @ qdr
-        wb[a] = Bs[a] @ qdr
+        wm[a] = _mv(Bs[a], qddr) + _mv(Bds[a], qdr)
+        wb[a] = _mv(Bs[a], qdr)
     out[:, :] = 0.0
     for j in range(mono.shape[0]):
         term, al, be = mono[j, 0], mono[j, 1], mono[j, 2]
@@ -542,7 +568,7 @@ def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw,
 @njit(cache=True)
 def theta_d(pi_p, tool_p, inter, mono, P, p, out):
     th = _full_theta(pi_p, tool_p, inter, mono, p)
-    out[:] = P @ th
+    out[:] = _mv(P, th)
 
 
 @njit(cache=True)
@@ -583,7 +609,7 @@ def task(rot, trans, axis, task_axes, tool0, tool_idx, mode, q, qd, vec, out):
         for c in range(3):
             j = tool_idx[c]
             if j >= 0:
-                col = B[c] @ qd
+                col = _mv(B[c], qd)
                 for r in range(m):
                     out[r * w + j] = col[task_axes[r]]
 
@@ -624,7 +650,7 @@ def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, iw
             Jm, Jdm, hm, coef, f = _interaction_matrices(
                 rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n
             )
-            tau += Jm.T @ (coef[2] * (iw * hm) + sigma[0] * f)
+            tau += _mv(Jm.T, coef[2] * (iw * hm) + sigma[0] * f)
         out[:] = tau
         return
     e = np.zeros(n)
@@ -642,9 +668,9 @@ def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, iw
         Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, vel, p, n)
         JS = Jm.T * iw  # J^T S
         if mode == 0:
-            A += coef[0] * (JS @ Jm)
+            A += coef[0] * _mm(JS, Jm)
         else:
-            A += coef[1] * (JS @ Jm) + coef[0] * (JS @ Jdm)
+            A += coef[1] * _mm(JS, Jm) + coef[0] * _mm(JS, Jdm)
     out[:] = A.ravel()
 
 
