@@ -99,6 +99,23 @@ def test_the_regressor_is_pinocchios_and_the_base_count_its_rank(name):
     assert int(np.sum(sv > 1e-9 * sv[0])) == side.p_d
 
 
+def test_a_compiled_side_module_is_renamed_when_the_rnea_code_changes():
+    """Numba's cache of a generated kernel holds the rnea functions it calls compiled in, and notices changes
+    of the kernel's own file only: the module's text (so its name) carries the hash of rnea's source."""
+    import hashlib
+
+    from teleadapt.fast.codegen import module_name, side_module_source
+    from teleadapt.models import rnea
+
+    desc = load_description(_path("double_pendulum"), task_axes=[1, 2])
+    side = side_model(desc, "environment", gravity=9.81, active=(False, False, False))
+    text = side_module_source(side)
+    digest = hashlib.sha256(Path(rnea.__file__).read_bytes()).hexdigest()[:16]
+    assert f"# teleadapt.models.rnea {digest}" in text
+    edited = text.replace(digest, "0" * 16)
+    assert module_name("side", edited) != module_name("side", text)
+
+
 def test_coriolis_is_christoffel_and_skew_on_a_seven_joint_arm():
     r = ta.load_robot(_path("panda"))
     rng = np.random.default_rng(5)

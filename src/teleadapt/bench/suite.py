@@ -104,7 +104,6 @@ def _peer_us(description, values: dict, gravity: float, samples: list, calls: in
 def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say, peer=None) -> dict:
     from ..control.sampled import SampledPEB
     from ..fast.controller import CompiledSampledPEB
-    from ..sim.signals import Measurement, Message
 
     n, m = law.model.n, law.model.m
     ref = SampledPEB(law, dt)
@@ -296,7 +295,7 @@ def _sample_breakdown(contact: dict, say) -> dict:
         ):
             fn(b0.copy(), 2, *args)  # compile
 
-            def once(fn=fn, args=args):
+            def once(fn=fn, args=args, b0=b0):
                 fn(b0.copy(), reps, *args)
 
             parts[f"{name}_{tag}_ns"] = _wall(once, 5) / reps * 1e9

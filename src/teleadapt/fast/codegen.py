@@ -87,12 +87,16 @@ def numba_kernel(source: str, prefix: str = "k_") -> str:
 def chain_kernels(side) -> str:
     """The kernels of a side built by recursive Newton-Euler (:mod:`teleadapt.models.numeric_chain`): its
     arrays as module constants and one call of :mod:`teleadapt.models.rnea` per kernel, on buffer slices."""
+    from ..models import rnea
     from ..models.numeric_chain import kernel_shapes
     from ..models.rnea import ENTRY_POINTS
 
     arrays = side.chain_arrays
     sizes = {"q": "N", "qd": "N", "qdr": "N", "qddr": "N", "p": "NP", "theta_k": "W"}
-    lines = ["from teleadapt.models import rnea as _rnea", ""]
+    # Numba's cache of a kernel holds the compiled code of the rnea functions it calls but is invalidated
+    # by changes of this module only: the hash of rnea's source, in the text, names a new module instead
+    digest = hashlib.sha256(Path(rnea.__file__).read_bytes()).hexdigest()[:16]
+    lines = [f"# teleadapt.models.rnea {digest}", "from teleadapt.models import rnea as _rnea", ""]
     for name, value in arrays._asdict().items():
         a = np.asarray(value)
         dtype = "np.int64" if a.dtype.kind == "i" else "np.float64"

@@ -95,20 +95,43 @@ def _mv(A, x):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
-def _joint_rotation(rot, axis, q):
-    """``rot @ Rot(axis, q)`` (Rodrigues), the joint frame's orientation in its parent frame."""
+@njit(cache=True, inline="always")
+def _mm3(A, B, out):
+    """``out = A @ B`` for 3 x 3 matrices (``out`` must not be ``A`` or ``B``)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True, inline="always")
+def _mv3(A, x, out):
+    """``out = A @ x`` for a 3 x 3 matrix (``out`` must not be ``x``)."""
+    for i in range(3):
+        out[i] = A[i, 0] * x[0] + A[i, 1] * x[1] + A[i, 2] * x[2]
+
+
+@njit(cache=True, inline="always")
+def _rotate_in_place(E, x, t):
+    """``x = E (x - t)`` in place, for 3-vectors."""
+    a0, a1, a2 = x[0] - t[0], x[1] - t[1], x[2] - t[2]
+    for i in range(3):
+        x[i] = E[i, 0] * a0 + E[i, 1] * a1 + E[i, 2] * a2
+
+
+@njit(cache=True, inline="always")
+def _joint_rotation_into(rot, axis, q, Ra, out):
+    """``out = rot @ Rot(axis, q)`` (Rodrigues), the joint frame's orientation in its parent frame;
+    ``Ra`` (3, 3) is scratch."""
     s, c = np.sin(q), np.cos(q)
     kx, ky, kz = axis[0], axis[1], axis[2]
     v = 1.0 - c
-    Ra = np.empty((3, 3))
     Ra[0, 0] = c + kx * kx * v
     Ra[0, 1] = kx * ky * v - kz * s
     Ra[0, 2] = kx * kz * v + ky * s
@@ -118,7 +141,15 @@ def _joint_rotation(rot, axis, q):
     Ra[2, 0] = kz * kx * v - ky * s
     Ra[2, 1] = kz * ky * v + kx * s
     Ra[2, 2] = c + kz * kz * v
-    return _mm(rot, Ra)
+    _mm3(rot, Ra, out)
+
+
+@njit(cache=True)
+def _joint_rotation(rot, axis, q):
+    """``rot @ Rot(axis, q)``, a new array."""
+    out = np.empty((3, 3))
+    _joint_rotation_into(rot, axis, q, np.empty((3, 3)), out)
+    return out
 
 
 # -- kinematics in the base frame -------------------------------------------------------------------------
@@ -136,14 +167,19 @@ def _kinematics(rot, trans, axis, q, qd):
     w = np.zeros(3)
     pd = np.zeros(3)
     tmp = np.empty(3)
+    step = np.empty(3)
+    zk = np.empty(3)
+    Rf = np.empty((3, 3))
+    Rj = np.empty((3, 3))
+    Ra = np.empty((3, 3))
     for k in range(n):
-        step = _mv(R, trans[k])
+        _mv3(R, trans[k], step)
         _cross(w, step, tmp)
         for r in range(3):
             o[k, r] = p[r] + step[r]
             od[k, r] = pd[r] + tmp[r]
-        Rf = _mm(R, rot[k])
-        zk = _mv(Rf, axis[k])
+        _mm3(R, rot[k], Rf)
+        _mv3(Rf, axis[k], zk)
         _cross(w, zk, tmp)
         for r in range(3):
             z[k, r] = zk[r]
@@ -151,11 +187,13 @@ def _kinematics(rot, trans, axis, q, qd):
             p[r] = o[k, r]
             pd[r] = od[k, r]
             w[r] += zk[r] * qd[k]
-        R = _mm(R, _joint_rotation(rot[k], axis[k], q[k]))
+        _joint_rotation_into(rot[k], axis[k], q[k], Ra, Rj)
+        _mm3(R, Rj, Rf)
+        R[:, :] = Rf
     return z, o, zd, od, R, p, w, pd
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _point_jacobian(z, o, zd, od, P, Pd):
     """``J`` (3, n) of a point ``P`` rigidly attached to the last link (velocity ``Pd``) and ``J_dot``."""
     n = z.shape[0]
@@ -179,7 +217,7 @@ def _point_jacobian(z, o, zd, od, P, Pd):
     return J, Jd
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tool_offset(tool0, tool_idx, vec):
     a = tool0.copy()
     for c in range(3):
@@ -242,19 +280,25 @@ def _forward(rot, trans, axis, q, qd, qdr, qddr, g):
         al[r] = -g[r]
     t = np.empty(3)
     s = np.empty(3)
+    zero = np.zeros(3)
+    Rj = np.empty((3, 3))
+    Ra = np.empty((3, 3))
     for i in range(n):
-        Ei = _joint_rotation(rot[i], axis[i], q[i]).T
-        E[i] = Ei
+        _joint_rotation_into(rot[i], axis[i], q[i], Ra, Rj)
+        for a in range(3):
+            for b in range(3):
+                E[i, a, b] = Rj[b, a]
+        Ei = E[i]
         r_ = trans[i]
         _cross(r_, w, t)
-        v = _mv(Ei, v - t)
+        _rotate_in_place(Ei, v, t)
         _cross(r_, wr, t)
-        vr = _mv(Ei, vr - t)
+        _rotate_in_place(Ei, vr, t)
         _cross(r_, aw, t)
-        al = _mv(Ei, al - t)
-        w = _mv(Ei, w)
-        wr = _mv(Ei, wr)
-        aw = _mv(Ei, aw)
+        _rotate_in_place(Ei, al, t)
+        _rotate_in_place(Ei, w, zero)
+        _rotate_in_place(Ei, wr, zero)
+        _rotate_in_place(Ei, aw, zero)
         for c in range(3):
             w[c] += axis[i, c] * qd[i]
             wr[c] += axis[i, c] * qdr[i]
@@ -274,7 +318,7 @@ def _forward(rot, trans, axis, q, qd, qdr, qddr, g):
     return V, VR, AR, E
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _inertia_times(pi, x, out):
     """``out = I(pi) x`` for a spatial motion vector ``x`` (angular; linear)."""
     m, hx, hy, hz = pi[0], pi[1], pi[2], pi[3]
@@ -288,7 +332,7 @@ def _inertia_times(pi, x, out):
     out[5] = m * v2 + w0 * hy - w1 * hx
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _inertia_regressor(x, K):
     """``K`` (6, 10) with ``I(pi) x = K pi``."""
     w0, w1, w2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
@@ -301,7 +345,7 @@ def _inertia_regressor(x, K):
     K[5, 0], K[5, 2], K[5, 1] = v2, w0, -w1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _force_cross(x, F, out):
     """``out = x x* F`` (spatial force cross product): (w x n + v x f; w x f)."""
     w0, w1, w2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
@@ -314,7 +358,7 @@ def _force_cross(x, F, out):
     out[5] = w0 * f1 - w1 * f0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _motion_cross(x, y, out):
     """``out = x x y`` (spatial motion cross product): (w x wy; w x vy + v x wy)."""
     w0, w1, w2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
@@ -327,7 +371,7 @@ def _motion_cross(x, y, out):
     out[5] = w0 * b1 - w1 * b0 + v0 * a1 - v1 * a0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _to_parent(E, r, F, out):
     """A spatial force from child to parent coordinates: ``f_p = E^T f``, ``n_p = E^T n + r x f_p``."""
     for a in range(3):
