@@ -118,9 +118,18 @@ def _step_case(label: str, law, dt: float, q0, x0, th_d, th_k, calls: int, say, 
     ys = [np.concatenate([meas.q, meas.x, msg.x, msg.xd]) for meas, msg in samples]
     st_fast.step_packed(ys[0])  # compiles (or loads) step_packed
     nxt_ref, nxt_y, nxt_fast = _cycle(samples), _cycle(ys), _cycle(samples)
-    ref_us = _per_call_us(lambda: ref.step(0.0, *nxt_ref(), st_ref), max(calls // 20, 200))
+
+    def ref_step():
+        meas, msg = nxt_ref()
+        ref.step(0.0, meas, msg, st_ref)
+
+    def fast_step():
+        meas, msg = nxt_fast()
+        fast.step(0.0, meas, msg, st_fast)
+
+    ref_us = _per_call_us(ref_step, max(calls // 20, 200))
     packed_us = _per_call_us(lambda: st_fast.step_packed(nxt_y()), calls)
-    step_us = _per_call_us(lambda: fast.step(0.0, *nxt_fast(), st_fast), calls)
+    step_us = _per_call_us(fast_step, calls)
     peer_us = None
     if peer is not None:
         description, values, gravity = peer
