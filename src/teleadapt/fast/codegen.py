@@ -116,7 +116,29 @@ def chain_kernels(side) -> str:
             f"def k_{kernel}({params}):",
             f"    _rnea.{getattr(fn, '__name__', kernel)}({', '.join(call)})",
         ]
+    lines += [
+        "",
+        "",
+        "FUSED_TASK = True",
+        "",
+        "",
+        "def k_task_k(_b, _o_q, _o_qd, _o_theta_k, _o_J, _o_J_dot, _o_basis):",
+        "    _rnea.task_k(_A_rot, _A_trans, _A_axis, _A_task, _A_tool0, _A_tool_k, _b[_o_q:_o_q + N], "
+        "_b[_o_qd:_o_qd + N], _b[_o_theta_k:_o_theta_k + W], _b[_o_J:_o_J + MT * N], "
+        "_b[_o_J_dot:_o_J_dot + MT * N], _b[_o_basis:_o_basis + W * MT * N])",
+    ]
     return "\n".join(lines) + "\n"
+
+
+#: The side template's fused kinematic kernel where a model has none (its four kernels are called instead).
+_NO_FUSED_TASK = """
+
+FUSED_TASK = False
+
+
+def k_task_k(_b, _o_q, _o_qd, _o_theta_k, _o_J, _o_J_dot, _o_basis):
+    pass
+"""
 
 
 def _template(name: str) -> str:
@@ -144,7 +166,7 @@ def side_module_source(side) -> str:
     if side.method == "rnea":
         kernels = chain_kernels(side)
     else:
-        kernels = "\n\n".join(numba_kernel(getattr(side, k).source) for k in KERNELS)
+        kernels = "\n\n".join(numba_kernel(getattr(side, k).source) for k in KERNELS) + _NO_FUSED_TASK
     return (
         _HEADER.format(what=f"the {side.kind} model of {side.robot}")
         + dims

@@ -14,7 +14,7 @@ encoder quantization and sensor noise) and :mod:`teleadapt.sim.friction`, in the
 operations, so that compiled and NumPy results agree to rounding.
 """
 
-# N, MT, PD, W, NP and the k_* kernels are defined by the generated module (ruff: F821 is ignored for the
+# N, MT, PD, W, NP, FUSED_TASK and the k_* kernels are defined by the generated module (ruff: F821 is ignored for the
 # templates in pyproject.toml)
 import math
 
@@ -97,6 +97,7 @@ DX, DXD, E, XD_R, TM, TM2 = (_slot(s, MT) for s in ("dx", "dxd", "e", "xd_r", "t
 J_HAT, J_HAT_DOT, J_TMP = _slot("J_hat", MT * N), _slot("J_hat_dot", MT * N), _slot("J_tmp", MT * N)
 J_INV, A = _slot("J_hat_inv", N * MT), _slot("A", N * MT)
 Y_K, TW, THK_DOT = _slot("Y_k", MT * W), _slot("tmp_w", W), _slot("theta_hat_k_dot", W)
+J_BASIS = _slot("J_basis", W * MT * N)  # dJ/dtheta_kj, (W, MT, N), where FUSED_TASK
 QD_R, QDD_R0, QDD_R, S = _slot("qd_r", N), _slot("qdd_r0", N), _slot("qdd_r", N), _slot("s", N)
 Y_M, M_HAT_T, Y_D = _slot("Y_M", N * N * PD), _slot("M_hat_T", N * N), _slot("Y_d", N * PD)
 TAU_FB, TAU_0, TAU_W = _slot("tau_fb", N), _slot("tau_0", N), _slot("tau_law", N)
@@ -312,7 +313,10 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
     for i in range(MT):
         b[DX + i] = b[o_x + i] - b[o_xp + i]
         b[DXD + i] = b[o_xd + i] - b[o_xdp + i]
-    k_J_k(b, o_q, o_thk, J_HAT)
+    if FUSED_TASK:  # one pass of the chain's kinematics: J_hat, J_dot_k and the basis of dJ_k and Y_k
+        k_task_k(b, o_q, o_qd, o_thk, J_HAT, J_HAT_DOT, J_BASIS)
+    else:
+        k_J_k(b, o_q, o_thk, J_HAT)
     if not invert_jacobian(b):
         return False
     if b[ADAPT] != 0.0:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx)
@@ -324,7 +328,15 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
             for i in range(MT):
                 b[E + i] = b[DX + i] * alpha + (b[DXD + i] if b[FF] != 0.0 else b[o_xd + i])
         mat_vec(b, K, MT, MT, E, TM)
-        k_Y_k(b, o_q, o_qd, Y_K)
+        if FUSED_TASK:  # Y_k[:, j] = J_basis[j] qd
+            for j in range(W):
+                for r in range(MT):
+                    acc = 0.0
+                    for c in range(N):
+                        acc += b[J_BASIS + (j * MT + r) * N + c] * b[o_qd + c]
+                    b[Y_K + r * W + j] = acc
+        else:
+            k_Y_k(b, o_q, o_qd, Y_K)
         mat_t_vec(b, Y_K, MT, W, TM, TW)
         mat_vec(b, L_K, W, W, TW, THK_DOT)
         for j in range(W):
@@ -345,8 +357,15 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
             b[QD_R + i] += b[TN + i]
     for i in range(N):  # (19)
         b[S + i] = b[o_qd + i] - b[QD_R + i]
-    k_J_dot_k(b, o_q, o_qd, o_thk, J_HAT_DOT)  # d/dt J_hat = J_dot_k + dJ_k(theta_hat_k_dot)
-    k_dJ_k(b, o_q, THK_DOT, J_TMP)
+    if FUSED_TASK:  # d/dt J_hat = J_dot_k (already in J_HAT_DOT) + dJ_k(theta_hat_k_dot)
+        for i in range(MT * N):
+            acc = 0.0
+            for j in range(W):
+                acc += b[THK_DOT + j] * b[J_BASIS + j * MT * N + i]
+            b[J_TMP + i] = acc
+    else:
+        k_J_dot_k(b, o_q, o_qd, o_thk, J_HAT_DOT)  # d/dt J_hat = J_dot_k + dJ_k(theta_hat_k_dot)
+        k_dJ_k(b, o_q, THK_DOT, J_TMP)
     for i in range(MT * N):
         b[J_HAT_DOT + i] += b[J_TMP + i]
     mat_vec(b, J_HAT_DOT, MT, N, QD_R, TM)

@@ -659,6 +659,27 @@ def task(rot, trans, axis, task_axes, tool0, tool_idx, mode, q, qd, vec, out):
 
 
 @njit(cache=True)
+def task_k(rot, trans, axis, task_axes, tool0, tool_idx, q, qd, vec, out_J, out_Jd, out_basis):
+    """One kinematic pass for the controller (``FUSED_TASK`` of the side template): ``J_k`` (m, n) and
+    ``J_dot_k`` (m, n) at the offset ``vec[tool_idx]``, and ``out_basis`` (w, m, n), ``out_basis[j] =
+    dJ/dtheta_kj`` (``dJ_k(v) = sum_j v_j out_basis[j]``, ``Y_k[:, j] = out_basis[j] qd``), as modes 1 to 4
+    of :func:`task` give them one by one."""
+    n, m = rot.shape[0], task_axes.shape[0]
+    a = _tool_offset(tool0, tool_idx, vec)
+    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, a)
+    for r in range(m):
+        for k in range(n):
+            out_J[r * n + k] = Jt[task_axes[r], k]
+            out_Jd[r * n + k] = Jd[task_axes[r], k]
+    for c in range(3):
+        j = tool_idx[c]
+        if j >= 0:
+            for r in range(m):
+                for k in range(n):
+                    out_basis[(j * m + r) * n + k] = B[c, task_axes[r], k]
+
+
+@njit(cache=True)
 def _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, qd, p, n):
     """``J`` (m, n), ``J_dot``, ``h`` (m,) at the true offset and ``m, b, k`` and ``f*`` (m,) from ``p``."""
     a = _tool_offset(tool0, tool_p, p)
