@@ -122,6 +122,13 @@ def chain_kernels(side) -> str:
         "FUSED_TASK = True",
         "",
         "",
+        "def k_Y_d_apply(_b, _o_q, _o_qd, _o_qdr, _o_qddr, _o_theta, _o_s, _o_tau, _o_grad):",
+        "    _rnea.regressor_apply(_A_rot, _A_trans, _A_axis, _A_gvec, _A_task, _A_tool0, _A_tool_k, _A_sigma, "
+        "_A_mono, _A_cols, _A_iw, _b[_o_q:_o_q + N], _b[_o_qd:_o_qd + N], _b[_o_qdr:_o_qdr + N], "
+        "_b[_o_qddr:_o_qddr + N], _b[_o_theta:_o_theta + PD], _b[_o_s:_o_s + N], _b[_o_tau:_o_tau + N], "
+        "_b[_o_grad:_o_grad + PD])",
+        "",
+        "",
         "def k_task_k(_b, _o_q, _o_qd, _o_theta_k, _o_J, _o_J_dot, _o_basis):",
         "    _rnea.task_k(_A_rot, _A_trans, _A_axis, _A_task, _A_tool0, _A_tool_k, _b[_o_q:_o_q + N], "
         "_b[_o_qd:_o_qd + N], _b[_o_theta_k:_o_theta_k + W], _b[_o_J:_o_J + MT * N], "
@@ -130,13 +137,17 @@ def chain_kernels(side) -> str:
     return "\n".join(lines) + "\n"
 
 
-#: The side template's fused kinematic kernel where a model has none (its four kernels are called instead).
+#: The side template's fused kernels where a model has none (its kernels are called one by one instead).
 _NO_FUSED_TASK = """
 
 FUSED_TASK = False
 
 
 def k_task_k(_b, _o_q, _o_qd, _o_theta_k, _o_J, _o_J_dot, _o_basis):
+    pass
+
+
+def k_Y_d_apply(_b, _o_q, _o_qd, _o_qdr, _o_qddr, _o_theta, _o_s, _o_tau, _o_grad):
     pass
 """
 

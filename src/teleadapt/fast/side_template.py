@@ -97,7 +97,7 @@ DX, DXD, E, XD_R, TM, TM2 = (_slot(s, MT) for s in ("dx", "dxd", "e", "xd_r", "t
 J_HAT, J_HAT_DOT, J_TMP = _slot("J_hat", MT * N), _slot("J_hat_dot", MT * N), _slot("J_tmp", MT * N)
 J_INV, A = _slot("J_hat_inv", N * MT), _slot("A", N * MT)
 Y_K, TW, THK_DOT = _slot("Y_k", MT * W), _slot("tmp_w", W), _slot("theta_hat_k_dot", W)
-J_BASIS = _slot("J_basis", W * MT * N)  # dJ/dtheta_kj, (W, MT, N), where FUSED_TASK
+J_BASIS = _slot("J_basis", W * MT * N)  # dJ/dtheta_kj, (W, MT, N), where FUSED_TASK (the RNEA path)
 QD_R, QDD_R0, QDD_R, S = _slot("qd_r", N), _slot("qdd_r0", N), _slot("qdd_r", N), _slot("s", N)
 Y_M, M_HAT_T, Y_D = _slot("Y_M", N * N * PD), _slot("M_hat_T", N * N), _slot("Y_d", N * PD)
 TAU_FB, TAU_0, TAU_W = _slot("tau_fb", N), _slot("tau_0", N), _slot("tau_law", N)
@@ -419,11 +419,14 @@ def finish(b, o_q, o_qd, o_xddp, o_thd):
     mat_vec(b, J_INV, N, MT, o_xddp, QDD_R)
     for i in range(N):
         b[QDD_R + i] = b[QDD_R + i] * b[FF] + b[QDD_R0 + i]
-    k_Y_d(b, o_q, o_qd, QD_R, QDD_R, Y_D)
-    mat_vec(b, Y_D, N, PD, o_thd, TAU_W)
+    if FUSED_TASK:  # Y_d theta_hat_d and Y_d^T s by recursions, without Y_d (rnea.regressor_apply)
+        k_Y_d_apply(b, o_q, o_qd, QD_R, QDD_R, o_thd, S, TAU_W, TP)
+    else:
+        k_Y_d(b, o_q, o_qd, QD_R, QDD_R, Y_D)
+        mat_vec(b, Y_D, N, PD, o_thd, TAU_W)
+        mat_t_vec(b, Y_D, N, PD, S, TP)  # for (26): -L_d Y_d^T s
     for i in range(N):
         b[TAU_W + i] += b[TAU_FB + i]
-    mat_t_vec(b, Y_D, N, PD, S, TP)  # (26): -L_d Y_d^T s
     mat_vec(b, L_D, PD, PD, TP, THD_DOT)
     for j in range(PD):
         b[THD_DOT + j] *= -1.0

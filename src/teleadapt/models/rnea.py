@@ -603,6 +603,84 @@ def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw
                     out[(j * n + i) * pd + c] = Y[i, cols[c]]
 
 
+@njit(cache=True)
+def regressor_apply(
+    rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, q, qd, qdr, qddr, theta, s, out_tau, out_grad
+):
+    """``out_tau = Y_d theta`` (n,) and ``out_grad = Y_d^T s`` (p_d,) in O(n), without forming ``Y_d``.
+
+    Link ``j``'s block of the full regressor is ``Y[i, 10 j + c] = S_i^T X*_{i<-j} U_j[:, c]`` for ``i <= j``
+    (``U_j`` the body-level regressor of :func:`_robot_regressor`, ``X*`` its transport to the parent).  So
+    ``Y theta`` is the backward pass of the body forces ``U_j pi_j`` (recursive Newton-Euler), and, as the
+    transpose of a force transform is a motion transform, ``(Y^T s)`` over link ``j``'s block is ``U_j^T
+    v_j(s)``, with ``v_j(s)`` the spatial velocity of link ``j`` for joint rates ``s``.  ``theta`` holds base
+    parameters (columns ``cols`` of the full regressor).
+    """
+    n, pd, r = rot.shape[0], cols.shape[0], mono.shape[0]
+    full = np.zeros(10 * n + r)
+    for c in range(pd):
+        full[cols[c]] = theta[c]
+    V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, gvec)
+    grad = np.zeros(10 * n + r)
+    F = np.zeros((n, 6))
+    Phi = np.empty((6, 10))
+    K1 = np.empty((6, 10))
+    K2 = np.empty((6, 10))
+    col = np.empty(6)
+    tmp = np.empty(6)
+    vxv = np.empty(6)
+    vs = np.zeros(6)  # link velocity for joint rates s, (angular; linear) in link coordinates
+    t = np.empty(3)
+    zero = np.zeros(3)
+    for j in range(n):
+        w3, v3 = vs[:3].copy(), vs[3:].copy()
+        _cross(trans[j], w3, t)
+        _rotate_in_place(E[j], v3, t)
+        _rotate_in_place(E[j], w3, zero)
+        for c in range(3):
+            vs[c] = w3[c] + axis[j, c] * s[j]
+            vs[3 + c] = v3[c]
+        _inertia_regressor(AR[j], Phi)
+        _inertia_regressor(VR[j], K1)
+        _inertia_regressor(V[j], K2)
+        _motion_cross(V[j], VR[j], vxv)
+        for c in range(10):
+            for k in range(6):
+                col[k] = K1[k, c]
+            _force_cross(V[j], col, tmp)
+            for k in range(6):
+                Phi[k, c] += 0.5 * tmp[k]
+            for k in range(6):
+                col[k] = K2[k, c]
+            _force_cross(VR[j], col, tmp)
+            for k in range(6):
+                Phi[k, c] += 0.5 * tmp[k]
+        _inertia_regressor(vxv, K1)
+        for c in range(10):
+            acc = 0.0
+            for k in range(6):
+                u = Phi[k, c] + 0.5 * K1[k, c]
+                acc += u * vs[k]
+                F[j, k] += u * full[10 * j + c]
+            grad[10 * j + c] = acc
+    up = np.empty(6)
+    for i in range(n - 1, -1, -1):
+        out_tau[i] = axis[i, 0] * F[i, 0] + axis[i, 1] * F[i, 1] + axis[i, 2] * F[i, 2]
+        if i > 0:
+            _to_parent(E[i], trans[i], F[i], up)
+            for k in range(6):
+                F[i - 1, k] += up[k]
+    if r > 0:
+        Yi = np.empty((n, r))
+        _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1, Yi)
+        for i in range(n):
+            for jj in range(r):
+                out_tau[i] += Yi[i, jj] * full[10 * n + jj]
+                grad[10 * n + jj] += Yi[i, jj] * s[i]
+    for c in range(pd):
+        out_grad[c] = grad[cols[c]]
+
+
 def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, out):
     """Every column, before the base-parameter reduction: (n, 10 n + r), flat in ``out``."""
     cols = np.zeros(0, dtype=np.int64)
