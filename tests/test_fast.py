@@ -144,6 +144,19 @@ def _random_measurements(rng, n, m, steps, q0, x0, measured):
         yield meas, peer
 
 
+def _master_steps(sc, controller: str):
+    """The master's sampled controller and its compiled twin, each initialised at the scenario's start:
+    ``(master, ctrl, fast, st_ref, st_fast, q0, h0)``."""
+    master, _, ctrl, _ = build_sampled(sc, controller)
+    fast = CompiledSampledPEB.from_sampled(ctrl)
+    x0 = initial_state(sc)
+    q0 = x0["q_m"]
+    h0 = master.model.h(q0, master.p)
+    st_ref = ctrl.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    st_fast = fast.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    return master, ctrl, fast, st_ref, st_fast, q0, h0
+
+
 @pytest.mark.parametrize(
     "name,controller,measured",
     [
@@ -155,14 +168,7 @@ def _random_measurements(rng, n, m, steps, q0, x0, measured):
     ],
 )
 def test_compiled_step_agrees_with_sampled_peb(name, controller, measured):
-    sc = _scenario(name)
-    master, _, ctrl, _ = build_sampled(sc, controller)
-    fast = CompiledSampledPEB.from_sampled(ctrl)
-    x0 = initial_state(sc)
-    q0 = x0["q_m"]
-    h0 = master.model.h(q0, master.p)
-    st_ref = ctrl.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
-    st_fast = fast.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    master, ctrl, fast, st_ref, st_fast, q0, h0 = _master_steps(_scenario(name), controller)
     rng = np.random.default_rng(3)
     samples = _random_measurements(rng, master.model.n, master.model.m, 200, q0, h0, measured)
     for k, (meas, peer) in enumerate(samples):
@@ -208,14 +214,7 @@ def test_compiled_step_projects_like_sampled_peb_when_the_boxes_bind():
 def test_a_sensor_at_rest_leaves_no_subnormal_numbers_in_either_step():
     """An encoder at rest repeats its reading exactly: the filtered velocities decay to zero, not into
     the subnormal numbers (where, rounded, they stayed at 5e-324 and made every step several times slower)."""
-    sc = _scenario("contact_motion")
-    master, _, ctrl, _ = build_sampled(sc, "proposed")
-    fast = CompiledSampledPEB.from_sampled(ctrl)
-    x0 = initial_state(sc)
-    q0 = x0["q_m"]
-    h0 = master.model.h(q0, master.p)
-    st_ref = ctrl.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
-    st_fast = fast.init(q0, h0, x0["theta_hat_md"], x0["theta_hat_mk"])
+    _, ctrl, fast, st_ref, st_fast, q0, h0 = _master_steps(_scenario("contact_motion"), "proposed")
     meas = Measurement(q=q0 + 1e-3, x=h0 + 1e-3)  # one step away from the initial reading, then at rest
     peer = Message(x=h0, xd=np.full(2, 0.01))
     for k in range(3000):  # 0.73 ** 2400 < 5e-324: without the flush, the decay ends subnormal

@@ -46,7 +46,7 @@ __all__ = ["Measurement", "Message", "SampledState", "SampledPEB"]
 #: A filtered velocity or acceleration below this magnitude is set to zero.  A sensor at rest repeats its
 #: reading exactly (an encoder's quantized value), so the filter state decays geometrically into the
 #: subnormal numbers and, rounded, stays at the smallest one for ever; every operation on a subnormal costs
-#: tens to hundreds of cycles (the compiled 2-DOF step took 1.7 us instead of 0.3 us).  1e-150 keeps even
+#: tens to hundreds of cycles (the compiled 2-DOF step computed for 1.7 us instead of 0.17 us).  1e-150 keeps even
 #: products of two filtered values normal; it is far below any velocity a sensor can resolve.
 TINY = 1e-150
 

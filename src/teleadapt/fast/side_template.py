@@ -303,6 +303,25 @@ def rate_projection(b, o_theta, o_rate, size, on, o_lo, o_hi):
                 b[o_rate + j] = 0.0
 
 
+def basis_times(b, o_qd, o_out):
+    """``Y_k`` (MT, W) from ``J_BASIS`` (``FUSED_TASK``): column ``j`` is ``J_basis[j] qd``."""
+    for j in range(W):
+        for r in range(MT):
+            acc = 0.0
+            for c in range(N):
+                acc += b[J_BASIS + (j * MT + r) * N + c] * b[o_qd + c]
+            b[o_out + r * W + j] = acc
+
+
+def basis_combination(b, o_v, o_out):
+    """``dJ_k(v) = sum_j v_j J_basis[j]`` (MT, N) from ``J_BASIS`` (``FUSED_TASK``)."""
+    for i in range(MT * N):
+        acc = 0.0
+        for j in range(W):
+            acc += b[o_v + j] * b[J_BASIS + j * MT * N + i]
+        b[o_out + i] = acc
+
+
 def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
     """Terms of (17)-(29) before the peer's acceleration is known (``AdaptivePEB.prepare``).
 
@@ -328,13 +347,8 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
             for i in range(MT):
                 b[E + i] = b[DX + i] * alpha + (b[DXD + i] if b[FF] != 0.0 else b[o_xd + i])
         mat_vec(b, K, MT, MT, E, TM)
-        if FUSED_TASK:  # Y_k[:, j] = J_basis[j] qd
-            for j in range(W):
-                for r in range(MT):
-                    acc = 0.0
-                    for c in range(N):
-                        acc += b[J_BASIS + (j * MT + r) * N + c] * b[o_qd + c]
-                    b[Y_K + r * W + j] = acc
+        if FUSED_TASK:
+            basis_times(b, o_qd, Y_K)
         else:
             k_Y_k(b, o_q, o_qd, Y_K)
         mat_t_vec(b, Y_K, MT, W, TM, TW)
@@ -358,11 +372,7 @@ def prepare(b, o_q, o_qd, o_x, o_xd, o_xp, o_xdp, o_thd, o_thk, full):
     for i in range(N):  # (19)
         b[S + i] = b[o_qd + i] - b[QD_R + i]
     if FUSED_TASK:  # d/dt J_hat = J_dot_k (already in J_HAT_DOT) + dJ_k(theta_hat_k_dot)
-        for i in range(MT * N):
-            acc = 0.0
-            for j in range(W):
-                acc += b[THK_DOT + j] * b[J_BASIS + j * MT * N + i]
-            b[J_TMP + i] = acc
+        basis_combination(b, THK_DOT, J_TMP)
     else:
         k_J_dot_k(b, o_q, o_qd, o_thk, J_HAT_DOT)  # d/dt J_hat = J_dot_k + dJ_k(theta_hat_k_dot)
         k_dJ_k(b, o_q, THK_DOT, J_TMP)
@@ -779,6 +789,8 @@ INLINE = (
     "filtered_difference",
     "rate_projection",
     "task_state",
+    "basis_times",
+    "basis_combination",
 )
 
 

@@ -144,14 +144,6 @@ def _joint_rotation_into(rot, axis, q, Ra, out):
     _mm3(rot, Ra, out)
 
 
-@njit(cache=True)
-def _joint_rotation(rot, axis, q):
-    """``rot @ Rot(axis, q)``, a new array."""
-    out = np.empty((3, 3))
-    _joint_rotation_into(rot, axis, q, np.empty((3, 3)), out)
-    return out
-
-
 # -- kinematics in the base frame -------------------------------------------------------------------------
 @njit(cache=True)
 def _kinematics(rot, trans, axis, q, qd):
@@ -383,6 +375,32 @@ def _to_parent(E, r, F, out):
     out[2] += r[0] * f1 - r[1] * f0
 
 
+@njit(cache=True, inline="always")
+def _body_regressor(v, vr, ar, U, K1, K2, col, tmp, vxv):
+    """``U`` (6, 10) with ``U pi = I ar + 1/2 [v x* (I vr) + vr x* (I v) + I (v x vr)]``: one link's
+    Slotine-Li regressor at body level (module docstring); ``K1``, ``K2`` (6, 10), ``col``, ``tmp``,
+    ``vxv`` (6,) are scratch."""
+    _inertia_regressor(ar, U)
+    _inertia_regressor(vr, K1)
+    _inertia_regressor(v, K2)
+    _motion_cross(v, vr, vxv)
+    for c in range(10):
+        for k in range(6):
+            col[k] = K1[k, c]
+        _force_cross(v, col, tmp)
+        for k in range(6):
+            U[k, c] += 0.5 * tmp[k]
+        for k in range(6):
+            col[k] = K2[k, c]
+        _force_cross(vr, col, tmp)
+        for k in range(6):
+            U[k, c] += 0.5 * tmp[k]
+    _inertia_regressor(vxv, K1)
+    for k in range(6):
+        for c in range(10):
+            U[k, c] += 0.5 * K1[k, c]
+
+
 @njit(cache=True)
 def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau):
     """``tau = M qddr + C(q, qd) qdr + G`` of the chain with inertial values ``pi`` (n, 10); gravity ``g``."""
@@ -419,7 +437,6 @@ def _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y):
     """``Y`` (n, 10 n): ``Y pi = M qddr + C qdr + G`` for the stacked inertial values ``pi``."""
     n = rot.shape[0]
     V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, g)
-    Phi = np.empty((6, 10))
     K1 = np.empty((6, 10))
     K2 = np.empty((6, 10))
     col = np.empty(6)
@@ -428,25 +445,7 @@ def _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y):
     U = np.empty((6, 10))
     Y[:, :] = 0.0
     for j in range(n):
-        _inertia_regressor(AR[j], Phi)
-        _inertia_regressor(VR[j], K1)
-        _inertia_regressor(V[j], K2)
-        _motion_cross(V[j], VR[j], vxv)
-        for c in range(10):
-            for k in range(6):
-                col[k] = K1[k, c]
-            _force_cross(V[j], col, tmp)
-            for k in range(6):
-                Phi[k, c] += 0.5 * tmp[k]
-            for k in range(6):
-                col[k] = K2[k, c]
-            _force_cross(VR[j], col, tmp)
-            for k in range(6):
-                Phi[k, c] += 0.5 * tmp[k]
-        _inertia_regressor(vxv, K1)
-        for k in range(6):
-            for c in range(10):
-                U[k, c] = Phi[k, c] + 0.5 * K1[k, c]
+        _body_regressor(V[j], VR[j], AR[j], U, K1, K2, col, tmp, vxv)
         for i in range(j, -1, -1):
             for c in range(10):
                 Y[i, 10 * j + c] = axis[i, 0] * U[0, c] + axis[i, 1] * U[1, c] + axis[i, 2] * U[2, c]
@@ -610,7 +609,7 @@ def regressor_apply(
     """``out_tau = Y_d theta`` (n,) and ``out_grad = Y_d^T s`` (p_d,) in O(n), without forming ``Y_d``.
 
     Link ``j``'s block of the full regressor is ``Y[i, 10 j + c] = S_i^T X*_{i<-j} U_j[:, c]`` for ``i <= j``
-    (``U_j`` the body-level regressor of :func:`_robot_regressor`, ``X*`` its transport to the parent).  So
+    (``U_j`` of :func:`_body_regressor`, ``X*`` its transport to the parent).  So
     ``Y theta`` is the backward pass of the body forces ``U_j pi_j`` (recursive Newton-Euler), and, as the
     transpose of a force transform is a motion transform, ``(Y^T s)`` over link ``j``'s block is ``U_j^T
     v_j(s)``, with ``v_j(s)`` the spatial velocity of link ``j`` for joint rates ``s``.  ``theta`` holds base
@@ -623,45 +622,28 @@ def regressor_apply(
     V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, gvec)
     grad = np.zeros(10 * n + r)
     F = np.zeros((n, 6))
-    Phi = np.empty((6, 10))
+    U = np.empty((6, 10))
     K1 = np.empty((6, 10))
     K2 = np.empty((6, 10))
     col = np.empty(6)
     tmp = np.empty(6)
     vxv = np.empty(6)
     vs = np.zeros(6)  # link velocity for joint rates s, (angular; linear) in link coordinates
+    w_s, v_s = vs[:3], vs[3:]  # views
     t = np.empty(3)
     zero = np.zeros(3)
     for j in range(n):
-        w3, v3 = vs[:3].copy(), vs[3:].copy()
-        _cross(trans[j], w3, t)
-        _rotate_in_place(E[j], v3, t)
-        _rotate_in_place(E[j], w3, zero)
+        _cross(trans[j], w_s, t)  # as _forward's velocities, with s for qd
+        _rotate_in_place(E[j], v_s, t)
+        _rotate_in_place(E[j], w_s, zero)
         for c in range(3):
-            vs[c] = w3[c] + axis[j, c] * s[j]
-            vs[3 + c] = v3[c]
-        _inertia_regressor(AR[j], Phi)
-        _inertia_regressor(VR[j], K1)
-        _inertia_regressor(V[j], K2)
-        _motion_cross(V[j], VR[j], vxv)
-        for c in range(10):
-            for k in range(6):
-                col[k] = K1[k, c]
-            _force_cross(V[j], col, tmp)
-            for k in range(6):
-                Phi[k, c] += 0.5 * tmp[k]
-            for k in range(6):
-                col[k] = K2[k, c]
-            _force_cross(VR[j], col, tmp)
-            for k in range(6):
-                Phi[k, c] += 0.5 * tmp[k]
-        _inertia_regressor(vxv, K1)
+            w_s[c] += axis[j, c] * s[j]
+        _body_regressor(V[j], VR[j], AR[j], U, K1, K2, col, tmp, vxv)
         for c in range(10):
             acc = 0.0
             for k in range(6):
-                u = Phi[k, c] + 0.5 * K1[k, c]
-                acc += u * vs[k]
-                F[j, k] += u * full[10 * j + c]
+                acc += U[k, c] * vs[k]
+                F[j, k] += U[k, c] * full[10 * j + c]
             grad[10 * j + c] = acc
     up = np.empty(6)
     for i in range(n - 1, -1, -1):
