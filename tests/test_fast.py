@@ -92,13 +92,11 @@ def test_batch_metrics_equal_single_runs_and_reference_metrics():
     for row, run in zip(got, runs, strict=True):
         r = simulate_compiled(run, "proposed", duration=25.0)  # every sample recorded
         assert row[col["diverged"]] == 0.0 and row[col["samples"]] == 25001
-        assert row[col["rms_position_error"]] == pytest.approx(metrics.rms_position_error(r), rel=1e-12)
-        assert row[col["final_position_error"]] == pytest.approx(metrics.final_position_error(r), rel=1e-12)
-        assert row[col["max_position_error"]] == pytest.approx(float(r.position_error.max()), rel=1e-12)
-        assert row[col["peak_torque"]] == pytest.approx(metrics.peak_torque(r), rel=1e-12)
-        settle = metrics.settling_time(r)
+        reference = metrics.summary(r)  # the metric names are defined once (analysis.metrics.RUN_METRICS)
+        for name in metrics.RUN_METRICS:
+            assert row[col[name]] == pytest.approx(reference[name], rel=1e-12, abs=1e-12), name
+        settle = reference["settling_time_s"]
         assert settle is not None and 5.0 < settle < 25.0  # a real crossing of 1 mm, not the first sample
-        assert row[col["settling_time_s"]] == pytest.approx(settle, abs=1e-12)
     assert len({float(v) for v in got[:, col["rms_position_error"]]}) == 3  # the runs really differ
 
 
@@ -287,3 +285,26 @@ def test_second_process_loads_compiled_code_from_cache():
     ]
     assert outs[0]["hits"] + outs[0]["misses"] == 1  # the first may compile (a cold cache) or load
     assert outs[1] == {"hits": 1, "misses": 0}
+
+
+def test_the_side_buffer_layout_is_declared_in_python_and_the_module_uses_it():
+    """teleadapt.fast.layout declares every slot once; the generated module's constants are its offsets."""
+    from teleadapt.fast import layout
+    from teleadapt.fast.engine import side_module
+
+    constants = [c for c, _, _ in layout.SLOTS]
+    names = [n for _, n, _ in layout.SLOTS]
+    assert len(set(constants)) == len(constants) and len(set(names)) == len(names)
+    master, slave, _, _ = build_sampled(_scenario("planar3_free_motion"), "proposed")  # m < n: both inverses
+    for model in (master.model, slave.model):
+        mod = side_module(model)
+        dims = layout.dimensions(model.n, model.m, model.p_d, model.w, len(model.parameter_names))
+        slots = layout.side_layout(dims)
+        assert mod.LAYOUT == slots
+        end = 0
+        for constant, name, _ in layout.SLOTS:  # contiguous, in declaration order
+            assert getattr(mod, constant) == slots[name][0] == end, name
+            end += slots[name][1]
+        assert mod.SIZE == end
+        assert slots["inv_work"][1] == (max(model.n, model.m) + 1) * 2 * max(model.n, model.m) == 24
+        assert slots["Y_M"][1] == model.n * model.n * model.p_d

@@ -29,8 +29,10 @@ __all__ = [
     "environment_force",
     "final_position_error",
     "force_tracking_claims",
+    "max_position_error",
     "lyapunov_check",
     "peak_torque",
+    "RUN_METRICS",
     "rms_per_axis",
     "rms_position_error",
     "settling_threshold",
@@ -44,6 +46,18 @@ TRANSPARENCY_ERROR_SIGN = (
     "e_f = f_h - f_env = f_h + f_e; f_h: force of the operator on the master (1), (7); "
     "f_e: force of the slave on the environment (2), (8); f_env = -f_e: force of the "
     "environment on the slave; e_f = 0 is perfect force tracking"
+)
+
+#: The scalar metrics of one run, named once: :func:`summary` has them under these keys, and the compiled
+#: loop (:mod:`teleadapt.fast`) streams them, in this order, into its batch and sweep results.
+#: ``settling_time_s`` [s]; ``rms_position_error``, ``final_position_error``, ``max_position_error`` of
+#: ``||x_m - x_s||`` [task unit]; ``peak_torque_Nm``, the largest joint torque of either robot [N m].
+RUN_METRICS = (
+    "settling_time_s",
+    "rms_position_error",
+    "final_position_error",
+    "max_position_error",
+    "peak_torque_Nm",
 )
 
 #: One run's error is "clearly larger" than another's when it is at least this many times the other.
@@ -92,6 +106,11 @@ def decay_rate(r) -> float | None:
         return None
     slope = np.polyfit(r.t[half:], np.log(e), 1)[0]
     return float(-slope)
+
+
+def max_position_error(r) -> float:
+    """Largest ``||x_m - x_s||`` over the samples [task unit]."""
+    return float(np.max(r.position_error))
 
 
 def peak_torque(r) -> float:
@@ -177,6 +196,7 @@ def summary(r) -> dict:
         "theta_k_true_m": r.meta.get("theta_k_true_m"),
         "rms_position_error": rms_position_error(r),
         "final_position_error": final_position_error(r),
+        "max_position_error": max_position_error(r),
         "settling_time_s": settling_time(r, threshold),
         "settling_time_axes_s": axis_settling_times(r, threshold),
         "final_error_axes": [float(v) for v in (r["x_m"][-1] - r["x_s"][-1])],

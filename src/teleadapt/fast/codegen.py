@@ -34,6 +34,7 @@ import numpy as np
 
 from ..models import cache as kernel_cache
 from ..models.model import _KERNELS as SIDE_KERNELS
+from .layout import dimensions, layout_source, metrics_source
 
 __all__ = ["KERNELS", "load_module", "loop_module_source", "module_dir", "numba_kernel", "side_module_source"]
 
@@ -173,7 +174,7 @@ def side_module_source(side) -> str:
     dims = (
         f"N = {side.n}\nMT = {side.m}\nPD = {side.p_d}\nW = {side.w}\nNP = {len(side.parameter_names)}\n"
         f"ROBOT = {side.robot!r}\nKIND = {side.kind!r}\n\n"
-    )
+    ) + layout_source(dimensions(side.n, side.m, side.p_d, side.w, len(side.parameter_names)))
     if side.method == "rnea":
         kernels = chain_kernels(side)
     else:
@@ -190,7 +191,7 @@ def side_module_source(side) -> str:
 
 def loop_module_source(master_module: str, slave_module: str) -> str:
     """Text of the Numba module that runs a master module against a slave module."""
-    imports = f"import {master_module} as SM\nimport {slave_module} as SS\n\n"
+    imports = f"import {master_module} as SM\nimport {slave_module} as SS\n\n" + metrics_source()
     return (
         _HEADER.format(what=f"{master_module} and {slave_module}")
         + imports
@@ -202,7 +203,7 @@ def loop_module_source(master_module: str, slave_module: str) -> str:
 def _jit_footer() -> str:
     return """
 
-_PYTHON_ONLY = {"_slot", "_jit_all"}
+_PYTHON_ONLY = {"_jit_all"}
 _INLINE = globals().get("INLINE", ())
 
 

@@ -49,8 +49,8 @@ from ..sim.meta import output_every, sampled_meta
 from ..sim.plant import Plant
 from ..sim.result import Result
 from ..sim.signals import signal_key
-from . import loop_template
 from .codegen import load_module, loop_module_source, side_module_source
+from .layout import BATCH_METRICS
 
 __all__ = [
     "BATCH_METRICS",
@@ -301,7 +301,7 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None, cha
     se = sc.sensors
     per = sum(int(std > 0.0) * size for std, size in ((se.joint_noise_std, sm.N), (se.task_noise_std, sm.MT)))
     noise = np.random.default_rng(se.seed).standard_normal((steps + 1) * 2 * per) if per else np.zeros(0)
-    metrics = np.zeros(len(loop.METRICS))
+    metrics = np.zeros(len(BATCH_METRICS))
     wall = time.perf_counter()
 
     threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
@@ -336,10 +336,6 @@ def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
     out["received_age_m"] = rec[:, col + 1 : col + 2].copy()
     out["received_age_s"] = rec[:, col + 2 : col + 3].copy()
     return out
-
-
-#: Columns of :func:`run_batch`'s result: the compiled loop's own list.
-BATCH_METRICS = loop_template.METRICS
 
 
 @dataclasses.dataclass
@@ -429,7 +425,8 @@ def run_batch(scenarios, controller: str, *, duration: float | None = None, thre
     parameterization) and the timing; values may differ (initial estimates, gains, true parameters,
     forces, sensors).  Columns: :data:`BATCH_METRICS` — settling time [s] to ``||x_m - x_s||`` below 1 mm
     (1 px in image space) and staying there, NaN if never; RMS, final and largest ``||x_m - x_s||`` over the
-    samples; largest ``|tau|`` [N m]; 1.0 if the run diverged (metrics NaN); samples done.  Sensor noise is
+    samples; the largest ``|tau|`` [N m]; 1.0 if the run diverged (metrics NaN); samples done.  The names
+    are those of :func:`teleadapt.summary` (:data:`teleadapt.analysis.metrics.RUN_METRICS`).  Sensor noise is
     drawn per run from Numba's generator seeded with the scenario's ``sensors.seed`` plus its index.
     ``threads``: Numba threads (default: all cores).
     """

@@ -12,27 +12,19 @@ arrays mean the one-sample channel (every offset 1).  As :class:`~teleadapt.sim.
 receiver keeps the newest message by send time and holds it until a newer one arrives; a ring of the last
 ``max offset + 1`` messages per sender holds those still in flight.
 
-Streaming metrics (``METRICS``) are accumulated at every sample from the true task positions, so a batch
+Streaming metrics (``METRICS``, :data:`teleadapt.fast.layout.BATCH_METRICS`, written at the indices
+``I_<NAME>`` the generated module defines) are accumulated at every sample from the true task positions, so a batch
 run needs no recorded signals.
 """
 
-# SM and SS are imported by the generated module (ruff: F821 is ignored for the templates in pyproject.toml)
+# SM, SS, METRICS and the I_* indices are defined by the generated module (ruff: F821 is ignored for the
+# templates in pyproject.toml)
 import math
 
 import numpy as np
 from numba import prange
 
 # --- template ---
-#: Per-run results of :func:`run`, in this order.
-METRICS = (
-    "settling_time_s",
-    "rms_position_error",
-    "final_position_error",
-    "max_position_error",
-    "peak_torque",
-    "diverged",
-    "samples",
-)
 #: Status codes of :func:`run`.
 OK, SINGULAR, NONFINITE = 0, 1, 2
 
@@ -156,17 +148,18 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
             break
     nan = math.nan
     if status == OK:
-        metrics[0] = 0.0 if last_above < 0 else (nan if last_above == steps else (last_above + 1) * dt)
-        metrics[1] = math.sqrt(sum_sq / (steps + 1))
-        metrics[2] = e
-        metrics[3] = e_max
-        metrics[4] = peak
-        metrics[5] = 0.0
+        settled = nan if last_above == steps else (last_above + 1) * dt
+        metrics[I_SETTLING_TIME_S] = 0.0 if last_above < 0 else settled
+        metrics[I_RMS_POSITION_ERROR] = math.sqrt(sum_sq / (steps + 1))
+        metrics[I_FINAL_POSITION_ERROR] = e
+        metrics[I_MAX_POSITION_ERROR] = e_max
+        metrics[I_PEAK_TORQUE_NM] = peak
+        metrics[I_DIVERGED] = 0.0
     else:
-        for i in range(5):
+        for i in range(metrics.size):
             metrics[i] = nan
-        metrics[5] = 1.0
-    metrics[6] = k + 1
+        metrics[I_DIVERGED] = 1.0
+    metrics[I_SAMPLES] = k + 1
     return status, k
 
 

@@ -5,8 +5,9 @@ This file is a *template*: :func:`teleadapt.fast.codegen.side_module_source` pas
 ``W`` kinematic parameters, ``NP`` physical values) and its kernels ``k_h, k_J, ..., k_theta_k``, and
 compiles every function with Numba.  The names it uses but does not define come from there.
 
-Everything of one side lives in one flat float64 buffer ``b``; :data:`LAYOUT` names its slots
-(offset, size).  Matrices are stored row-major.  The equations are those of
+Everything of one side lives in one flat float64 buffer ``b``, laid out by :mod:`teleadapt.fast.layout`
+(the generated module defines one offset constant per slot, ``SIZE`` and ``LAYOUT``: name -> (offset,
+size)).  Matrices are stored row-major.  The equations are those of
 :mod:`teleadapt.control.peb` (law (17)-(29), Remark 1's projection and damped inverse, the exact
 ``qdd_r`` of a redundant robot), :mod:`teleadapt.control.sampled` (filtered differences, forward Euler
 updates, projection by clipping, torque saturation), :mod:`teleadapt.sim.sampled` (ZOH, RK4 plant,
@@ -14,114 +15,14 @@ encoder quantization and sensor noise) and :mod:`teleadapt.sim.friction`, in the
 operations, so that compiled and NumPy results agree to rounding.
 """
 
-# N, MT, PD, W, NP, FUSED_TASK and the k_* kernels are defined by the generated module (ruff: F821 is ignored for the
-# templates in pyproject.toml)
+# N, MT, PD, W, NP, FUSED_TASK, the k_* kernels and the slot offsets (teleadapt.fast.layout) are defined by
+# the generated module (ruff: F821 is ignored for the templates in pyproject.toml)
 import math
 
 import numpy as np
 
 # --- template ---
 TINY = 1e-150  # control.sampled.TINY: filtered values below it are flushed to zero
-LAYOUT = {}
-_end = [0]
-
-
-def _slot(name, size):
-    LAYOUT[name] = (_end[0], size)
-    _end[0] += size
-    return LAYOUT[name][0]
-
-
-_NI = max(N, MT)  # Gauss-Jordan scratch is sized for the larger of the two inverses
-# configuration: gains and options of the law [SI units of teleadapt.control.peb]
-ALPHA, K_N, K_D = _slot("alpha", 1), _slot("null_space_gain", 1), _slot("joint_damping", 1)
-ADAPT, NOMINAL = _slot("adapt_kinematics", 1), _slot("nominal_task", 1)  # 1.0 / 0.0 flags
-EPS, LAM = _slot("inverse_epsilon", 1), _slot("inverse_lambda_max", 1)  # EPS = 0: exact inverse
-A_V, A_A, PEER = _slot("a_v", 1), _slot("a_a", 1), _slot("peer_filtered", 1)  # filter poles; 1 filtered, 0 zero
-DT = _slot("dt", 1)
-K = _slot("K", MT * MT)
-L_D, L_K = _slot("L_d", PD * PD), _slot("L_k", W * W)
-L_D_INV, L_K_INV = _slot("L_d_inv", PD * PD), _slot("L_k_inv", W * W)  # for the Lyapunov function only
-Q_NULL = _slot("q_null", N)
-PROJ_D, PD_LO, PD_HI = _slot("projection_d", 1), _slot("theta_d_low", PD), _slot("theta_d_high", PD)
-PROJ_K, PK_LO, PK_HI = _slot("projection_k", 1), _slot("theta_k_low", W), _slot("theta_k_high", W)
-SAT, TAU_MAX = _slot("saturate", 1), _slot("tau_max", N)
-FF = _slot("peer_feedforward", 1)  # 1.0: the paper's (18); 0.0: delay_robust, xd_r = -alpha dx (docs/delay.md)
-KPRED = _slot("kinematic_prediction", 1)  # 1.0: kinematic update on xd - J_hat qd (delay_robust); 0.0: (28)
-# plant: true values, exogenous force f*(t) = F_C + F_A (1 - cos(F_OMEGA t)) in the slots F_IDX of p
-P = _slot("p", NP)
-F_IDX, F_C, F_A, F_OMEGA = (
-    _slot("force_index", MT),
-    _slot("force_constant", MT),
-    _slot("force_amplitude", MT),
-    _slot("force_omega", 1),
-)
-# a piecewise-linear f*(t) (interaction.forces.PiecewiseLinearForce, np.interp): FORCE_PW_COUNT knots (0: none)
-# at FORCE_PW_TIMES [s], values row-major (knot, axis) [N]; f*(t) = interpolated + F_C
-PW_MAX = 32  # the most knots
-PW_N, PW_T, PW_V = _slot("force_pw_count", 1), _slot("force_pw_times", PW_MAX), _slot("force_pw_values", PW_MAX * MT)
-B_V, F_COUL, V_C = _slot("viscous", N), _slot("coulomb", N), _slot("v_c", 1)
-IMP, OPERATOR = _slot("impedance", 3), _slot("operator", 1)  # (m, b, k); 1: master side (7), 0: slave (8)
-IMP_AXES = _slot("impedance_axes", MT)  # S's diagonal: 1.0 on the task axes m, b, k act along, 0.0 elsewhere
-# a penalty wall (sim.contact.PenaltyWall): on (1.0) or not (0.0), task axis index, side (+1/-1), face
-# position [m], k [N/m], b [N s/m], Coulomb coefficient, friction smoothing speed [m/s]
-WALL_ON, WALL_AXIS, WALL_SIDE, WALL_POS = (
-    _slot("wall_on", 1),
-    _slot("wall_axis", 1),
-    _slot("wall_side", 1),
-    _slot("wall_position", 1),
-)
-WALL_K, WALL_B = _slot("wall_k", 1), _slot("wall_b", 1)
-WALL_MU, WALL_VC = _slot("wall_friction", 1), _slot("wall_v_c", 1)
-WALL_F = _slot("wall_force", MT)  # f_e [N] of the wall at the sample state (true_task)
-# the wall's scratch: task position, velocity, Jacobian and force at an RK4 stage
-WALL_XS, WALL_XDS = _slot("wall_x_stage", MT), _slot("wall_xd_stage", MT)
-WALL_JS, WALL_FS = _slot("wall_J_stage", MT * N), _slot("wall_f_stage", MT)
-ENC, J_NOISE, T_NOISE, MEAS_VEL = (
-    _slot("encoder_step", 1),
-    _slot("joint_noise_std", 1),
-    _slot("task_noise_std", 1),
-    _slot("measure_velocity", 1),
-)
-# controller state (control.sampled.SampledState)
-TH_D, TH_K = _slot("theta_hat_d", PD), _slot("theta_hat_k", W)
-Q_PREV, QD_EST = _slot("q_prev", N), _slot("qd_est", N)
-X_PREV, XD_SEN, X_EST, XD_EST = _slot("x_prev", MT), _slot("xd_sensor", MT), _slot("x_est", MT), _slot("xd_est", MT)
-XD_PP, XDD_PE = _slot("xd_peer_prev", MT), _slot("xdd_peer_est", MT)
-TAU, FIRST = _slot("tau", N), _slot("first", 1)
-# one sample's measurement and the peer's message
-M_Q, M_X, M_QD, M_XD = _slot("meas_q", N), _slot("meas_x", MT), _slot("meas_qd", N), _slot("meas_xd", MT)
-M_XP, M_XDP = _slot("meas_x_peer", MT), _slot("meas_xd_peer", MT)
-# workspace of the law (control.peb.Workspace)
-DX, DXD, E, XD_R, TM, TM2 = (_slot(s, MT) for s in ("dx", "dxd", "e", "xd_r", "tmp_m", "tmp_m2"))
-J_HAT, J_HAT_DOT, J_TMP = _slot("J_hat", MT * N), _slot("J_hat_dot", MT * N), _slot("J_tmp", MT * N)
-J_INV, A = _slot("J_hat_inv", N * MT), _slot("A", N * MT)
-Y_K, TW, THK_DOT = _slot("Y_k", MT * W), _slot("tmp_w", W), _slot("theta_hat_k_dot", W)
-J_BASIS = _slot("J_basis", W * MT * N)  # dJ/dtheta_kj, (W, MT, N), where FUSED_TASK (the RNEA path)
-QD_R, QDD_R0, QDD_R, S = _slot("qd_r", N), _slot("qdd_r0", N), _slot("qdd_r", N), _slot("s", N)
-Y_M, M_HAT_T, Y_D = _slot("Y_M", N * N * PD), _slot("M_hat_T", N * N), _slot("Y_d", N * PD)
-TAU_FB, TAU_0, TAU_W = _slot("tau_fb", N), _slot("tau_0", N), _slot("tau_law", N)
-TN, TN2, Z = _slot("tmp_n", N), _slot("tmp_n2", N), _slot("z", N)
-TP, THD_DOT = _slot("tmp_p", PD), _slot("theta_hat_d_dot", PD)
-JJT, A_M, N_S = _slot("JJt", MT * MT), _slot("A_m", MT * MT), _slot("N", N * N)
-INV_W = _slot("inv_work", (_NI + 1) * 2 * _NI)
-# plant: state, true task signals, RK4 stages
-Q, QD = _slot("q", N), _slot("qd", N)
-P_T = _slot("p_t", NP)
-X_T, XD_T, XDD_T = _slot("x_true", MT), _slot("xd_true", MT), _slot("xdd_true", MT)
-J_T, JD_T = _slot("J_true", MT * N), _slot("J_dot_true", MT * N)
-MM, CC, GG, RHS, QDD = _slot("M", N * N), _slot("C", N * N), _slot("G", N), _slot("rhs", N), _slot("qdd", N)
-SOLVE_W = _slot("solve_work", N * (N + 1))
-SQ, SQD = _slot("stage_q", N), _slot("stage_qd", N)
-K1Q, K1V, K2Q, K2V = _slot("k1q", N), _slot("k1v", N), _slot("k2q", N), _slot("k2v", N)
-K3Q, K3V, K4Q, K4V = _slot("k3q", N), _slot("k3v", N), _slot("k4q", N), _slot("k4v", N)
-TH_D_TRUE, TH_K_TRUE = _slot("theta_d_true", PD), _slot("theta_k_true", W)
-# a person's hand (teleadapt.play): a spring-damper from the point HAND_X to the tool, an external force
-# f = k (x_hand - x) - b xd [N] on the true plant (J^T f), which the side model does not contain
-HAND_ON, HAND_X, HAND_K, HAND_B = _slot("hand_on", 1), _slot("hand_x", MT), _slot("hand_k", 1), _slot("hand_b", 1)
-HAND_F = _slot("hand_force", MT)  # f at the last evaluation [N]
-H_X, H_XD, H_J = _slot("hand_stage_x", MT), _slot("hand_stage_xd", MT), _slot("hand_stage_J", MT * N)
-SIZE = _end[0]
 REDUNDANT = MT < N
 #: Signals :func:`record` writes per sample, in order (name, width); the sim.result names with _m / _s.
 RECORD = (

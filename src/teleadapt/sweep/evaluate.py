@@ -20,7 +20,7 @@ __all__ = ["METRICS", "evaluate", "warm_up"]
 #: The metrics of one run, in table order.  Task-space quantities are in the robot's task unit (m; px for
 #: an image-space task): ``settling_time_s`` [s], the earliest time after which ``||x_m - x_s||`` stays
 #: below 1 mm (1 px); ``rms_position_error``, ``final_position_error`` and ``max_position_error`` of
-#: ``||x_m - x_s||``; ``peak_torque`` [N m], the largest joint torque of either robot; ``diverged``,
+#: ``||x_m - x_s||``; ``peak_torque_Nm`` [N m], the largest joint torque of either robot; ``diverged``,
 #: 1.0 when the simulation failed (singular Jacobian estimate, non-finite state) and 0.0 otherwise.
 METRICS = tuple(name for name in BATCH_METRICS if name != "samples")
 
