@@ -75,10 +75,16 @@ def side_module(model: SideModel):
     return _SIDE_MODULES[key][1]
 
 
+_LOOP_MODULES: dict[tuple[str, str], Any] = {}
+
+
 def loop_module(master: SideModel, slave: SideModel):
     """The compiled loop of a master and a slave model: ``(loop, master module, slave module)``."""
     sm, ss = side_module(master), side_module(slave)
-    return load_module("loop", loop_module_source(sm.__name__, ss.__name__)), sm, ss
+    key = (sm.__name__, ss.__name__)
+    if key not in _LOOP_MODULES:
+        _LOOP_MODULES[key] = load_module("loop", loop_module_source(*key))
+    return _LOOP_MODULES[key], sm, ss
 
 
 def _force_terms(force: ForceProfile, m: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -115,6 +121,9 @@ def _piecewise_terms(force: ForceProfile, m: int, most: int) -> tuple[int, np.nd
 
 def _put(mod, b: np.ndarray, name: str, value) -> None:
     off, size = mod.LAYOUT[name]
+    if size == 1 and isinstance(value, float | int):  # most slots: one number (and packing is per run)
+        b[off] = value
+        return
     v = np.ravel(np.asarray(value, dtype=float))
     if v.size != size:
         raise ValueError(f"{name}: expected {size} values, got {v.size}")
@@ -233,7 +242,7 @@ def as_sampled(sc, dt: float = 1e-3, substeps: int = 1, peer_acceleration: str =
 
 
 def _prepare(sc, controller: str):
-    from ..sim.build import build_sampled, initial_state
+    from ..sim.build import build_sampled, initial_state, resolve_scenario
 
     if sc.timing.policy != "sampled":
         raise ValueError(
@@ -245,6 +254,7 @@ def _prepare(sc, controller: str):
             f"{sc.name}: the compiled engine integrates the analytic plant; this scenario runs on the "
             f"{sc.plant.kind} plant (plant.kind = {sc.plant.kind!r}): use engine='numpy'"
         )
+    sc = resolve_scenario(sc)  # once: build_sampled and initial_state take it as it is
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     loop, sm, ss = loop_module(master.model, slave.model)
     x0 = initial_state(sc)

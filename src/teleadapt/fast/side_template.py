@@ -130,6 +130,37 @@ def solve(b, o_a, o_rhs, o_x):
     return True
 
 
+def spd_solve(b, o_a, o_rhs, o_x):
+    """``x = A^-1 rhs`` for the symmetric positive definite (N, N) matrix at ``o_a`` (the plant's inertia), by
+    Cholesky ``A = L L^T`` (no pivoting: a fixed sequence of operations); False if ``A`` is not positive
+    definite or not finite."""
+    w = SOLVE_W  # L, row-major (N, N), in the first N * N entries
+    for j in range(N):
+        d = b[o_a + j * N + j]
+        for k in range(j):
+            d -= b[w + j * N + k] * b[w + j * N + k]
+        if not (d > 0.0 and math.isfinite(d)):
+            return False
+        d = math.sqrt(d)
+        b[w + j * N + j] = d
+        for i in range(j + 1, N):
+            acc = b[o_a + i * N + j]
+            for k in range(j):
+                acc -= b[w + i * N + k] * b[w + j * N + k]
+            b[w + i * N + j] = acc / d
+    for i in range(N):  # L y = rhs
+        acc = b[o_rhs + i]
+        for k in range(i):
+            acc -= b[w + i * N + k] * b[o_x + k]
+        b[o_x + i] = acc / b[w + i * N + i]
+    for i in range(N - 1, -1, -1):  # L^T x = y
+        acc = b[o_x + i]
+        for k in range(i + 1, N):
+            acc -= b[w + k * N + i] * b[o_x + k]
+        b[o_x + i] = acc / b[w + i * N + i]
+    return True
+
+
 def damping(b):
     """``lambda^2`` of the damped inverse of ``J_hat`` (robust.DampedInverse); ``sigma_min^2 = min eig(J J^T)``."""
     for i in range(MT):
@@ -522,7 +553,7 @@ def acceleration(b, o_q, o_qd, o_qdd):
     if b[HAND_ON] != 0.0:  # + J^T f_hand
         hand_force(b, o_q, o_qd)
         _add_jacobian_transpose(b, H_J, HAND_F, 1.0)
-    return solve(b, MM, RHS, o_qdd)
+    return spd_solve(b, MM, RHS, o_qdd)
 
 
 def _add_jacobian_transpose(b, o_J, o_f, sign):
