@@ -2,8 +2,11 @@
 
 Each generated function takes 1-D float arrays (one per argument group, e.g. ``q``, ``qd``, ``p``),
 unpacks them into scalars, evaluates common subexpressions once (``sympy.cse``) with :mod:`math`
-scalar operations, and writes into a preallocated ``out`` array when one is given.  The source is kept
-on the function (``fn.source``) so that a reader can see exactly what is evaluated.
+scalar operations, and writes into a preallocated ``out`` array when one is given.  The code is built
+as a :class:`~teleadapt.models.kernel.Kernel` record (arguments, output shape, assignments, stores),
+kept on the function (``fn.kernel``): the kernel cache stores it and the compiled engine prints its
+Numba form from it.  Its Python text is on ``fn.source``, so that a reader can see exactly what is
+evaluated.
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["compile_function", "load_function"]
+from .kernel import Kernel
+
+__all__ = ["Kernel", "compile_function", "load_function", "load_kernel"]
 
 
 class _Printer(PythonCodePrinter):
@@ -82,38 +87,42 @@ def compile_function(
     replacements, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_x"), optimizations="basic")
     printer = _Printer({"fully_qualified_modules": True, "standard": "python3"})
 
-    lines = [f"def {name}({', '.join(a for a, _ in args)}, out=None):"]
-    for arg, syms in args:
-        if syms:
-            names = ", ".join(str(s) for s in syms)
-            lines.append(f"    {names}, = {arg}")
-    lines.append(f"    if out is None:\n        out = np.empty({shape})")
+    assignments: list[tuple[str, str]] = []
     temps = iter(sp.numbered_symbols("_xs"))
 
     def new_temp(e: sp.Expr) -> sp.Symbol:
         t = next(temps)
-        lines.append(f"    {t} = {printer.doprint(e)}")
+        assignments.append((str(t), printer.doprint(e)))
         return t
 
     for sym, expr in replacements:
         expr = _split_sums(expr, new_temp)
-        lines.append(f"    {sym} = {printer.doprint(expr)}")
+        assignments.append((str(sym), printer.doprint(expr)))
     reduced = [_split_sums(e, new_temp) for e in reduced]
-    for idx, expr in zip(index, reduced, strict=True):
-        if stacked:
-            target = f"out[{idx[0]}, {idx[1]}, {idx[2]}]"
-        elif vector:
-            target = f"out[{idx[1]}]"
-        else:
-            target = f"out[{idx[1]}, {idx[2]}]"
-        lines.append(f"    {target} = {printer.doprint(sp.Float(expr) if expr.is_Number else expr)}")
-    lines.append("    return out")
-    source = "\n".join(lines) + "\n"
-    return load_function(name, source)
+    stores = []
+    for (k, i, j), expr in zip(index, reduced, strict=True):
+        target = (k, i, j) if stacked else ((i,) if vector else (i, j))
+        stores.append((target, printer.doprint(sp.Float(expr) if expr.is_Number else expr)))
+    kernel = Kernel(
+        name=name,
+        args=tuple((arg, tuple(str(s) for s in syms)) for arg, syms in args),
+        shape=shape,
+        assignments=tuple(assignments),
+        stores=tuple(stores),
+    )
+    return load_kernel(kernel)
+
+
+def load_kernel(kernel: Kernel):
+    """The Python function of ``kernel`` (from :func:`compile_function`, or read from the kernel cache),
+    with the record on ``fn.kernel`` and its text on ``fn.source``."""
+    fn = load_function(kernel.name, kernel.python_source())
+    fn.kernel = kernel
+    return fn
 
 
 def load_function(name: str, source: str):
-    """Execute generated ``source`` (from :func:`compile_function`, possibly read from the kernel cache)."""
+    """Execute the text of a generated function ``name`` (:meth:`Kernel.python_source`); its text on ``fn.source``."""
     namespace: dict[str, Any] = {"math": math, "np": np}
     exec(compile(source, f"<teleadapt generated {name}>", "exec"), namespace)  # running generated code is the point
     fn = namespace[name]
