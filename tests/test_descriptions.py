@@ -14,6 +14,7 @@ import sympy as sp
 import teleadapt.check as check_mod
 import teleadapt.models.model as model_mod
 from teleadapt.cli import main
+from teleadapt.models import cache as kernel_cache
 from teleadapt.models.catalog import two_link
 from teleadapt.models.chain import InertialLink, RevoluteJoint, RigidLink
 from teleadapt.models.description import (
@@ -276,12 +277,16 @@ def test_cache_hit_is_fast_and_bitwise_identical(cache_dir):
     assert not first.from_cache
     (path,) = entries(cache_dir)
     entry = json.loads(path.read_text())
-    assert entry["key"] == path.stem and set(entry["sources"]) == set(kernel_inputs(first, np.random.default_rng(0)))
+    assert entry["format"] == kernel_cache.FORMAT == 2
+    assert entry["key"] == path.stem and set(entry["kernels"]) == set(kernel_inputs(first, np.random.default_rng(0)))
     _side_model.cache_clear()
     second = side_model(planar_two_link(), "environment", **CONFIG)  # an equal description, a new object
     assert second.from_cache and second is not first
     assert entries(cache_dir) == [path]
-    # A hit only parses JSON and executes the stored sources (a few ms); a miss runs the SymPy
+    for name in entry["kernels"]:  # the records read back print the same texts
+        assert getattr(second, name).kernel == getattr(first, name).kernel, name
+        assert getattr(second, name).source == getattr(first, name).source, name
+    # A hit only parses JSON and executes the stored kernels (a few ms); a miss runs the SymPy
     # derivation, base-parameter reduction and code generation (0.3-0.5 s even for this chain; the
     # ratio measured is 50-100x).  10x leaves room for a busy machine and still fails if a "hit"
     # re-derives anything.
@@ -301,15 +306,26 @@ def test_cache_hit_is_fast_and_bitwise_identical(cache_dir):
     assert second.symbolic.M.shape == (2, 2)
 
 
-@pytest.mark.parametrize("damage", ["not json", "broken source", "wrong key"])
+@pytest.mark.parametrize(
+    "damage", ["not json", "broken expression", "malformed record", "misnamed record", "not a dict", "wrong key"]
+)
 def test_corrupt_entry_is_rederived_and_rewritten(cache_dir, damage):
     first = side_model(planar_two_link(), "environment", **CONFIG)
     (path,) = entries(cache_dir)
     good = json.loads(path.read_text())
     if damage == "not json":
         path.write_text('{"format": 1, "key": "' + path.stem[:10])  # truncated
-    elif damage == "broken source":
-        path.write_text(json.dumps({**good, "sources": {**good["sources"], "M": "def M(q, p:\n"}}))
+    elif damage == "broken expression":
+        m = good["kernels"]["M"]
+        m = {**m, "stores": [[m["stores"][0][0], "q1 +"]] + m["stores"][1:]}
+        path.write_text(json.dumps({**good, "kernels": {**good["kernels"], "M": m}}))
+    elif damage == "malformed record":
+        m = {k: v for k, v in good["kernels"]["M"].items() if k != "shape"}
+        path.write_text(json.dumps({**good, "kernels": {**good["kernels"], "M": m}}))
+    elif damage == "misnamed record":
+        path.write_text(json.dumps({**good, "kernels": {**good["kernels"], "M": good["kernels"]["G"]}}))
+    elif damage == "not a dict":
+        path.write_text(json.dumps({**good, "kernels": list(good["kernels"].values())}))
     else:  # a valid entry stored under another entry's name
         path.write_text(json.dumps({**good, "key": "0" * 64}))
     _side_model.cache_clear()
@@ -321,6 +337,26 @@ def test_corrupt_entry_is_rederived_and_rewritten(cache_dir, damage):
     assert np.array_equal(again.M(q, p), first.M(q, p))
     _side_model.cache_clear()
     assert side_model(planar_two_link(), "environment", **CONFIG).from_cache
+
+
+def test_entry_of_the_old_format_is_ignored(cache_dir, monkeypatch):
+    """Format 1 stored Python source texts (``"sources"``); such a file, even under today's name, is not
+    read as a format-2 entry of kernel records: the model is derived again and the entry rewritten."""
+    first = side_model(planar_two_link(), "environment", **CONFIG)
+    (path,) = entries(cache_dir)
+    good = json.loads(path.read_text())
+    old = {k: v for k, v in good.items() if k != "kernels"}
+    old.update(format=1, sources={k: getattr(first, k).source for k in good["kernels"]})
+    path.write_text(json.dumps(old))
+    assert kernel_cache.load(path.stem) is None
+    _side_model.cache_clear()
+    again = side_model(planar_two_link(), "environment", **CONFIG)
+    assert not again.from_cache
+    assert json.loads(path.read_text()) == good
+    # and the format is part of the key: an old entry is not even looked up under a new entry's name
+    key = kernel_cache.entry_key("description", ("config",))
+    monkeypatch.setattr(kernel_cache, "FORMAT", 1)
+    assert kernel_cache.entry_key("description", ("config",)) != key
 
 
 def test_changed_nominal_value_is_a_different_entry(cache_dir):

@@ -1,7 +1,9 @@
 """On-disk cache of compiled kernels, so that a second start does not re-derive a model.
 
-An entry is one JSON file holding the generated source of every kernel of one side model and the
-names that go with it (parameters, ``theta_d``, ``theta_k``).  Its file name is a SHA-256 of
+An entry is one JSON file holding every generated kernel of one side model as a record of
+:class:`~teleadapt.models.kernel.Kernel` (arguments, shape, assignments, stores: its Python and Numba
+texts are printed from it) and the names that go with it (parameters, ``theta_d``, ``theta_k``).
+Its file name is a SHA-256 of
 
 * the robot description's ``key`` (its full content: geometry, inertias, uncertain values, nominal
   values; for a built-in robot, the source text of its datasheet module),
@@ -27,7 +29,9 @@ from pathlib import Path
 
 __all__ = ["cache_dir", "enabled", "entry_key", "load", "store", "FORMAT"]
 
-FORMAT = 1
+#: Layout of an entry, in its key and its ``format`` field: an entry of another one is never read.
+#: 1: kernels as Python source texts (``"sources"``); 2: kernels as records (``"kernels"``).
+FORMAT = 2
 
 
 def enabled() -> bool:

@@ -21,8 +21,9 @@ from ..options import PARAMETERIZATIONS  # re-exported: the names live in telead
 from . import cache as kernel_cache
 from .catalog import ROBOTS  # the built-in robots (lazy): name -> RobotDescription
 from .chain import link_values
-from .codegen import compile_function, load_function
+from .codegen import compile_function, load_kernel
 from .description import RobotDescription
+from .kernel import Kernel
 from .numeric_chain import kernel_function, kernel_shapes, numeric_chain_arrays, numeric_chain_reason
 from .regressor import (
     DynamicParameterization,
@@ -184,7 +185,7 @@ class SideModel:
         return np.array([float(values.get(k, 0.0)) for k in self.parameter_names])
 
     def cache_entry(self) -> dict:
-        """What the kernel cache stores: names and generated kernel sources."""
+        """What the kernel cache stores: names and the generated kernels' records (:meth:`Kernel.to_json`)."""
         return {
             "robot": self.robot,
             "kind": self.kind,
@@ -196,12 +197,20 @@ class SideModel:
             "force_index": list(self.force_index),
             "derived": [list(d) for d in self.derived],
             "interaction_names": list(self.interaction_names),
-            "sources": {k: getattr(self, k).source for k in _KERNELS},
+            "kernels": {k: getattr(self, k).kernel.to_json() for k in _KERNELS},
         }
 
     @classmethod
     def from_cache_entry(cls, entry: dict, derivation: Callable, t0: float) -> SideModel:
-        kernels = {k: load_function(k, src) for k, src in entry["sources"].items()}
+        records = entry["kernels"]
+        if not isinstance(records, dict):
+            raise TypeError(f"kernel cache: 'kernels' must be a dict, got {type(records).__name__}")
+        kernels = {}
+        for k, record in records.items():
+            kernel = Kernel.from_json(record)
+            if kernel.name != k:
+                raise ValueError(f"kernel cache: the record stored as {k!r} is named {kernel.name!r}")
+            kernels[k] = load_kernel(kernel)
         return cls(
             robot=entry["robot"],
             kind=entry["kind"],
