@@ -4,17 +4,22 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 import textwrap
 
 import numpy as np
 import pytest
+import sympy as sp
 
 from teleadapt.analysis import metrics
 from teleadapt.fast import BATCH_METRICS, as_sampled, run_batch, simulate_compiled
-from teleadapt.fast.codegen import numba_kernel
+from teleadapt.fast.codegen import KERNELS, side_module_source
 from teleadapt.fast.controller import CompiledSampledPEB
+from teleadapt.models.codegen import compile_function
+from teleadapt.models.kernel import Kernel
+from teleadapt.models.model import _KERNELS, side_model
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.build import build_sampled, initial_state
@@ -245,9 +250,17 @@ def test_compiled_step_validates_like_the_reference():
 
 
 # -- generated kernels and the on-disk cache ----------------------------------------------------------
-def test_kernel_rewrite_is_exact_and_strict():
-    src = textwrap.dedent("""\
-        def Y_M(q, out=None):
+def test_kernel_record_prints_python_and_flat_buffer_forms():
+    """A record prints the Python kernel and its Numba form on one flat buffer (row-major output)."""
+    kernel = Kernel(
+        name="Y_M",
+        args=(("q", ("q1", "q2")), ("p", ())),
+        shape=(2, 2, 3),
+        assignments=(("_x0", "math.cos(q2)"),),
+        stores=(((1, 0, 2), "_x0*q1"),),
+    )
+    assert kernel.python_source() == textwrap.dedent("""\
+        def Y_M(q, p, out=None):
             q1, q2, = q
             if out is None:
                 out = np.empty((2, 2, 3))
@@ -255,12 +268,110 @@ def test_kernel_rewrite_is_exact_and_strict():
             out[1, 0, 2] = _x0*q1
             return out
         """)
-    got = numba_kernel(src)
-    assert "def k_Y_M(_b, _o_q, _o_out):" in got
-    assert "    q2 = _b[_o_q + 1]" in got
-    assert "    _b[_o_out + 8] = _x0*q1" in got  # (1, 0, 2) in shape (2, 2, 3): 1*6 + 0*3 + 2
-    with pytest.raises(ValueError, match="unexpected line"):
-        numba_kernel(src.replace("    return out", "    print(out)\n    return out"))
+    assert kernel.numba_source() == textwrap.dedent("""\
+        def k_Y_M(_b, _o_q, _o_p, _o_out):
+            q1 = _b[_o_q + 0]
+            q2 = _b[_o_q + 1]
+            _x0 = math.cos(q2)
+            _b[_o_out + 8] = _x0*q1
+        """)  # (1, 0, 2) in shape (2, 2, 3): 1*6 + 0*3 + 2
+    empty = Kernel(name="theta_k", args=(("p", ()),), shape=(0,), assignments=(), stores=())
+    assert empty.numba_source(prefix="f_") == "def f_theta_k(_b, _o_p, _o_out):\n    pass\n"
+
+
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("stores", (((2, 0, 0), "q1"),), "outside the shape"),
+        ("stores", (((1, 0), "q1"),), "does not fit"),
+        ("stores", (((0, 0, 0), "q1\n    import os"),), "one line"),
+        ("assignments", (("_x0 = 1; y", "q1"),), "identifier"),
+        ("args", (("q", ("q1", "q-2")),), "identifier"),
+        ("shape", (2, -1, 3), "non-negative"),
+    ],
+)
+def test_kernel_record_refuses_what_it_cannot_print(field, value, match):
+    good = {"name": "Y_M", "args": (("q", ("q1", "q2")),), "shape": (2, 2, 3), "assignments": (), "stores": ()}
+    Kernel(**good)
+    with pytest.raises(ValueError, match=match):
+        Kernel(**{**good, field: value})
+
+
+def _records():
+    """Kernels from compile_function: a vector, a matrix, a stack, a sum split into partial sums (``_xs``),
+    and every kernel of the paper's 2-DOF environment side."""
+    q1, q2, a = sp.symbols("q1 q2 a")
+    x = sp.symbols("x0:130")
+    long_sum = sum((xi * sp.sin(q1) ** (i % 3 + 1) for i, xi in enumerate(x)), sp.Integer(0))
+    fns = [
+        compile_function("v", [("q", (q1, q2)), ("p", (a,))], sp.Matrix([a * sp.cos(q1 + q2), sp.Integer(2)])),
+        compile_function("m", [("q", (q1, q2))], sp.Matrix([[sp.cos(q1) ** 2, q2], [q1 * q2, sp.exp(q1)]])),
+        compile_function("s", [("q", (q1, q2)), ("p", (a,))], [sp.Matrix([[q1, a]]), sp.Matrix([[a * q2, 1]])]),
+        compile_function("long", [("q", (q1,)), ("x", x)], sp.Matrix([long_sum, long_sum * q1])),
+    ]
+    assert any(t.startswith("_xs") for t, _ in fns[-1].kernel.assignments)
+    side = side_model("two_link_planar", "environment")
+    fns += [getattr(side, k) for k in _KERNELS]
+    return fns
+
+
+def test_kernel_record_round_trips_through_json_and_both_forms_agree():
+    """A record read back from JSON is equal and prints the same texts; its Numba text, executed as
+    plain Python on a flat buffer, computes what the Python kernel returns, and writes nothing else."""
+    rng = np.random.default_rng(7)
+    for fn in _records():
+        kernel = fn.kernel
+        assert fn.source == kernel.python_source()
+        back = Kernel.from_json(json.loads(json.dumps(kernel.to_json())))
+        assert back == kernel, kernel.name
+        assert back.python_source() == kernel.python_source()
+        assert back.numba_source() == kernel.numba_source()
+        namespace = {"math": math, "np": np}
+        exec(kernel.numba_source(), namespace)
+        flat_fn = namespace[f"k_{kernel.name}"]
+        inputs = [rng.uniform(0.2, 1.5, len(scalars)) for _, scalars in kernel.args]
+        offsets, at = [], 3  # a gap before each block: offsets are honoured
+        for x in inputs:
+            offsets.append(at)
+            at += len(x) + 2
+        buf = rng.uniform(-1.0, 1.0, at + kernel.size + 4)
+        for o, x in zip(offsets, inputs, strict=True):
+            buf[o : o + len(x)] = x
+        before = buf.copy()
+        flat_fn(buf, *offsets, at)
+        expected = np.asarray(fn(*inputs)).reshape(-1)
+        assert expected.shape == (kernel.size,), kernel.name
+        np.testing.assert_array_equal(buf[at : at + kernel.size], expected, err_msg=kernel.name)
+        untouched = np.ones(len(buf), bool)
+        untouched[at : at + kernel.size] = False
+        assert np.array_equal(buf[untouched], before[untouched]), kernel.name
+
+
+def test_kernel_record_from_json_refuses_malformed_records():
+    kernel = _records()[0].kernel
+    good = kernel.to_json()
+    for bad, error in [
+        ({**good, "stores": None}, TypeError),
+        ({**good, "shape": "2"}, TypeError),
+        ({**good, "args": [["q", "q1q2"]]}, TypeError),  # a string is not a list of names
+        ({**good, "assignments": [["_x0"]]}, ValueError),
+        ({**good, "extra": 1}, ValueError),
+        ({k: v for k, v in good.items() if k != "stores"}, KeyError),
+        ([good], TypeError),
+    ]:
+        with pytest.raises(error):
+            Kernel.from_json(bad)
+
+
+def test_side_module_needs_kernel_records():
+    """A symbolic side's module is printed from its records; a kernel without one is named, not rewritten."""
+    side = side_model("two_link_planar", "environment")
+    text = side_module_source(side)
+    for k in KERNELS:
+        assert getattr(side, k).kernel.numba_source() in text
+    stripped = dataclasses.replace(side, Y_d=lambda *a, **kw: None)
+    with pytest.raises(TypeError, match="Y_d has no record"):
+        side_module_source(stripped)
 
 
 def test_second_process_loads_compiled_code_from_cache():

@@ -1,8 +1,10 @@
 """Numba modules generated from a :class:`~teleadapt.models.model.SideModel`'s kernels.
 
-The model compiler (:mod:`teleadapt.models.codegen`) writes every kernel as plain Python on 1-D arrays,
-``Y_d(q, qd, qdr, qddr, out)``.  For compiled code each kernel is rewritten to read its inputs from, and
-write its output into, **one flat float64 buffer** at given offsets::
+The model compiler (:mod:`teleadapt.models.codegen`) keeps every kernel as a structured record
+(:class:`~teleadapt.models.kernel.Kernel`: arguments, output shape, assignments, stores) and loads its
+plain-Python form on 1-D arrays, ``Y_d(q, qd, qdr, qddr, out)``.  For compiled code the same record is
+printed to read its inputs from, and write its output into, **one flat float64 buffer** at given
+offsets (:meth:`Kernel.numba_source <teleadapt.models.kernel.Kernel.numba_source>`)::
 
     def k_Y_d(_b, _o_q, _o_qd, _o_qdr, _o_qddr, _o_out):
         q1 = _b[_o_q + 0]
@@ -24,7 +26,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import os
-import re
 import sys
 import tempfile
 from pathlib import Path
@@ -35,53 +36,10 @@ import numpy as np
 from ..models import cache as kernel_cache
 from ..models.model import _KERNELS as SIDE_KERNELS
 
-__all__ = ["KERNELS", "load_module", "loop_module_source", "module_dir", "numba_kernel", "side_module_source"]
+__all__ = ["KERNELS", "load_module", "loop_module_source", "module_dir", "side_module_source"]
 
 #: Kernels a side module needs (a side model's, less M_q, C_q, G_q of the robot alone), in the side model's order.
 KERNELS = tuple(k for k in SIDE_KERNELS if k not in ("M_q", "C_q", "G_q"))
-
-_DEF = re.compile(r"^def (\w+)\((.*), out=None\):$")
-_UNPACK = re.compile(r"^    (.+), = (\w+)$")
-_EMPTY = re.compile(r"^        out = np\.empty\(\(([\d, ]+)\)\)$")
-_STORE = re.compile(r"^    out\[([\d, ]+)\] = (.*)$")
-
-
-def numba_kernel(source: str, prefix: str = "k_") -> str:
-    """Rewrite one generated kernel (see :func:`teleadapt.models.codegen.compile_function`) for a flat buffer.
-
-    Raises ``ValueError`` if ``source`` is not in the generated form (the rewrite is exact, not heuristic).
-    """
-    lines = source.rstrip("\n").split("\n")
-    head = _DEF.match(lines[0])
-    if head is None:
-        raise ValueError(f"not a generated kernel: {lines[0]!r}")
-    name, args = head.group(1), [a.strip() for a in head.group(2).split(",")]
-    shape = None
-    body = []
-    for line in lines[1:]:
-        if (m := _UNPACK.match(line)) is not None:
-            names = [s.strip() for s in m.group(1).split(",")]
-            body += [f"    {s} = _b[_o_{m.group(2)} + {i}]" for i, s in enumerate(names)]
-        elif line == "    if out is None:":
-            continue
-        elif (m := _EMPTY.match(line)) is not None:
-            shape = tuple(int(s) for s in m.group(1).replace(" ", "").split(",") if s)
-        elif (m := _STORE.match(line)) is not None:
-            if shape is None:
-                raise ValueError(f"{name}: output written before its shape is known")
-            idx = [int(s) for s in m.group(1).split(",")]
-            flat = 0
-            for i, extent in zip(idx, shape, strict=True):
-                flat = flat * extent + i
-            body.append(f"    _b[_o_out + {flat}] = {m.group(2)}")
-        elif line == "    return out":
-            continue
-        elif line.startswith("    _x"):
-            body.append(line)
-        else:
-            raise ValueError(f"{name}: unexpected line in a generated kernel: {line!r}")
-    params = ", ".join(["_b"] + [f"_o_{a}" for a in args] + ["_o_out"])
-    return "\n".join([f"def {prefix}{name}({params}):"] + (body or ["    pass"])) + "\n"
 
 
 def chain_kernels(side) -> str:
@@ -168,6 +126,17 @@ from numba import njit, prange
 '''
 
 
+def _kernel_record(side, name: str):
+    """The :class:`~teleadapt.models.kernel.Kernel` of ``side``'s kernel ``name`` (``fn.kernel``)."""
+    kernel = getattr(getattr(side, name), "kernel", None)
+    if kernel is None:
+        raise TypeError(
+            f"the {side.kind} model of {side.robot}: kernel {name} has no record (.kernel) to print for Numba; "
+            "kernels come from teleadapt.models.codegen.compile_function"
+        )
+    return kernel
+
+
 def side_module_source(side) -> str:
     """Text of the Numba module of one side: its dimensions, kernels and the side template."""
     dims = (
@@ -177,7 +146,7 @@ def side_module_source(side) -> str:
     if side.method == "rnea":
         kernels = chain_kernels(side)
     else:
-        kernels = "\n\n".join(numba_kernel(getattr(side, k).source) for k in KERNELS) + _NO_FUSED_TASK
+        kernels = "\n\n".join(_kernel_record(side, k).numba_source() for k in KERNELS) + _NO_FUSED_TASK
     return (
         _HEADER.format(what=f"the {side.kind} model of {side.robot}")
         + dims
