@@ -119,3 +119,47 @@ def reproduce_cli(*args):
         text=True,
         timeout=600,
     )
+
+
+def compiled_step_peak_rises(sc, windows: int = 3, steps: int = 1000) -> list[int]:
+    """How much ``steps`` calls of the master's compiled real-time step (``CompiledSampledPEB``'s
+    ``step_packed``, the proposed scheme on the sampled scenario ``sc``) raise the traced memory peak
+    [bytes], one value per window, after a traced warm-up window and with the garbage collector off.
+
+    A step that allocates raises every window; the smallest of them is the measurement (a garbage
+    collection or a first traced call inside a window can raise one alone)."""
+    import gc
+    import tracemalloc
+
+    from teleadapt.fast.controller import CompiledSampledPEB
+    from teleadapt.sim.build import build_sampled, initial_state
+
+    master, _, ctrl, _ = build_sampled(sc, "proposed")
+    fast = CompiledSampledPEB.from_sampled(ctrl)
+    x0 = initial_state(sc)
+    q0 = np.asarray(x0["q_m"], dtype=float)
+    x = master.model.h(q0, master.p_at(0.0))
+    state = fast.init(q0, x, x0["theta_hat_md"], x0["theta_hat_mk"])
+    y = np.concatenate([q0, x, x - 0.05, np.zeros(x.size)])  # (q, x, x_peer, xd_peer)
+    own = slice(0, q0.size + x.size)  # q and x move, the peer's message stays
+    for _ in range(50):  # compiled (or loaded from the cache) and warm
+        state.step_packed(y)
+    rises = []
+    was_enabled = gc.isenabled()
+    gc.disable()
+    tracemalloc.start()
+    try:
+        for window in range(windows + 1):
+            base = tracemalloc.get_traced_memory()[0]
+            tracemalloc.reset_peak()
+            for _ in range(steps):
+                y[own] += 1e-5
+                state.step_packed(y)
+            if window > 0:  # the first window is the traced warm-up
+                rises.append(tracemalloc.get_traced_memory()[1] - base)
+    finally:
+        tracemalloc.stop()
+        if was_enabled:
+            gc.enable()
+    assert np.all(np.isfinite(state.tau))
+    return rises

@@ -244,48 +244,30 @@ def test_damped_inverse_nonsquare(planar3):
     assert_close(qdd_r, fd, max(1.0, np.abs(fd).max()), 1e-7, "damped qdd_r vs d/dt qd_r")
 
 
-def _allocation_peak() -> int:
-    """Peak traced bytes of 500 prepare/finish steps with a reused workspace (m < n, null space on)."""
-    import tracemalloc
+def test_redundant_compiled_step_allocates_nothing():
+    """The compiled real-time step stays allocation-free for m < n (pseudo-inverse, null space and joint
+    damping on: the built-in planar3_free_motion at 1 kHz), measured in a fresh interpreter: tracemalloc
+    sees every thread, and threads that earlier tests leave behind (a Dask client's, a thread pool's)
+    allocate too.
 
-    mdl, p = _planar3()
-    law = _law(mdl, null_space_gain=1.0)
-    ws = law.workspace()
-    q, qd, x, xd, x_p, xd_p, xdd_p = _signals(0.3)
-    th_d, th_k = mdl.theta_d(p), TH_K_WRONG.copy()
-    for _ in range(20):
-        law.prepare(q, qd, x, xd, x_p, xd_p, th_d, th_k, ws=ws)
-        law.finish(ws, q, qd, xdd_p, th_d)
-    tracemalloc.start()
-    try:
-        base = tracemalloc.get_traced_memory()[0]
-        tracemalloc.reset_peak()
-        for _ in range(500):
-            q += 1e-5
-            law.prepare(q, qd, x, xd, x_p, xd_p, th_d, th_k, ws=ws)
-            law.finish(ws, q, qd, xdd_p, th_d)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    return peak - base
-
-
-def test_redundant_step_allocates_nothing():
-    """prepare/finish with a reused workspace stay allocation-free for m < n (null space on), measured in a
-    fresh interpreter: tracemalloc sees every thread, and threads that earlier tests leave behind (a Dask
-    client's, a thread pool's) allocate too."""
+    This promise moved from the NumPy ``prepare`` / ``finish``, which are now the readable reference (one
+    line per equation, fresh arrays at every step).  Calibration on this machine: 0.25 kB for the compiled
+    step; the NumPy ``SampledPEB.step`` on the same scenario 5.8 kB (1.2 kB with the former in-place law).
+    """
     import subprocess
     import sys
     from pathlib import Path
 
     here = Path(__file__).parent
     code = (
-        f"import sys; sys.path.insert(0, {str(here)!r}); import test_redundant_control as t; "
-        "print(t._allocation_peak())"
+        f"import sys; sys.path.insert(0, {str(here)!r}); from checks import compiled_step_peak_rises; "
+        "from teleadapt.fast import as_sampled; from teleadapt.scenarios.catalog import builtin_path; "
+        "from teleadapt.scenarios.schema import load_scenario; "
+        "print(min(compiled_step_peak_rises(as_sampled(load_scenario(builtin_path('planar3_free_motion'))))))"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert int(proc.stdout.split()[-1]) < 1500
+    assert int(proc.stdout.split()[-1]) < 1000
 
 
 # -- the square path --------------------------------------------------------------------------------

@@ -5,7 +5,7 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from checks import expect_scenario_error, raw_scenario
+from checks import compiled_step_peak_rises, expect_scenario_error, raw_scenario
 from teleadapt.control.peb import make_controller
 from teleadapt.control.robust import BoxProjection, DampedInverse
 from teleadapt.control.sampled import Measurement, Message, SampledPEB
@@ -194,45 +194,16 @@ def test_documented_realtime_example_runs():
     assert err < 0.02  # from 92 mm at t = 0
 
 
-def test_realtime_step_allocates_no_arrays(rehab):
-    """The hot path writes into preallocated buffers: 1000 steps raise the traced peak by < 1.5 kB.
+def test_realtime_compiled_step_allocates_no_arrays(rehab):
+    """The real-time step that allocates nothing is the compiled one: 1000 calls of
+    ``CompiledSampledPEB``'s ``step_packed`` raise the traced memory peak by < 1 kB.
 
-    Calibration on this machine: the same loop with a law that returns fresh arrays (the previous
-    implementation) raised it by 2.9 kB; the in-place one by 0.7 kB (NumPy scalars while unpacking).
-    Measured as the smallest of three windows after a traced warm-up, with the garbage collector off:
-    one CI run of the full suite measured 2.4 kB in a single window without a warm-up (not reproduced
-    here, where it is 0.7 kB; a garbage collection or a first traced call inside the window is the
-    likely cause), while a step that allocates raises every window.
+    This promise moved from ``SampledPEB.step``: the NumPy law (``AdaptivePEB.prepare`` / ``finish``) is
+    now the readable reference, one line per equation of the paper, and computes its terms as fresh
+    arrays at every step; the compiled controller is checked against it to rounding (tests/test_fast.py).
+    Calibration on this machine (smallest of three windows after a traced warm-up, garbage collector off,
+    see ``checks.compiled_step_peak_rises``): the compiled step 0.25 kB; ``SampledPEB.step`` 5.7 kB with
+    the readable law and 1.2 kB with the former in-place one, which wrote into preallocated buffers.
     """
-    import gc
-    import tracemalloc
-
-    from teleadapt.sim.build import build_sampled, initial_state
-
-    master, _, ctrl, _ = build_sampled(rehab, "proposed")
-    x0 = initial_state(rehab)
-    x = master.model.h(x0["q_m"], master.p_at(0.0))
-    state = ctrl.init(x0["q_m"], x, x0["theta_hat_md"], x0["theta_hat_mk"])
-    meas = Measurement(q=x0["q_m"].copy(), x=x.copy())
-    peer = Message(x=x - 0.05, xd=np.zeros(2))
-    for k in range(50):
-        ctrl.step(k * 1e-3, meas, peer, state)
-    rises = []
-    was_enabled = gc.isenabled()
-    gc.disable()
-    tracemalloc.start()
-    try:
-        for window in range(4):
-            base = tracemalloc.get_traced_memory()[0]
-            tracemalloc.reset_peak()
-            for k in range(1000):
-                meas.q += 1e-5
-                meas.x += 1e-5
-                ctrl.step(k * 1e-3, meas, peer, state)
-            if window > 0:  # the first window is the traced warm-up
-                rises.append(tracemalloc.get_traced_memory()[1] - base)
-    finally:
-        tracemalloc.stop()
-        if was_enabled:
-            gc.enable()
-    assert min(rises) < 1500, rises
+    rises = compiled_step_peak_rises(rehab)
+    assert min(rises) < 1000, rises
