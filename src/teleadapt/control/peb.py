@@ -63,10 +63,12 @@ Redundant robots (task dimension ``m < n``)
     ``V_dot`` and restores ``s -> 0`` (Slotine-Li's ``-K_D s``); it is not in the paper's law, is 0 by
     default, and is what the redundant built-in scenario uses.
 
-:meth:`AdaptivePEB.prepare` fills a :class:`Workspace` with ``A`` and ``tau_0`` so that a simulation can
-close the algebraic loop between the two sides exactly, or feed an estimate of ``xdd_peer``;
-:meth:`AdaptivePEB.finish` then gives ``tau`` and ``theta_hat_d_dot``.  Every operation writes into the
-workspace, so a reused workspace makes a step free of NumPy array allocations.
+:meth:`AdaptivePEB.prepare` records the law's terms in a :class:`Workspace`, among them ``A`` and ``tau_0``
+so that a simulation can close the algebraic loop between the two sides exactly, or feed an estimate of
+``xdd_peer``; :meth:`AdaptivePEB.finish` then gives ``tau`` and ``theta_hat_d_dot``.  Each equation is one
+NumPy line, commented with its number: this is the readable reference, and it allocates its terms at
+every step.  The real-time step that allocates nothing is the compiled one,
+:class:`teleadapt.fast.controller.CompiledSampledPEB`, tested against this law to rounding.
 
 The baseline ("the scheme in [6]") is the same controller with ``adapt_kinematics=False``: its
 kinematic estimates stay at their initial (wrong) values; everything else, including the sensors it
@@ -75,6 +77,7 @@ reads, is identical, so that a comparison isolates kinematic adaptation.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -97,73 +100,53 @@ class PEBGains:
 
 
 class Workspace:
-    """Every term of one side's law, in arrays allocated once (``AdaptivePEB.workspace``).
+    """The terms of one side's law, as the last :meth:`AdaptivePEB.prepare` / :meth:`AdaptivePEB.finish` computed them.
 
-    :meth:`AdaptivePEB.prepare` fills the terms that do not need the peer's acceleration (``s``, ``qd_r``,
-    ``qdd_r0``, ``J_hat_inv``, ``A``, ``tau_0``, ``tau_fb``, ``theta_hat_k_dot``, ``dx``, ``dxd``; for
-    ``m < n`` also ``A_m = (J_hat J_hat^T)^-1``, ``N`` and ``z``, which are None when ``m == n``);
-    :meth:`AdaptivePEB.finish` fills ``qdd_r``, ``Y_d``, ``tau`` and ``theta_hat_d_dot``.  Reusing one
-    workspace per side makes a sampled step free of NumPy array allocations.
+    A record, not a set of buffers: every call assigns fresh arrays to the attributes, so an array read
+    from it stays as it was after later calls (``AdaptivePEB.workspace`` gives one with every term zero).
+    :meth:`AdaptivePEB.prepare` sets the terms that do not need the peer's acceleration: ``dx``, ``dxd``,
+    ``J_hat``, ``J_hat_inv``, ``theta_hat_k_dot`` (with ``e`` and ``Y_k`` when the kinematics adapt),
+    ``xd_r``, ``qd_r``, ``s``, ``J_hat_dot``, ``qdd_r0``, ``M_hat``, ``A``, ``tau_fb`` and ``tau_0``; for
+    ``m < n`` also ``A_m = (J_hat J_hat^T + lambda^2 I)^-1``, ``N`` and ``z``, which are None when
+    ``m == n``.  :meth:`AdaptivePEB.finish` sets ``qdd_r``, ``Y_d``, ``tau`` and ``theta_hat_d_dot``.
+
+    The allocation-free real-time step is the compiled one
+    (:class:`teleadapt.fast.controller.CompiledSampledPEB`), which keeps these terms in one flat buffer.
     """
 
     def __init__(self, n: int, m: int, p_d: int, w: int):
         z = np.zeros
-        # redundant robots (m < n) only: J J^T, A_m = (J J^T)^-1 and its scratch, N, z, z_dot and scratch
-        self.redundant = m < n
-        # arrays when redundant, else None; read only on the redundant path (hence Any, not Optional)
-        self.JJt: Any
-        self.A_m: Any
-        self.inv_work_m: Any
-        self.N: Any
-        self.eye_n: Any
-        self.z: Any
-        self.tmp_n2: Any
-        if self.redundant:
-            self.JJt, self.A_m, self.inv_work_m = z((m, m)), z((m, m)), z((m + 1, 2 * m))
-            self.N, self.eye_n = z((n, n)), np.eye(n)
-            self.z, self.tmp_n2 = z(n), z(n)
-        else:
-            self.JJt = self.A_m = self.inv_work_m = self.N = self.eye_n = self.z = self.tmp_n2 = None
         self.dx, self.dxd, self.e, self.xd_r = z(m), z(m), z(m), z(m)
-        self.tmp_m, self.tmp_m2 = z(m), z(m)
-        self.J_hat, self.J_hat_dot, self.J_tmp = z((m, n)), z((m, n)), z((m, n))
-        self.J_hat_inv, self.A = z((n, m)), z((n, m))
-        self.inv_work = z((n + 1, 2 * n))
-        self.Y_k, self.tmp_w, self.theta_hat_k_dot = z((m, w)), z(w), z(w)
+        self.J_hat, self.J_hat_dot, self.J_hat_inv, self.A = z((m, n)), z((m, n)), z((n, m)), z((n, m))
+        self.Y_k, self.theta_hat_k_dot = z((m, w)), z(w)
         self.qd_r, self.qdd_r0, self.qdd_r, self.s = z(n), z(n), z(n), z(n)
-        self.Y_M, self.M_hat_T = z((n, n, p_d)), z((n, n))
-        self.Y_d, self.tau_fb, self.tau_0, self.tau, self.tmp_n = z((n, p_d)), z(n), z(n), z(n), z(n)
-        self.tmp_p, self.theta_hat_d_dot = z(p_d), z(p_d)
+        self.M_hat, self.Y_d, self.tau_fb, self.tau_0, self.tau = z((n, n)), z((n, p_d)), z(n), z(n), z(n)
+        self.theta_hat_d_dot = z(p_d)
+        # redundant robots (m < n) only: arrays then, else None; read only on the redundant path (hence Any)
+        self.A_m: Any = z((m, m)) if m < n else None
+        self.N: Any = z((n, n)) if m < n else None
+        self.z: Any = z(n) if m < n else None
 
 
-def _invert_into(A: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
-    """``out = A^-1`` by Gauss-Jordan elimination with partial pivoting.
+def _inverse(A: np.ndarray) -> np.ndarray:
+    """``A^-1`` by Gauss-Jordan elimination with partial pivoting; ``LinAlgError`` when ``A`` is singular.
 
-    ``work`` has shape ``(n + 1, 2 n)``; its last row is scratch.  No array is allocated.
+    The compiled engine's algorithm (``fast/side_template.py::gauss_jordan``), so the two agree to rounding.
     """
     n = A.shape[0]
-    aug, row = work[:n], work[n]
-    aug[:, :n] = A
-    aug[:, n:] = 0.0
-    for i in range(n):
-        aug[i, n + i] = 1.0
+    aug = np.concatenate((A, np.eye(n)), axis=1)  # [A | I] -> [I | A^-1]
     for c in range(n):
-        piv, best = c, abs(aug[c, c])
-        for r in range(c + 1, n):
-            if abs(aug[r, c]) > best:
-                piv, best = r, abs(aug[r, c])
-        if not best > 0.0 or not np.isfinite(best):
+        piv = max(range(c, n), key=lambda r: abs(aug[r, c]))  # the first largest |entry| of column c
+        best = abs(aug[piv, c])
+        if not best > 0.0 or not math.isfinite(best):
             raise np.linalg.LinAlgError("singular matrix")
         if piv != c:
-            row[:] = aug[c]
-            aug[c] = aug[piv]
-            aug[piv] = row
+            aug[c], aug[piv] = aug[piv].copy(), aug[c].copy()
         aug[c] /= aug[c, c]
         for r in range(n):
             if r != c and aug[r, c] != 0.0:
-                np.multiply(aug[c], aug[r, c], out=row)
-                aug[r] -= row
-    out[:] = aug[:, n:]
+                aug[r] -= aug[c] * aug[r, c]
+    return aug[:, n:].copy()
 
 
 def _nonnegative(name: str, value, unit: str) -> float:
@@ -299,7 +282,7 @@ class AdaptivePEB:
         return x, xd
 
     def workspace(self) -> Workspace:
-        """Preallocated arrays for :meth:`prepare` / :meth:`finish`."""
+        """A record of this law's terms, all zero, for :meth:`prepare` / :meth:`finish` to assign to."""
         mdl = self.model
         return Workspace(mdl.n, mdl.m, mdl.p_d, mdl.w)
 
@@ -308,106 +291,62 @@ class AdaptivePEB:
     ) -> Workspace:
         """Terms of the law from own joint/task measurements and the peer's task position/velocity.
 
-        Writes into ``ws`` (a fresh workspace when None) and returns it.
+        Assigns them to ``ws`` (a fresh workspace when None) and returns it.  Raises
+        ``numpy.linalg.LinAlgError`` when ``J_hat`` (``J_hat J_hat^T`` for ``m < n``) is singular.
         """
         mdl, g = self.model, self.gains
+        alpha, K, k_N = g.alpha, g.K, self.null_space_gain
+        ff = self.peer_feedforward
+        xd_ff = xd_peer if ff else np.zeros(mdl.m)  # the peer velocity fed forward (none: delay_robust)
         ws = self.workspace() if ws is None else ws
-        alpha = g.alpha
-        np.subtract(x, x_peer, out=ws.dx)
-        np.subtract(xd, xd_peer, out=ws.dxd)
-        mdl.J_k(q, theta_hat_k, out=ws.J_hat)
+        ws.dx = x - x_peer
+        ws.dxd = xd - xd_peer
+        ws.J_hat = J = mdl.J_k(q, theta_hat_k)  # J_hat(q, theta_hat_k) of (15)
         if self.redundant:
             self._right_inverse(ws)
         elif self.inverse is None:
-            _invert_into(ws.J_hat, ws.J_hat_inv, ws.inv_work)
+            ws.J_hat_inv = _inverse(J)
         else:
-            ws.J_hat_inv[:] = self.inverse(ws.J_hat)
-        if self.adapt_kinematics:  # (28)-(29): 2 L_k Y_k^T K (dxd + alpha dx), or (xd + alpha dx) without feed-forward
-            if self.kinematic_update == "prediction":  # 2 L_k Y_k^T K (xd - J_hat qd) = 2 L_k Y_k^T K Y_k theta_tilde_k
-                np.matmul(ws.J_hat, qd, out=ws.e)
-                np.subtract(xd, ws.e, out=ws.e)
+            ws.J_hat_inv = self.inverse(J)  # singularity-robust inverse (Remark 1)
+        if self.adapt_kinematics:
+            if self.kinematic_update == "prediction":
+                ws.e = xd - J @ qd  # task-velocity prediction error, = Y_k theta_tilde_k
             else:
-                np.multiply(ws.dx, alpha, out=ws.e)
-                ws.e += ws.dxd if self.peer_feedforward else xd
-            np.matmul(g.K, ws.e, out=ws.tmp_m)
-            mdl.Y_k(q, qd, out=ws.Y_k)
-            np.matmul(ws.Y_k.T, ws.tmp_m, out=ws.tmp_w)
-            np.matmul(g.L_k, ws.tmp_w, out=ws.theta_hat_k_dot)
-            ws.theta_hat_k_dot *= 2.0
-            if self.projection_k is not None:
-                self.projection_k.rate(theta_hat_k, ws.theta_hat_k_dot, out=ws.theta_hat_k_dot)
+                ws.e = xd - xd_ff + alpha * ws.dx  # dxd + alpha dx of (28); xd + alpha dx without xd_peer
+            ws.Y_k = mdl.Y_k(q, qd)
+            ws.theta_hat_k_dot = 2.0 * (g.L_k @ (ws.Y_k.T @ (K @ ws.e)))  # (28)
+            if self.projection_k is not None:  # Remark 1
+                ws.theta_hat_k_dot = self.projection_k.rate(theta_hat_k, ws.theta_hat_k_dot)
+        else:  # the baseline of [6]
+            ws.theta_hat_k_dot = np.zeros(mdl.w)
+        ws.xd_r = -alpha * ws.dx + xd_ff  # (18)
+        if self.redundant:  # (17) + N z, with z = -k_N (q - q_null)
+            ws.z = -k_N * (q - self.q_null)
+            ws.qd_r = ws.J_hat_inv @ ws.xd_r + ws.N @ ws.z
         else:
-            ws.theta_hat_k_dot[:] = 0.0
-        np.multiply(ws.dx, -alpha, out=ws.xd_r)  # (18)
-        if self.peer_feedforward:
-            ws.xd_r += xd_peer
-        np.matmul(ws.J_hat_inv, ws.xd_r, out=ws.qd_r)  # (17)
-        k_N = self.null_space_gain
-        if self.redundant and k_N > 0.0:  # + N z, z = -k_N (q - q_null)
-            np.subtract(q, self.q_null, out=ws.z)
-            ws.z *= -k_N
-            np.matmul(ws.N, ws.z, out=ws.tmp_n)
-            ws.qd_r += ws.tmp_n
-        np.subtract(qd, ws.qd_r, out=ws.s)  # (19)
-        mdl.J_dot_k(q, qd, theta_hat_k, out=ws.J_hat_dot)  # d/dt J_hat = J_dot_k + dJ_k(theta_hat_k_dot)
-        mdl.dJ_k(q, ws.theta_hat_k_dot, out=ws.J_tmp)
-        ws.J_hat_dot += ws.J_tmp
-        np.matmul(ws.J_hat_dot, ws.qd_r, out=ws.tmp_m)
-        np.multiply(ws.dxd, -alpha, out=ws.tmp_m2)
-        ws.tmp_m2 -= ws.tmp_m
-        np.matmul(ws.J_hat_inv, ws.tmp_m2, out=ws.qdd_r0)
+            ws.qd_r = ws.J_hat_inv @ ws.xd_r  # (17)
+        ws.s = qd - ws.qd_r  # (19)
+        ws.J_hat_dot = mdl.J_dot_k(q, qd, theta_hat_k) + mdl.dJ_k(q, ws.theta_hat_k_dot)  # d/dt J_hat
+        ws.qdd_r0 = ws.J_hat_inv @ (-alpha * ws.dxd - ws.J_hat_dot @ ws.qd_r)  # d/dt (17) less J_hat^-1 xdd_peer
         if self.redundant:  # + N (Jd^T A_m (xd_r - J z) + z_dot), z_dot = -k_N qd
-            if k_N > 0.0:
-                np.matmul(ws.J_hat, ws.z, out=ws.tmp_m)
-                np.subtract(ws.xd_r, ws.tmp_m, out=ws.tmp_m)
-            else:
-                ws.tmp_m[:] = ws.xd_r
-            np.matmul(ws.A_m, ws.tmp_m, out=ws.tmp_m2)
-            np.matmul(ws.J_hat_dot.T, ws.tmp_m2, out=ws.tmp_n)
-            if k_N > 0.0:
-                np.multiply(qd, -k_N, out=ws.tmp_n2)
-                ws.tmp_n += ws.tmp_n2
-            np.matmul(ws.N, ws.tmp_n, out=ws.tmp_n2)
-            ws.qdd_r0 += ws.tmp_n2
-        mdl.Y_M(q, out=ws.Y_M)
-        np.matmul(ws.Y_M, theta_hat_d, out=ws.M_hat_T)  # row j: column j of M_hat
-        np.matmul(ws.J_hat, qd, out=ws.tmp_m)  # feedback of (24): J_hat qd - xd_peer + alpha dx
-        if self.peer_feedforward:
-            ws.tmp_m -= xd_peer
-        np.multiply(ws.dx, alpha, out=ws.tmp_m2)
-        ws.tmp_m += ws.tmp_m2
-        np.matmul(g.K, ws.tmp_m, out=ws.tmp_m2)
-        np.matmul(ws.J_hat.T, ws.tmp_m2, out=ws.tau_fb)
-        ws.tau_fb *= -1.0
-        if self.joint_damping:  # -k_D s: damps the part of s that J_hat^T K J_hat s does not see (m < n)
-            np.multiply(ws.s, -self.joint_damping, out=ws.tmp_n)
-            ws.tau_fb += ws.tmp_n
-        mdl.Y_d(q, qd, ws.qd_r, ws.qdd_r0, out=ws.Y_d)
-        np.matmul(ws.Y_d, theta_hat_d, out=ws.tau_0)
-        ws.tau_0 += ws.tau_fb
-        if self.peer_feedforward:
-            np.matmul(ws.M_hat_T.T, ws.J_hat_inv, out=ws.A)
-        else:  # no peer acceleration in qdd_r: tau does not depend on it
-            ws.A[:] = 0.0
+            ws.qdd_r0 += ws.N @ (ws.J_hat_dot.T @ (ws.A_m @ (ws.xd_r - J @ ws.z)) - k_N * qd)
+        ws.M_hat = (mdl.Y_M(q) @ theta_hat_d).T  # M_hat of (13); row j of Y_M theta_hat_d is its column j
+        ws.A = ws.M_hat @ ws.J_hat_inv if ff else np.zeros((mdl.n, mdl.m))  # tau = A xdd_peer + tau_0
+        ws.tau_fb = -(J.T @ (K @ (J @ qd - xd_ff + alpha * ws.dx))) - self.joint_damping * ws.s  # (24), - k_D s
+        ws.tau_0 = mdl.Y_d(q, qd, ws.qd_r, ws.qdd_r0) @ theta_hat_d + ws.tau_fb  # (24) at xdd_peer = 0
         return ws
 
     def _right_inverse(self, ws: Workspace) -> None:
         """``J_hat_inv = J^T A_m``, ``A_m = (J J^T + lambda^2 I)^-1`` and ``N = I - J_hat_inv J`` (m < n).
 
-        ``lambda^2`` is 0 without a damped inverse.  No array is allocated (the damping schedule's
-        singular values aside).
+        ``lambda^2`` is 0 without a damped inverse.
         """
         J = ws.J_hat
-        np.matmul(J, J.T, out=ws.JJt)
-        if self.inverse is not None:
-            lam2 = self.inverse.damping(J)
-            if lam2 != 0.0:
-                for i in range(ws.JJt.shape[0]):
-                    ws.JJt[i, i] += lam2
-        _invert_into(ws.JJt, ws.A_m, ws.inv_work_m)
-        np.matmul(J.T, ws.A_m, out=ws.J_hat_inv)
-        np.matmul(ws.J_hat_inv, J, out=ws.N)
-        np.subtract(ws.eye_n, ws.N, out=ws.N)
+        m, n = J.shape
+        lam2 = 0.0 if self.inverse is None else self.inverse.damping(J)
+        ws.A_m = _inverse(J @ J.T + lam2 * np.eye(m))
+        ws.J_hat_inv = J.T @ ws.A_m  # J^+
+        ws.N = np.eye(n) - ws.J_hat_inv @ J
 
     def lyapunov(self, prep: Workspace, M_true, theta_d_true, theta_k_true, theta_hat_d, theta_hat_k) -> float:
         """This side's term of (32): (33) for the master, (34) for the slave [J].
@@ -427,21 +366,16 @@ class AdaptivePEB:
     def finish(self, ws: Workspace, q, qd, xdd_peer, theta_hat_d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(tau, theta_hat_d_dot, qdd_r)`` once the peer's task acceleration is known.
 
-        The arrays returned are the workspace's own buffers: copy them to keep them past the next call.
+        The arrays returned are fresh (also recorded in ``ws``); ``xdd_peer`` has no effect without peer
+        feed-forward.
         """
-        if self.peer_feedforward:
-            np.matmul(ws.J_hat_inv, xdd_peer, out=ws.qdd_r)
-            ws.qdd_r += ws.qdd_r0
-        else:
-            ws.qdd_r[:] = ws.qdd_r0
-        self.model.Y_d(q, qd, ws.qd_r, ws.qdd_r, out=ws.Y_d)
-        np.matmul(ws.Y_d, theta_hat_d, out=ws.tau)  # (24)
-        ws.tau += ws.tau_fb
-        np.matmul(ws.Y_d.T, ws.s, out=ws.tmp_p)  # (26): -L_d Y_d^T s
-        np.matmul(self.gains.L_d, ws.tmp_p, out=ws.theta_hat_d_dot)
-        ws.theta_hat_d_dot *= -1.0
-        if self.projection_d is not None:
-            self.projection_d.rate(theta_hat_d, ws.theta_hat_d_dot, out=ws.theta_hat_d_dot)
+        xdd_ff = xdd_peer if self.peer_feedforward else np.zeros(self.model.m)
+        ws.qdd_r = ws.J_hat_inv @ xdd_ff + ws.qdd_r0  # d/dt (17)
+        ws.Y_d = self.model.Y_d(q, qd, ws.qd_r, ws.qdd_r)
+        ws.tau = ws.Y_d @ theta_hat_d + ws.tau_fb  # (24)
+        ws.theta_hat_d_dot = -self.gains.L_d @ (ws.Y_d.T @ ws.s)  # (26)
+        if self.projection_d is not None:  # Remark 1
+            ws.theta_hat_d_dot = self.projection_d.rate(theta_hat_d, ws.theta_hat_d_dot)
         return ws.tau, ws.theta_hat_d_dot, ws.qdd_r
 
 

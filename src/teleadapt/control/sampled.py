@@ -29,6 +29,11 @@ Everything else is estimated:
 
 The commanded torque is saturated per joint at ``tau_max`` [N m] when given.  Cut-offs must lie below
 the Nyquist frequency ``1/(2 dt)``.
+
+The state's own arrays are allocated once in ``init``, but the law (:class:`~teleadapt.control.peb.AdaptivePEB`,
+the readable reference) computes its terms as fresh NumPy arrays at every step.  A loop that must not
+allocate runs :class:`teleadapt.fast.controller.CompiledSampledPEB`: the same ``init`` / ``step`` /
+``message``, compiled, and checked against this class to rounding.
 """
 
 from __future__ import annotations
@@ -66,7 +71,7 @@ class SampledState:
     xd_peer_prev: np.ndarray
     xdd_peer_est: np.ndarray
     tau: np.ndarray
-    ws: Workspace  # the law's scratch arrays
+    ws: Workspace  # the law's terms at the last step
     J_nom: np.ndarray
     scratch_n: np.ndarray
     scratch_m: np.ndarray
@@ -168,8 +173,8 @@ class SampledPEB:
         """Torque to hold over the next ``dt`` [N m] and the state, advanced in place.
 
         ``meas``: this side's sensors at ``t`` [s]; ``received``: the peer's latest message.  The torque is
-        ``state.tau`` (the same buffer at every call).  No NumPy array is allocated unless a damped
-        inverse is configured (its singular values are computed by LAPACK).
+        ``state.tau`` (the same buffer at every call).  The law allocates its terms afresh at every call
+        (``CompiledSampledPEB.step_packed`` is the step that allocates nothing).
         """
         law, dt = self.law, self.dt
         state.t = t
