@@ -121,7 +121,7 @@ SLOTS: tuple[tuple[str, str, tuple[int | str, ...]], ...] = (
     ("M_XD", "meas_xd", ("MT",)),
     ("M_XP", "meas_x_peer", ("MT",)),
     ("M_XDP", "meas_xd_peer", ("MT",)),
-    # workspace of the law (control.peb.Workspace)
+    # the law's terms (control.peb.Workspace) and their scratch
     ("DX", "dx", ("MT",)),
     ("DXD", "dxd", ("MT",)),
     ("E", "e", ("MT",)),

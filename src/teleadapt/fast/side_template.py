@@ -82,7 +82,7 @@ def _pivot(b, w, width, n, c):
 
 
 def gauss_jordan(b, o_a, n, o_out):
-    """``out = A^-1`` by Gauss-Jordan with partial pivoting (as ``control.peb._invert_into``); False if singular."""
+    """``out = A^-1`` by Gauss-Jordan with partial pivoting (as ``control.peb._inverse``); False if singular."""
     w = INV_W
     width = 2 * n
     for i in range(n):
