@@ -26,6 +26,7 @@ from ..control.peb import AdaptivePEB
 from ..control.sampled import SampledPEB
 from ..sim.signals import Measurement, Message
 from .engine import _law_slots, _put, side_module
+from .layout import slot
 
 __all__ = ["CompiledSampledPEB", "CompiledState"]
 
@@ -37,7 +38,7 @@ class CompiledState:
         self.module, self.buffer = module, buffer
 
         def view(name):
-            return buffer[module.LAYOUT[name][0] : sum(module.LAYOUT[name])]
+            return slot(buffer, module, name)
 
         self.theta_hat_d, self.theta_hat_k = view("theta_hat_d"), view("theta_hat_k")
         self.x_est, self.xd_est, self.tau = view("x_est"), view("xd_est"), view("tau")

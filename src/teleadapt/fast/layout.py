@@ -22,7 +22,16 @@ from collections.abc import Mapping
 
 from ..analysis.metrics import RUN_METRICS
 
-__all__ = ["BATCH_METRICS", "PW_MAX", "SLOTS", "dimensions", "layout_source", "metrics_source", "side_layout"]
+__all__ = [
+    "BATCH_METRICS",
+    "PW_MAX",
+    "SLOTS",
+    "dimensions",
+    "layout_source",
+    "metrics_source",
+    "side_layout",
+    "slot",
+]
 
 #: The compiled loop's result per run, in order: :data:`teleadapt.analysis.metrics.RUN_METRICS`, then
 #: ``diverged`` (1.0 when the run failed: singular Jacobian estimate or non-finite state; its metrics are
@@ -223,6 +232,12 @@ def side_layout(dims: Mapping[str, int]) -> dict[str, tuple[int, int]]:
         out[name] = (end, size)
         end += size
     return out
+
+
+def slot(buffer, module, name: str):
+    """The view of slot ``name`` in a side buffer of the compiled side ``module`` (flat, writable)."""
+    off, size = module.LAYOUT[name]
+    return buffer[off : off + size]
 
 
 def layout_source(dims: Mapping[str, int]) -> str:

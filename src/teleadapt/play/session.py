@@ -186,8 +186,9 @@ class LiveSession:
 
     @staticmethod
     def view(b: np.ndarray, mod, name: str) -> np.ndarray:
-        off, size = mod.LAYOUT[name]
-        return b[off : off + size]
+        from ..fast.layout import slot  # with the compiled engine, loaded on first use
+
+        return slot(b, mod, name)
 
     def _write_gains(self) -> None:
         """The gains the page has set, into both sides' law slots (``value * I`` for a matrix)."""
