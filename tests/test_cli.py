@@ -154,3 +154,28 @@ def test_bench_targets_are_judged_against_the_issue_limits():
     assert {t["target"]: t["met"] for t in _targets(res)}["step_6dof_vs_pinocchio"] is False
     res["controller_step"].pop()
     assert {t["target"]: t["met"] for t in _targets(res)}["step_6dof_us"] is None  # --quick: not measured
+
+
+def test_a_missed_bench_target_says_what_limits_it_from_the_same_run():
+    from teleadapt.bench.suite import _targets
+
+    res = {
+        "controller_step": [{"model": "2-DOF", "compiled_packed_us": 0.5}],
+        "contact_motion_1khz": {"compiled_metrics_only_s": 0.028, "ratio_metrics_only": 700.0},
+        "batch": [{"steps_per_s": 2.8e6, "threads": 2}],
+        "sample_breakdown": {
+            "plant_m_ns": 230.0,
+            "plant_s_ns": 170.0,
+            "controller_m_ns": 150.0,
+            "controller_s_ns": 130.0,
+        },
+    }
+    res["contact_motion_1khz"].update(duration_s=40.0, dt_s=1e-3)
+    why = {t["target"]: t.get("limited_by") for t in _targets(res)}
+    assert why["step_2dof_us"] is None  # met: nothing to explain
+    assert (
+        "allows 250 ns per sample" in why["contact_40s_ms"]
+        and "plants (one RK4 step each) take 400 ns" in why["contact_40s_ms"]
+    )
+    # one run on one core: 40,000 samples in 28 ms = 1.43e6/s; 2 cores at most 2.86e6; 1e7 needs 3.5x per core
+    assert "1.43e+06" in why["batch_steps_per_s"] and "needs 3.5x per core" in why["batch_steps_per_s"]

@@ -418,7 +418,37 @@ def _targets(res: dict) -> list[dict]:
         v = figures[key]
         met = None if v is None else (v <= limit if sense == "max" else v >= limit)
         out.append({"target": key, "what": what, "limit": limit, "value": v, "met": met})
+        if met is False and key in _LIMITED_BY:
+            out[-1]["limited_by"] = _LIMITED_BY[key](res, limit)
     return out
+
+
+def _contact_limit(res: dict, limit_ms: float) -> str:
+    """What limits the contact motion, from the sample's parts timed in the same run."""
+    b, c = res["sample_breakdown"], res["contact_motion_1khz"]
+    allowed = limit_ms * 1e6 / round(c["duration_s"] / c["dt_s"])  # ns per sample
+    plants, controllers = b["plant_m_ns"] + b["plant_s_ns"], b["controller_m_ns"] + b["controller_s_ns"]
+    return (
+        f"the target allows {allowed:.0f} ns per sample; timed apart, the two plants (one RK4 step each) take "
+        f"{plants:.0f} ns and the two controllers {controllers:.0f} ns"
+    )
+
+
+def _batch_limit(res: dict, limit: float) -> str:
+    """What limits the batch: one run per core at the single-run rate measured in the same run."""
+    c = res["contact_motion_1khz"]
+    single = round(c["duration_s"] / c["dt_s"]) / c["compiled_metrics_only_s"]  # samples/s of one run on one core
+    cores = max(b["threads"] for b in res["batch"])
+    return (
+        f"each core advances one run at a time, at the single-run rate ({single:.3g} closed-loop steps/s, the "
+        f"contact motion): {cores} cores give at most {cores * single:.3g}, so the target needs "
+        f"{limit / (cores * single):.1f}x per core, which only SIMD across runs could give (not built: "
+        "docs/architecture.md)"
+    )
+
+
+#: For a target not met, what limits it, from the figures of the same run.
+_LIMITED_BY = {"contact_40s_ms": _contact_limit, "batch_steps_per_s": _batch_limit}
 
 
 def run_suite(quick: bool = False, say=print) -> dict:
@@ -454,6 +484,8 @@ def run_suite(quick: bool = False, say=print) -> dict:
         mark = "-" if t["met"] is None else ("met" if t["met"] else "NOT met")
         sense = "<=" if t["target"].endswith(("us", "ms")) else ">="
         say(f"  target {t['what']}: {v} ({sense} {t['limit']:g}) {mark}")
+        if "limited_by" in t:
+            say(f"    limited by: {t['limited_by']}")
     res["meta"]["wall_s"] = time.perf_counter() - t0
     return res
 
