@@ -419,3 +419,4 @@ def test_the_side_buffer_layout_is_declared_in_python_and_the_module_uses_it():
         assert mod.SIZE == end
         assert slots["inv_work"][1] == (max(model.n, model.m) + 1) * 2 * max(model.n, model.m) == 24
         assert slots["Y_M"][1] == model.n * model.n * model.p_d
+        assert slots["rnea_work"][1] == 0  # the RNEA path's scratch; symbolic models have none

@@ -11,8 +11,9 @@ layout of the compiled loop's per-run results (:func:`metrics_source`).
 
 Dimensions (:func:`dimensions`): ``N`` joints, ``MT`` task axes, ``PD`` dynamic and ``W`` kinematic
 parameters, ``NP`` physical values, ``NI = max(N, MT)`` (the larger of the two inverses), ``PW_MAX``
-knots of a piecewise-linear force.  Units are those of :mod:`teleadapt.control.peb` and
-:mod:`teleadapt.sim.plant` (SI; task unit m, or px in image space).
+knots of a piecewise-linear force, ``RW`` numbers of scratch of the RNEA path's kernels.  Units are
+those of :mod:`teleadapt.control.peb` and :mod:`teleadapt.sim.plant` (SI; task unit m, or px in image
+space).
 """
 
 from __future__ import annotations
@@ -193,14 +194,17 @@ SLOTS: tuple[tuple[str, str, tuple[int | str, ...]], ...] = (
     ("H_X", "hand_stage_x", ("MT",)),
     ("H_XD", "hand_stage_xd", ("MT",)),
     ("H_J", "hand_stage_J", ("MT", "N")),
+    # scratch of the RNEA path's kernels (teleadapt.models.rnea.work_size; none for a symbolic model)
+    ("RNEA_W", "rnea_work", ("RW",)),
 )
 
 
-def dimensions(n: int, mt: int, pd: int, w: int, np_: int) -> dict[str, int]:
+def dimensions(n: int, mt: int, pd: int, w: int, np_: int, rw: int = 0) -> dict[str, int]:
     """The dimensions slot shapes are written in, for a side of ``n`` joints, ``mt`` task axes, ``pd``
-    dynamic and ``w`` kinematic parameters and ``np_`` physical values."""
+    dynamic and ``w`` kinematic parameters, ``np_`` physical values and ``rw`` numbers of scratch for the
+    RNEA path's kernels (0 for a symbolic model)."""
     ni = max(n, mt)
-    return {"N": n, "MT": mt, "PD": pd, "W": w, "NP": np_, "NI": ni, "PW_MAX": PW_MAX}
+    return {"N": n, "MT": mt, "PD": pd, "W": w, "NP": np_, "NI": ni, "PW_MAX": PW_MAX, "RW": rw}
 
 
 def _extent(entry: int | str, dims: Mapping[str, int]) -> int:
