@@ -155,22 +155,23 @@ def test_the_interaction_monomials_hold_at_random_values_and_tool_offsets():
 def test_the_recursive_regressor_products_equal_those_of_the_regressor(active):
     """The compiled step's ``Y_d theta`` and ``Y_d^T s`` by recursions (rnea.regressor_apply) against the
     regressor itself, with and without an operator's interaction columns, at random states."""
-    from teleadapt.models.rnea import regressor, regressor_apply
+    from teleadapt.models.rnea import regressor, regressor_apply, work_size
 
     desc = load_description(_path("ur5"), tip="tool0")
     side = side_model(desc, "operator", gravity=9.81, active=active, force_axes=(0, 2))
     A, n, p_d = side.chain_arrays, desc.n, side.p_d
     assert A.mono.shape[0] > 0  # interaction columns: the operator force f* (both cases), m, b, k (active)
+    work = np.full(work_size(n, desc.m, A.mono.shape[0]), np.nan)  # scratch: its contents do not matter
     rng = np.random.default_rng(4)
     for _ in range(8):
         q, qd, qdr, qddr, s = (rng.uniform(-np.pi, np.pi, n), *(rng.uniform(-1.5, 1.5, n) for _ in range(4)))
         theta = rng.uniform(-1.0, 1.0, p_d)
         Y = np.empty(n * p_d)
         geometry = (A.rot, A.trans, A.axis, A.gvec, A.task, A.tool0, A.tool_k, A.sigma, A.mono, A.cols, A.iw)
-        regressor(*geometry, 0, q, qd, qdr, qddr, Y)
+        regressor(*geometry, 0, q, qd, qdr, qddr, Y, work)
         Y = Y.reshape(n, p_d)
         tau, grad = np.empty(n), np.empty(p_d)
-        regressor_apply(*geometry, q, qd, qdr, qddr, theta, s, tau, grad)
+        regressor_apply(*geometry, q, qd, qdr, qddr, theta, s, tau, grad, work)
         assert np.max(np.abs(tau - Y @ theta)) <= 1e-13 * np.max(np.abs(Y @ theta))
         assert np.max(np.abs(grad - Y.T @ s)) <= 1e-13 * np.max(np.abs(Y.T @ s))
 

@@ -45,7 +45,8 @@ KERNELS = tuple(k for k in SIDE_KERNELS if k not in ("M_q", "C_q", "G_q"))
 
 def chain_kernels(side) -> str:
     """The kernels of a side built by recursive Newton-Euler (:mod:`teleadapt.models.numeric_chain`): its
-    arrays as module constants and one call of :mod:`teleadapt.models.rnea` per kernel, on buffer slices."""
+    arrays as module constants and one call of :mod:`teleadapt.models.rnea` per kernel, on buffer slices;
+    every call's scratch is the buffer's ``rnea_work`` slot (kernels run one after another, never nested)."""
     from ..models import rnea
     from ..models.numeric_chain import kernel_shapes
     from ..models.rnea import ENTRY_POINTS
@@ -67,7 +68,7 @@ def chain_kernels(side) -> str:
         size = int(np.prod(shapes[kernel]))
         call = [f"_A_{f}" for f in fields]
         call += [f"_b[_o_{a}:_o_{a} + {sizes[a]}]" if isinstance(a, str) else str(a) for a in inputs]
-        call.append(f"_b[_o_out:_o_out + {size}]")
+        call += [f"_b[_o_out:_o_out + {size}]", "_b[RNEA_W:RNEA_W + RW]"]
         params = ", ".join(["_b"] + [f"_o_{a}" for a in names] + ["_o_out"])
         lines += [
             "",
@@ -85,13 +86,13 @@ def chain_kernels(side) -> str:
         "    _rnea.regressor_apply(_A_rot, _A_trans, _A_axis, _A_gvec, _A_task, _A_tool0, _A_tool_k, _A_sigma, "
         "_A_mono, _A_cols, _A_iw, _b[_o_q:_o_q + N], _b[_o_qd:_o_qd + N], _b[_o_qdr:_o_qdr + N], "
         "_b[_o_qddr:_o_qddr + N], _b[_o_theta:_o_theta + PD], _b[_o_s:_o_s + N], _b[_o_tau:_o_tau + N], "
-        "_b[_o_grad:_o_grad + PD])",
+        "_b[_o_grad:_o_grad + PD], _b[RNEA_W:RNEA_W + RW])",
         "",
         "",
         "def k_task_k(_b, _o_q, _o_qd, _o_theta_k, _o_J, _o_J_dot, _o_basis):",
         "    _rnea.task_k(_A_rot, _A_trans, _A_axis, _A_task, _A_tool0, _A_tool_k, _b[_o_q:_o_q + N], "
         "_b[_o_qd:_o_qd + N], _b[_o_theta_k:_o_theta_k + W], _b[_o_J:_o_J + MT * N], "
-        "_b[_o_J_dot:_o_J_dot + MT * N], _b[_o_basis:_o_basis + W * MT * N])",
+        "_b[_o_J_dot:_o_J_dot + MT * N], _b[_o_basis:_o_basis + W * MT * N], _b[RNEA_W:RNEA_W + RW])",
     ]
     return "\n".join(lines) + "\n"
 
@@ -138,12 +139,23 @@ def _kernel_record(side, name: str):
     return kernel
 
 
+def rnea_work_size(side) -> int:
+    """Numbers of scratch the kernels of ``side`` take (the ``rnea_work`` slot): 0 but on the RNEA path."""
+    if side.method != "rnea":
+        return 0
+    from ..models.rnea import work_size
+
+    a = side.chain_arrays
+    return work_size(a.rot.shape[0], a.task.shape[0], a.mono.shape[0])
+
+
 def side_module_source(side) -> str:
     """Text of the Numba module of one side: its dimensions, kernels and the side template."""
+    rw = rnea_work_size(side)
     dims = (
         f"N = {side.n}\nMT = {side.m}\nPD = {side.p_d}\nW = {side.w}\nNP = {len(side.parameter_names)}\n"
-        f"ROBOT = {side.robot!r}\nKIND = {side.kind!r}\n\n"
-    ) + layout_source(dimensions(side.n, side.m, side.p_d, side.w, len(side.parameter_names)))
+        f"RW = {rw}\nROBOT = {side.robot!r}\nKIND = {side.kind!r}\n\n"
+    ) + layout_source(dimensions(side.n, side.m, side.p_d, side.w, len(side.parameter_names), rw))
     if side.method == "rnea":
         kernels = chain_kernels(side)
     else:

@@ -258,11 +258,13 @@ def kernel_shapes(n: int, m: int, p_d: int, w: int) -> dict[str, tuple[int, ...]
 
 
 def kernel_source(name: str, shape: tuple[int, ...]) -> str:
-    """The Python text of kernel ``name``: a call of :mod:`teleadapt.models.rnea` on the side's arrays ``_A``."""
+    """The Python text of kernel ``name``: a call of :mod:`teleadapt.models.rnea` on the side's arrays ``_A``,
+    with new scratch of ``_WORK`` numbers (:func:`~teleadapt.models.rnea.work_size`)."""
     fn, fields, inputs = ENTRY_POINTS[name]
     fn_name = getattr(fn, "__name__", name)
     args = list(dict.fromkeys(a for a in inputs if isinstance(a, str)))
-    call = [f"_A.{f}" for f in fields] + [a if isinstance(a, str) else str(a) for a in inputs] + ["out.reshape(-1)"]
+    call = [f"_A.{f}" for f in fields] + [a if isinstance(a, str) else str(a) for a in inputs]
+    call += ["out.reshape(-1)", "np.empty(_WORK)"]
     return (
         f"def {name}({', '.join(args)}, out=None):\n"
         f"    if out is None:\n"
@@ -277,7 +279,8 @@ def kernel_function(name: str, shape: tuple[int, ...], arrays: ChainArrays):
     from . import rnea
 
     source = kernel_source(name, shape)
-    namespace = {"np": np, "_rnea": rnea, "_A": arrays}
+    work = rnea.work_size(arrays.rot.shape[0], arrays.task.shape[0], arrays.mono.shape[0])
+    namespace = {"np": np, "_rnea": rnea, "_A": arrays, "_WORK": work}
     exec(compile(source, f"<teleadapt chain kernel {name}>", "exec"), namespace)
     fn: Any = namespace[name]
     fn.source = source

@@ -21,7 +21,8 @@ and ``C = sum J_i^T (B_i J_i + I_i J_dot_i)``, ``M_dot - 2 C = sum (J_dot_i^T I_
 tests check both on random states, and Pinocchio's regressor.
 
 Every entry point takes the chain's constants first (:class:`ChainArrays`, unpacked), then its inputs,
-then a flat ``out`` array it writes (row-major), and returns nothing.
+then a flat ``out`` array it writes (row-major), then ``work``, scratch of at least :func:`work_size`
+numbers (nothing here allocates: see "scratch" below), and returns nothing.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-__all__ = ["ChainArrays", "ENTRY_POINTS"]
+__all__ = ["ChainArrays", "ENTRY_POINTS", "work_size"]
 
 
 class ChainArrays(NamedTuple):
@@ -68,31 +69,123 @@ class ChainArrays(NamedTuple):
     iw: np.ndarray
 
 
+# -- scratch ----------------------------------------------------------------------------------------------
+# Nothing here allocates: compiled code calls these functions at every step and every RK4 stage, where
+# small arrays from the heap cost about as much as the arithmetic.  Every entry point takes ``work``, a
+# flat float64 array of at least :func:`work_size` numbers whose contents on entry do not matter; each
+# function takes the arrays it needs from the front of the ``work`` it is given, as views (a contiguous
+# slice, reshaped: no copy, no allocation), and passes the rest, ``work[own:]``, to the functions it calls,
+# which do the same; functions called one after another share that rest.  ``_*_size`` is a function's own
+# part plus the largest of its callees'.  A compiled side passes a slot of its buffer (``rnea_work``,
+# :mod:`teleadapt.fast.layout`), the Python kernels of :mod:`teleadapt.models.numeric_chain` a new array.
+_KINEMATICS_W = 36  # _kinematics: tmp, step, zk (3,); Rf, Rj, Ra (3, 3)
+_POINT_JACOBIAN_W = 12  # _point_jacobian: a, b, t1, t2 (3,)
+_FORWARD_W = 45  # _forward: w, v, wr, vr, aw, al, t, s, zero (3,); Rj, Ra (3, 3)
+_FULL_THETA_W = 4  # _full_theta: one_a (4,)
+
+
+@njit(cache=True, inline="always")
+def _tool_out_size(n):
+    """The outputs of :func:`_tool_terms` (:func:`_tool_views`): P (3,), J, Jd (3, n), b (3, 3), B, Bd (3, 3, n)."""
+    return 12 + 24 * n
+
+
+@njit(cache=True, inline="always")
+def _tool_terms_size(n):
+    return 12 * n + 30 + max(_KINEMATICS_W, _POINT_JACOBIAN_W)
+
+
+@njit(cache=True, inline="always")
+def _rnea_size(n):
+    return 33 * n + 30 + _FORWARD_W
+
+
+@njit(cache=True, inline="always")
+def _robot_regressor_size(n):
+    return 27 * n + 198 + _FORWARD_W
+
+
+@njit(cache=True, inline="always")
+def _interaction_basis_size(n):
+    return _tool_out_size(n) + _tool_terms_size(n)
+
+
+@njit(cache=True, inline="always")
+def _interaction_columns_size(n, m):
+    return 8 * m * n + 13 * m + _interaction_basis_size(n)
+
+
+@njit(cache=True, inline="always")
+def _full_regressor_size(n, m):
+    return 3 + max(_robot_regressor_size(n), _interaction_columns_size(n, m))
+
+
+@njit(cache=True, inline="always")
+def _interaction_matrices_size(n):
+    return 3 + _tool_out_size(n) + _tool_terms_size(n)
+
+
+@njit(cache=True, inline="always")
+def _task_size(n):
+    return 3 + _tool_out_size(n) + 3 * n + 3 + _tool_terms_size(n)
+
+
+@njit(cache=True, inline="always")
+def _regressor_size(n, m, r):
+    return 2 * n + n * (10 * n + r) + _full_regressor_size(n, m)
+
+
+@njit(cache=True, inline="always")
+def _regressor_apply_size(n, m, r):
+    return 2 * (10 * n + r) + 33 * n + 216 + n * r + max(_FORWARD_W, _interaction_columns_size(n, m))
+
+
+@njit(cache=True, inline="always")
+def _theta_d_size(n, r):
+    return 10 * n + r + _FULL_THETA_W
+
+
+@njit(cache=True, inline="always")
+def _dynamics_size(n, m):
+    return 13 * n + 3 * n * n + 3 * m * n + 3 * m + 6 + max(_rnea_size(n), _interaction_matrices_size(n))
+
+
+def work_size(n: int, m: int, r: int) -> int:
+    """Numbers of scratch (``work``) that every entry point needs for a chain of ``n`` joints, ``m`` task
+    coordinates and ``r`` interaction monomials (``ChainArrays.mono``'s rows): the largest entry point's."""
+    return int(
+        max(
+            _task_size(n),
+            _regressor_size(n, m, r),
+            _regressor_apply_size(n, m, r),
+            _theta_d_size(n, r),
+            _dynamics_size(n, m),
+        )
+    )
+
+
 # -- small vector helpers ---------------------------------------------------------------------------------
 # Products are loops, not ``@``: in compiled code ``@`` calls BLAS, whose per-call overhead (about 0.2 us)
 # made a 6-joint arm's task kernel cost 5 us for some forty 3 x 3 products.
 @njit(cache=True)
-def _mm(A, B):
-    """``A @ B`` for small matrices."""
-    out = np.zeros((A.shape[0], B.shape[1]))
+def _mm(A, B, out):
+    """``out = A @ B`` for small matrices (``out`` must not be ``A`` or ``B``)."""
+    out[:, :] = 0.0
     for i in range(A.shape[0]):
         for k in range(A.shape[1]):
             a = A[i, k]
             for j in range(B.shape[1]):
                 out[i, j] += a * B[k, j]
-    return out
 
 
 @njit(cache=True)
-def _mv(A, x):
-    """``A @ x`` for a small matrix and a vector."""
-    out = np.zeros(A.shape[0])
+def _mv(A, x, out):
+    """``out = A @ x`` for a small matrix and a vector (``out`` must not be ``x``)."""
     for i in range(A.shape[0]):
         acc = 0.0
         for k in range(A.shape[1]):
             acc += A[i, k] * x[k]
         out[i] = acc
-    return out
 
 
 @njit(cache=True, inline="always")
@@ -146,24 +239,22 @@ def _joint_rotation_into(rot, axis, q, Ra, out):
 
 # -- kinematics in the base frame -------------------------------------------------------------------------
 @njit(cache=True)
-def _kinematics(rot, trans, axis, q, qd):
+def _kinematics(rot, trans, axis, q, qd, z, o, zd, od, R, p, w, pd, work):
     """World axes ``z`` (n, 3), joint origins ``o`` (n, 3), their rates ``zd``, ``od``, and the last link's
-    orientation ``R`` (3, 3), origin ``p`` (3,), angular velocity ``w`` (3,) and origin velocity ``pd``."""
+    orientation ``R`` (3, 3), origin ``p`` (3,), angular velocity ``w`` (3,) and origin velocity ``pd``,
+    written into those arrays."""
     n = rot.shape[0]
-    z = np.empty((n, 3))
-    o = np.empty((n, 3))
-    zd = np.empty((n, 3))
-    od = np.empty((n, 3))
-    R = np.eye(3)
-    p = np.zeros(3)
-    w = np.zeros(3)
-    pd = np.zeros(3)
-    tmp = np.empty(3)
-    step = np.empty(3)
-    zk = np.empty(3)
-    Rf = np.empty((3, 3))
-    Rj = np.empty((3, 3))
-    Ra = np.empty((3, 3))
+    # work: tmp, step, zk (3,); Rf, Rj, Ra (3, 3)
+    vecs = work[0:9].reshape((3, 3))
+    tmp, step, zk = vecs[0], vecs[1], vecs[2]
+    mats = work[9:_KINEMATICS_W].reshape((3, 3, 3))
+    Rf, Rj, Ra = mats[0], mats[1], mats[2]
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = 1.0 if r == c else 0.0
+        p[r] = 0.0
+        w[r] = 0.0
+        pd[r] = 0.0
     for k in range(n):
         _mv3(R, trans[k], step)
         _cross(w, step, tmp)
@@ -181,20 +272,18 @@ def _kinematics(rot, trans, axis, q, qd):
             w[r] += zk[r] * qd[k]
         _joint_rotation_into(rot[k], axis[k], q[k], Ra, Rj)
         _mm3(R, Rj, Rf)
-        R[:, :] = Rf
-    return z, o, zd, od, R, p, w, pd
+        for r in range(3):
+            for c in range(3):
+                R[r, c] = Rf[r, c]
 
 
 @njit(cache=True, inline="always")
-def _point_jacobian(z, o, zd, od, P, Pd):
+def _point_jacobian(z, o, zd, od, P, Pd, J, Jd, work):
     """``J`` (3, n) of a point ``P`` rigidly attached to the last link (velocity ``Pd``) and ``J_dot``."""
     n = z.shape[0]
-    J = np.empty((3, n))
-    Jd = np.empty((3, n))
-    a = np.empty(3)
-    b = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
+    # work: a, b, t1, t2 (3,)
+    vecs = work[0:_POINT_JACOBIAN_W].reshape((4, 3))
+    a, b, t1, t2 = vecs[0], vecs[1], vecs[2], vecs[3]
     for k in range(n):
         for r in range(3):
             a[r] = P[r] - o[k, r]
@@ -206,37 +295,52 @@ def _point_jacobian(z, o, zd, od, P, Pd):
         _cross(z[k], b, t2)
         for r in range(3):
             Jd[r, k] = t1[r] + t2[r]
-    return J, Jd
 
 
 @njit(cache=True, inline="always")
-def _tool_offset(tool0, tool_idx, vec):
-    a = tool0.copy()
+def _tool_offset(tool0, tool_idx, vec, out):
+    """``out`` (3,): the tool offset, ``tool0`` with coordinate ``c`` replaced by ``vec[tool_idx[c]]`` where
+    ``tool_idx[c] >= 0``."""
     for c in range(3):
-        if tool_idx[c] >= 0:
-            a[c] = vec[tool_idx[c]]
-    return a
+        out[c] = vec[tool_idx[c]] if tool_idx[c] >= 0 else tool0[c]
+
+
+@njit(cache=True, inline="always")
+def _tool_views(work, n):
+    """The outputs of :func:`_tool_terms` as views of ``work[:_tool_out_size(n)]``: P, J, Jd, b, B, Bd."""
+    P = work[0:3]
+    J = work[3 : 3 + 3 * n].reshape((3, n))
+    Jd = work[3 + 3 * n : 3 + 6 * n].reshape((3, n))
+    b = work[3 + 6 * n : 12 + 6 * n].reshape((3, 3))
+    B = work[12 + 6 * n : 12 + 15 * n].reshape((3, 3, n))
+    Bd = work[12 + 15 * n : 12 + 24 * n].reshape((3, 3, n))
+    return P, J, Jd, b, B, Bd
 
 
 @njit(cache=True)
-def _tool_terms(rot, trans, axis, q, qd, a):
-    """Task-frame-free tool quantities at offset ``a``: position (3,), J (3, n), J_dot (3, n), and the
-    offset basis: ``b`` (3, 3) with column c = R e_c, ``B`` (3, 3, n) = d b_c / dq, ``Bd`` its rate."""
+def _tool_terms(rot, trans, axis, q, qd, a, P, J, Jd, b, B, Bd, work):
+    """Task-frame-free tool quantities at offset ``a``, written into: ``P`` position (3,), ``J`` (3, n),
+    ``Jd`` J_dot (3, n), and the offset basis: ``b`` (3, 3) with column c = R e_c, ``B`` (3, 3, n) = d b_c / dq,
+    ``Bd`` its rate (:func:`_tool_views` carves them)."""
     n = rot.shape[0]
-    z, o, zd, od, R, p, w, pd = _kinematics(rot, trans, axis, q, qd)
-    Ra = _mv(R, a)
-    tmp = np.empty(3)
+    # work: z, o, zd, od (n, 3); p, w, pd, Ra, tmp, Pd, bc, bcd, t1, t2 (3,); then _kinematics' or
+    # _point_jacobian's
+    z = work[0 : 3 * n].reshape((n, 3))
+    o = work[3 * n : 6 * n].reshape((n, 3))
+    zd = work[6 * n : 9 * n].reshape((n, 3))
+    od = work[9 * n : 12 * n].reshape((n, 3))
+    vecs = work[12 * n : 12 * n + 30].reshape((10, 3))
+    p, w, pd, Ra, tmp = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    Pd, bc, bcd, t1, t2 = vecs[5], vecs[6], vecs[7], vecs[8], vecs[9]
+    rest = work[12 * n + 30 :]
+    R = b  # the last link's orientation: its columns are the offset basis
+    _kinematics(rot, trans, axis, q, qd, z, o, zd, od, R, p, w, pd, rest)
+    _mv(R, a, Ra)
     _cross(w, Ra, tmp)
-    P = p + Ra
-    Pd = pd + tmp
-    J, Jd = _point_jacobian(z, o, zd, od, P, Pd)
-    b = R.copy()
-    B = np.empty((3, 3, n))
-    Bd = np.empty((3, 3, n))
-    bc = np.empty(3)
-    bcd = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
+    for r in range(3):
+        P[r] = p[r] + Ra[r]
+        Pd[r] = pd[r] + tmp[r]
+    _point_jacobian(z, o, zd, od, P, Pd, J, Jd, rest)
     for c in range(3):
         for r in range(3):
             bc[r] = R[r, c]
@@ -249,32 +353,28 @@ def _tool_terms(rot, trans, axis, q, qd, a):
             _cross(z[k], bcd, t2)
             for r in range(3):
                 Bd[c, r, k] = t1[r] + t2[r]
-    return P, J, Jd, b, B, Bd
 
 
 # -- recursive Newton-Euler (Slotine-Li form) -------------------------------------------------------------
 @njit(cache=True)
-def _forward(rot, trans, axis, q, qd, qdr, qddr, g):
-    """Body velocities, reference velocities and reference accelerations of every link: (n, 6) each,
-    and the parent-to-child rotations ``E`` (n, 3, 3)."""
+def _forward(rot, trans, axis, q, qd, qdr, qddr, g, V, VR, AR, E, work):
+    """Body velocities ``V``, reference velocities ``VR`` and reference accelerations ``AR`` of every link:
+    (n, 6) each, and the parent-to-child rotations ``E`` (n, 3, 3), written into those arrays."""
     n = rot.shape[0]
-    V = np.empty((n, 6))
-    VR = np.empty((n, 6))
-    AR = np.empty((n, 6))
-    E = np.empty((n, 3, 3))
-    w = np.zeros(3)
-    v = np.zeros(3)
-    wr = np.zeros(3)
-    vr = np.zeros(3)
-    aw = np.zeros(3)
-    al = np.empty(3)
+    # work: w, v, wr, vr, aw, al, t, s, zero (3,); Rj, Ra (3, 3)
+    vecs = work[0:27].reshape((9, 3))
+    w, v, wr, vr, aw = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    al, t, s, zero = vecs[5], vecs[6], vecs[7], vecs[8]
+    mats = work[27:_FORWARD_W].reshape((2, 3, 3))
+    Rj, Ra = mats[0], mats[1]
     for r in range(3):
+        w[r] = 0.0
+        v[r] = 0.0
+        wr[r] = 0.0
+        vr[r] = 0.0
+        aw[r] = 0.0
         al[r] = -g[r]
-    t = np.empty(3)
-    s = np.empty(3)
-    zero = np.zeros(3)
-    Rj = np.empty((3, 3))
-    Ra = np.empty((3, 3))
+        zero[r] = 0.0
     for i in range(n):
         _joint_rotation_into(rot[i], axis[i], q[i], Ra, Rj)
         for a in range(3):
@@ -307,7 +407,6 @@ def _forward(rot, trans, axis, q, qd, qdr, qddr, g):
             V[i, c], V[i, 3 + c] = w[c], v[c]
             VR[i, c], VR[i, 3 + c] = wr[c], vr[c]
             AR[i, c], AR[i, 3 + c] = aw[c], al[c]
-    return V, VR, AR, E
 
 
 @njit(cache=True, inline="always")
@@ -402,16 +501,19 @@ def _body_regressor(v, vr, ar, U, K1, K2, col, tmp, vxv):
 
 
 @njit(cache=True)
-def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau):
+def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau, work):
     """``tau = M qddr + C(q, qd) qdr + G`` of the chain with inertial values ``pi`` (n, 10); gravity ``g``."""
     n = rot.shape[0]
-    V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, g)
-    F = np.zeros((n, 6))
-    a = np.empty(6)
-    b = np.empty(6)
-    c = np.empty(6)
-    vxv = np.empty(6)
-    for i in range(n):
+    # work: V, VR, AR, F (n, 6), E (n, 3, 3), a, b, c, vxv, up (6,); then _forward's
+    V = work[0 : 6 * n].reshape((n, 6))
+    VR = work[6 * n : 12 * n].reshape((n, 6))
+    AR = work[12 * n : 18 * n].reshape((n, 6))
+    F = work[18 * n : 24 * n].reshape((n, 6))
+    E = work[24 * n : 33 * n].reshape((n, 3, 3))
+    vecs = work[33 * n : 33 * n + 30].reshape((5, 6))
+    a, b, c, vxv, up = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    _forward(rot, trans, axis, q, qd, qdr, qddr, g, V, VR, AR, E, work[33 * n + 30 :])
+    for i in range(n):  # every row of F is set here before the backward pass adds to it
         _inertia_times(pi[i], AR[i], a)
         _inertia_times(pi[i], VR[i], b)
         _force_cross(V[i], b, c)
@@ -423,7 +525,6 @@ def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau):
         _inertia_times(pi[i], vxv, a)
         for k in range(6):
             F[i, k] += 0.5 * (c[k] + a[k])
-    up = np.empty(6)
     for i in range(n - 1, -1, -1):
         tau[i] = axis[i, 0] * F[i, 0] + axis[i, 1] * F[i, 1] + axis[i, 2] * F[i, 2]
         if i > 0:
@@ -433,16 +534,19 @@ def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau):
 
 
 @njit(cache=True)
-def _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y):
+def _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y, work):
     """``Y`` (n, 10 n): ``Y pi = M qddr + C qdr + G`` for the stacked inertial values ``pi``."""
     n = rot.shape[0]
-    V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, g)
-    K1 = np.empty((6, 10))
-    K2 = np.empty((6, 10))
-    col = np.empty(6)
-    tmp = np.empty(6)
-    vxv = np.empty(6)
-    U = np.empty((6, 10))
+    # work: V, VR, AR (n, 6), E (n, 3, 3), U, K1, K2 (6, 10), col, tmp, vxv (6,); then _forward's
+    V = work[0 : 6 * n].reshape((n, 6))
+    VR = work[6 * n : 12 * n].reshape((n, 6))
+    AR = work[12 * n : 18 * n].reshape((n, 6))
+    E = work[18 * n : 27 * n].reshape((n, 3, 3))
+    mats = work[27 * n : 27 * n + 180].reshape((3, 6, 10))
+    U, K1, K2 = mats[0], mats[1], mats[2]
+    vecs = work[27 * n + 180 : 27 * n + 198].reshape((3, 6))
+    col, tmp, vxv = vecs[0], vecs[1], vecs[2]
+    _forward(rot, trans, axis, q, qd, qdr, qddr, g, V, VR, AR, E, work[27 * n + 198 :])
     Y[:, :] = 0.0
     for j in range(n):
         _body_regressor(V[j], VR[j], AR[j], U, K1, K2, col, tmp, vxv)
@@ -459,62 +563,63 @@ def _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y):
 
 
 @njit(cache=True)
-def _inertial_values(pi_p, p):
+def _inertial_values(pi_p, p, pi):
+    """``pi`` (n, 10): the inertial values at their places ``pi_p`` in ``p``."""
     n = pi_p.shape[0]
-    pi = np.empty((n, 10))
     for i in range(n):
         for k in range(10):
             pi[i, k] = p[pi_p[i, k]]
-    return pi
 
 
 # -- the task: tool point, its Jacobians and the interaction terms ----------------------------------------
 @njit(cache=True)
-def _task_rows(task, x):
-    """Rows ``task`` of a (3, ...) array, as a new (m, ...) array."""
-    m = task.shape[0]
-    out = np.empty((m,) + x.shape[1:])
-    for r in range(m):
-        out[r] = x[task[r]]
-    return out
-
-
-@njit(cache=True)
-def _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd):
-    """Task-row bases of the interaction terms: ``Bs`` (1 + 3, m, n) with ``Bs[0]`` the Jacobian at the
-    known offset ``tool0`` and ``Bs[1 + c]`` its derivative in tool coordinate ``c``; ``Bds`` their rates;
-    ``hs`` (1 + 3, m) the matching task positions (``hs[0]`` at ``tool0``, ``hs[1 + c] = R e_c``)."""
-    P, J, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, tool0)
+def _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd, Bs, Bds, hs, work):
+    """Task-row bases of the interaction terms, written into: ``Bs`` (1 + 3, m, n) with ``Bs[0]`` the Jacobian
+    at the known offset ``tool0`` and ``Bs[1 + c]`` its derivative in tool coordinate ``c``; ``Bds`` their
+    rates; ``hs`` (1 + 3, m) the matching task positions (``hs[0]`` at ``tool0``, ``hs[1 + c] = R e_c``)."""
     n = rot.shape[0]
     m = task.shape[0]
-    Bs = np.zeros((4, m, n))
-    Bds = np.zeros((4, m, n))
-    hs = np.zeros((4, m))
+    # work: the outputs of _tool_terms; then its own
+    P, J, Jd, b, B, Bd = _tool_views(work, n)
+    _tool_terms(rot, trans, axis, q, qd, tool0, P, J, Jd, b, B, Bd, work[_tool_out_size(n) :])
+    Bs[:, :, :] = 0.0
+    Bds[:, :, :] = 0.0
+    hs[:, :] = 0.0
     for r in range(m):
         a = task[r]
-        Bs[0, r] = J[a]
-        Bds[0, r] = Jd[a]
+        for k in range(n):
+            Bs[0, r, k] = J[a, k]
+            Bds[0, r, k] = Jd[a, k]
         hs[0, r] = P[a]
         for c in range(3):
             if tool_k[c] >= 0:
-                Bs[1 + c, r] = B[c, a]
-                Bds[1 + c, r] = Bd[c, a]
+                for k in range(n):
+                    Bs[1 + c, r, k] = B[c, a, k]
+                    Bds[1 + c, r, k] = Bd[c, a, k]
                 hs[1 + c, r] = b[a, c]
-    return Bs, Bds, hs
 
 
 @njit(cache=True)
-def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static, out):
+def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static, out, work):
     """The interaction monomials' regressor columns ``out`` (n, r); ``static`` 0 leaves out k and f*.
     The impedance monomials (m, b, k) sum over the task rows weighted by ``iw`` (``J^T S J``, ...)."""
     n = rot.shape[0]
     m = task.shape[0]
-    Bs, Bds, hs = _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd)
-    wm = np.empty((4, m))  # B qddr + Bd qdr
-    wb = np.empty((4, m))  # B qdr
+    # work: Bs, Bds (4, m, n), hs, wm, wb (4, m), t (m,); then _interaction_basis'
+    Bs = work[0 : 4 * m * n].reshape((4, m, n))
+    Bds = work[4 * m * n : 8 * m * n].reshape((4, m, n))
+    o = 8 * m * n
+    hs = work[o : o + 4 * m].reshape((4, m))
+    wm = work[o + 4 * m : o + 8 * m].reshape((4, m))  # B qddr + Bd qdr
+    wb = work[o + 8 * m : o + 12 * m].reshape((4, m))  # B qdr
+    t = work[o + 12 * m : o + 13 * m]
+    _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd, Bs, Bds, hs, work[o + 13 * m :])
     for a in range(4):
-        wm[a] = _mv(Bs[a], qddr) + _mv(Bds[a], qdr)
-        wb[a] = _mv(Bs[a], qdr)
+        _mv(Bs[a], qddr, wm[a])
+        _mv(Bds[a], qdr, t)
+        for r in range(m):
+            wm[a, r] += t[r]
+        _mv(Bs[a], qdr, wb[a])
     out[:, :] = 0.0
     for j in range(mono.shape[0]):
         term, al, be = mono[j, 0], mono[j, 1], mono[j, 2]
@@ -541,14 +646,14 @@ def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw,
 
 
 @njit(cache=True)
-def _full_theta(pi_p, tool_p, inter, mono, p):
-    """``theta_full = (pi_1, ..., pi_n, interaction monomials)`` at physical values ``p``."""
+def _full_theta(pi_p, tool_p, inter, mono, p, th, work):
+    """``th = theta_full = (pi_1, ..., pi_n, interaction monomials)`` at physical values ``p``."""
     n = pi_p.shape[0]
-    th = np.empty(10 * n + mono.shape[0])
     for i in range(n):
         for k in range(10):
             th[10 * i + k] = p[pi_p[i, k]]
-    one_a = np.ones(4)
+    one_a = work[0:_FULL_THETA_W]  # (1, a_x, a_y, a_z)
+    one_a[:] = 1.0
     for c in range(3):
         if tool_p[c] >= 0:
             one_a[1 + c] = p[tool_p[c]]
@@ -558,45 +663,54 @@ def _full_theta(pi_p, tool_p, inter, mono, p):
         if be >= 0:
             v *= one_a[be]
         th[10 * n + j] = v
-    return th
 
 
 @njit(cache=True)
-def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static):
+def _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static, Y, work):
+    """``Y`` (n, 10 n + r): every column, before the base-parameter reduction; without gravity, ``k`` and
+    ``f*`` where ``static`` is 0."""
     n = rot.shape[0]
-    Y = np.empty((n, 10 * n + mono.shape[0]))
-    g = gvec * (1.0 if static != 0 else 0.0)
-    _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y[:, : 10 * n])
+    # work: g (3,); then _robot_regressor's or _interaction_columns'
+    g = work[0:3]
+    scale = 1.0 if static != 0 else 0.0
+    for c in range(3):
+        g[c] = gvec[c] * scale
+    _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y[:, : 10 * n], work[3:])
     if mono.shape[0] > 0:
         _interaction_columns(
-            rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static, Y[:, 10 * n :]
+            rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, static, Y[:, 10 * n :], work[3:]
         )
-    return Y
 
 
 # -- entry points (the kernels of a side model) -----------------------------------------------------------
 # Five compiled functions serve every kernel (a mode argument picks the quantity): each compiled entry
 # point carries its own optimised copy of the recursions, so fewer of them compile several times faster.
 @njit(cache=True)
-def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, mode, q, qd, qdr, qddr, out):
+def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, mode, q, qd, qdr, qddr, out, work):
     """mode 0: ``Y_d`` (n, p_d); 1: ``Y_M`` (n, n, p_d), ``Y_M[j]`` the regressor of ``M e_j`` (``qd``,
     ``qdr``, ``qddr`` unused); 2: the full regressor before the base reduction, (n, 10 n + r)."""
-    n, pd = rot.shape[0], cols.shape[0]
+    n, pd, nf = rot.shape[0], cols.shape[0], 10 * rot.shape[0] + mono.shape[0]
+    # work: z, e (n,), Y (n, 10 n + r); then _full_regressor's
+    z = work[0:n]
+    e = work[n : 2 * n]
+    Y = work[2 * n : 2 * n + n * nf].reshape((n, nf))
+    rest = work[2 * n + n * nf :]
     if mode == 2:
-        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1)
-        out[:] = Y.ravel()
+        _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1, Y, rest)
+        for i in range(n):
+            for c in range(nf):
+                out[i * nf + c] = Y[i, c]
     elif mode == 0:
-        Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1)
+        _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1, Y, rest)
         for i in range(n):
             for j in range(pd):
                 out[i * pd + j] = Y[i, cols[j]]
     else:
-        z = np.zeros(n)
-        e = np.zeros(n)
+        z[:] = 0.0
         for j in range(n):
             e[:] = 0.0
             e[j] = 1.0
-            Y = _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, z, z, e, 0)
+            _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, z, z, e, 0, Y, rest)
             for i in range(n):
                 for c in range(pd):
                     out[(j * n + i) * pd + c] = Y[i, cols[c]]
@@ -604,7 +718,26 @@ def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw
 
 @njit(cache=True)
 def regressor_apply(
-    rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, q, qd, qdr, qddr, theta, s, out_tau, out_grad
+    rot,
+    trans,
+    axis,
+    gvec,
+    task,
+    tool0,
+    tool_k,
+    sigma,
+    mono,
+    cols,
+    iw,
+    q,
+    qd,
+    qdr,
+    qddr,
+    theta,
+    s,
+    out_tau,
+    out_grad,
+    work,
 ):
     """``out_tau = Y_d theta`` (n,) and ``out_grad = Y_d^T s`` (p_d,) in O(n), without forming ``Y_d``.
 
@@ -616,22 +749,36 @@ def regressor_apply(
     parameters (columns ``cols`` of the full regressor).
     """
     n, pd, r = rot.shape[0], cols.shape[0], mono.shape[0]
-    full = np.zeros(10 * n + r)
+    nf = 10 * n + r
+    # work: full, grad (10 n + r,), V, VR, AR, F (n, 6), E (n, 3, 3), U, K1, K2 (6, 10), col, tmp, vxv, vs,
+    # up (6,), t, zero (3,), Yi (n, r); then _forward's or _interaction_columns'
+    full = work[0:nf]
+    grad = work[nf : 2 * nf]
+    o = 2 * nf
+    V = work[o : o + 6 * n].reshape((n, 6))
+    VR = work[o + 6 * n : o + 12 * n].reshape((n, 6))
+    AR = work[o + 12 * n : o + 18 * n].reshape((n, 6))
+    F = work[o + 18 * n : o + 24 * n].reshape((n, 6))
+    E = work[o + 24 * n : o + 33 * n].reshape((n, 3, 3))
+    o += 33 * n
+    mats = work[o : o + 180].reshape((3, 6, 10))
+    U, K1, K2 = mats[0], mats[1], mats[2]
+    vecs = work[o + 180 : o + 210].reshape((5, 6))
+    col, tmp, vxv, vs, up = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    t = work[o + 210 : o + 213]
+    zero = work[o + 213 : o + 216]
+    o += 216
+    Yi = work[o : o + n * r].reshape((n, r))
+    rest = work[o + n * r :]
+    full[:] = 0.0
     for c in range(pd):
         full[cols[c]] = theta[c]
-    V, VR, AR, E = _forward(rot, trans, axis, q, qd, qdr, qddr, gvec)
-    grad = np.zeros(10 * n + r)
-    F = np.zeros((n, 6))
-    U = np.empty((6, 10))
-    K1 = np.empty((6, 10))
-    K2 = np.empty((6, 10))
-    col = np.empty(6)
-    tmp = np.empty(6)
-    vxv = np.empty(6)
-    vs = np.zeros(6)  # link velocity for joint rates s, (angular; linear) in link coordinates
+    _forward(rot, trans, axis, q, qd, qdr, qddr, gvec, V, VR, AR, E, rest)
+    grad[:] = 0.0
+    F[:, :] = 0.0
+    vs[:] = 0.0  # link velocity for joint rates s, (angular; linear) in link coordinates
     w_s, v_s = vs[:3], vs[3:]  # views
-    t = np.empty(3)
-    zero = np.zeros(3)
+    zero[:] = 0.0
     for j in range(n):
         _cross(trans[j], w_s, t)  # as _forward's velocities, with s for qd
         _rotate_in_place(E[j], v_s, t)
@@ -645,7 +792,6 @@ def regressor_apply(
                 acc += U[k, c] * vs[k]
                 F[j, k] += U[k, c] * full[10 * j + c]
             grad[10 * j + c] = acc
-    up = np.empty(6)
     for i in range(n - 1, -1, -1):
         out_tau[i] = axis[i, 0] * F[i, 0] + axis[i, 1] * F[i, 1] + axis[i, 2] * F[i, 2]
         if i > 0:
@@ -653,8 +799,7 @@ def regressor_apply(
             for k in range(6):
                 F[i - 1, k] += up[k]
     if r > 0:
-        Yi = np.empty((n, r))
-        _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1, Yi)
+        _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1, Yi, rest)
         for i in range(n):
             for jj in range(r):
                 out_tau[i] += Yi[i, jj] * full[10 * n + jj]
@@ -666,44 +811,67 @@ def regressor_apply(
 def full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, out):
     """Every column, before the base-parameter reduction: (n, 10 n + r), flat in ``out``."""
     cols = np.zeros(0, dtype=np.int64)
-    regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, 2, q, qd, qdr, qddr, out)
+    work = np.empty(work_size(rot.shape[0], task.shape[0], mono.shape[0]))
+    regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw, 2, q, qd, qdr, qddr, out, work)
 
 
 @njit(cache=True)
-def theta_d(pi_p, tool_p, inter, mono, P, p, out):
-    th = _full_theta(pi_p, tool_p, inter, mono, p)
-    out[:] = _mv(P, th)
+def theta_d(pi_p, tool_p, inter, mono, P, p, out, work):
+    n, r = pi_p.shape[0], mono.shape[0]
+    # work: theta_full (10 n + r,); then _full_theta's
+    th = work[0 : 10 * n + r]
+    _full_theta(pi_p, tool_p, inter, mono, p, th, work[10 * n + r :])
+    _mv(P, th, out)
 
 
 @njit(cache=True)
-def theta_k(tool_k, tool_p, p, out):
+def theta_k(tool_k, tool_p, p, out, work):
+    """``work`` is unused (every entry point takes one)."""
     for c in range(3):
         if tool_k[c] >= 0:
             out[tool_k[c]] = p[tool_p[c]]
 
 
 @njit(cache=True)
-def task(rot, trans, axis, task_axes, tool0, tool_idx, mode, q, qd, vec, out):
+def task(rot, trans, axis, task_axes, tool0, tool_idx, mode, q, qd, vec, out, work):
     """The task map at the tool offset whose uncertain coordinates are ``vec[tool_idx]``: mode 0 ``h``
     (m,), 1 ``J`` (m, n), 2 ``J_dot`` (m, n); with ``tool_idx`` the places in ``theta_k``: mode 3
     ``dJ_k`` (m, n), the change of ``J`` for a change ``vec`` of ``theta_k``, and mode 4 ``Y_k`` (m, w), whose
     column ``tool_idx[c]`` is ``dJ/da_c qd`` (``vec`` unused).  ``qd`` is unused in modes 0, 1 and 3."""
     n, m = rot.shape[0], task_axes.shape[0]
-    a = _tool_offset(tool0, tool_idx, vec) if mode <= 2 else np.zeros(3)
-    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, a)
+    # work: a (3,), the outputs of _tool_terms, acc (3, n), col (3,); then _tool_terms'
+    a = work[0:3]
+    P, Jt, Jd, b, B, Bd = _tool_views(work[3:], n)
+    o = 3 + _tool_out_size(n)
+    acc = work[o : o + 3 * n].reshape((3, n))
+    col = work[o + 3 * n : o + 3 * n + 3]
+    if mode <= 2:
+        _tool_offset(tool0, tool_idx, vec, a)
+    else:
+        a[:] = 0.0
+    _tool_terms(rot, trans, axis, q, qd, a, P, Jt, Jd, b, B, Bd, work[o + 3 * n + 3 :])
     if mode == 0:
         for r in range(m):
             out[r] = P[task_axes[r]]
     elif mode == 1:
-        out[:] = _task_rows(task_axes, Jt).ravel()
+        for r in range(m):
+            for k in range(n):
+                out[r * n + k] = Jt[task_axes[r], k]
     elif mode == 2:
-        out[:] = _task_rows(task_axes, Jd).ravel()
+        for r in range(m):
+            for k in range(n):
+                out[r * n + k] = Jd[task_axes[r], k]
     elif mode == 3:
-        acc = np.zeros((3, n))
+        acc[:, :] = 0.0
         for c in range(3):
             if tool_idx[c] >= 0:
-                acc += vec[tool_idx[c]] * B[c]
-        out[: m * n] = _task_rows(task_axes, acc).ravel()
+                v = vec[tool_idx[c]]
+                for r in range(3):
+                    for k in range(n):
+                        acc[r, k] += v * B[c, r, k]
+        for r in range(m):
+            for k in range(n):
+                out[r * n + k] = acc[task_axes[r], k]
     else:
         w = 0
         for c in range(3):
@@ -713,20 +881,23 @@ def task(rot, trans, axis, task_axes, tool0, tool_idx, mode, q, qd, vec, out):
         for c in range(3):
             j = tool_idx[c]
             if j >= 0:
-                col = _mv(B[c], qd)
+                _mv(B[c], qd, col)
                 for r in range(m):
                     out[r * w + j] = col[task_axes[r]]
 
 
 @njit(cache=True)
-def task_k(rot, trans, axis, task_axes, tool0, tool_idx, q, qd, vec, out_J, out_Jd, out_basis):
+def task_k(rot, trans, axis, task_axes, tool0, tool_idx, q, qd, vec, out_J, out_Jd, out_basis, work):
     """One kinematic pass for the controller (``FUSED_TASK`` of the side template): ``J_k`` (m, n) and
     ``J_dot_k`` (m, n) at the offset ``vec[tool_idx]``, and ``out_basis`` (w, m, n), ``out_basis[j] =
     dJ/dtheta_kj`` (``dJ_k(v) = sum_j v_j out_basis[j]``, ``Y_k[:, j] = out_basis[j] qd``), as modes 1 to 4
     of :func:`task` give them one by one."""
     n, m = rot.shape[0], task_axes.shape[0]
-    a = _tool_offset(tool0, tool_idx, vec)
-    P, Jt, Jd, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, a)
+    # work: a (3,), the outputs of _tool_terms; then _tool_terms'
+    a = work[0:3]
+    P, Jt, Jd, b, B, Bd = _tool_views(work[3:], n)
+    _tool_offset(tool0, tool_idx, vec, a)
+    _tool_terms(rot, trans, axis, q, qd, a, P, Jt, Jd, b, B, Bd, work[3 + _tool_out_size(n) :])
     for r in range(m):
         for k in range(n):
             out_J[r * n + k] = Jt[task_axes[r], k]
@@ -740,63 +911,100 @@ def task_k(rot, trans, axis, task_axes, tool0, tool_idx, q, qd, vec, out_J, out_
 
 
 @njit(cache=True)
-def _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, qd, p, n):
-    """``J`` (m, n), ``J_dot``, ``h`` (m,) at the true offset and ``m, b, k`` and ``f*`` (m,) from ``p``."""
-    a = _tool_offset(tool0, tool_p, p)
-    P, Jt, Jdt, b, B, Bd = _tool_terms(rot, trans, axis, q, qd, a)
-    m = task.shape[0]
-    Jm = _task_rows(task, Jt)
-    Jdm = _task_rows(task, Jdt)
-    hm = np.empty(m)
-    f = np.zeros(m)
+def _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, qd, p, Jm, Jdm, hm, coef, f, work):
+    """Written into: ``Jm`` (m, n), ``Jdm`` J_dot (m, n), ``hm`` (m,) at the true offset and ``coef`` (3,):
+    ``m, b, k``, and ``f`` (m,): ``f*``, from ``p``."""
+    n, m = rot.shape[0], task.shape[0]
+    # work: a (3,), the outputs of _tool_terms; then _tool_terms'
+    a = work[0:3]
+    P, Jt, Jdt, b, B, Bd = _tool_views(work[3:], n)
+    _tool_offset(tool0, tool_p, p, a)
+    _tool_terms(rot, trans, axis, q, qd, a, P, Jt, Jdt, b, B, Bd, work[3 + _tool_out_size(n) :])
     for r in range(m):
+        for k in range(n):
+            Jm[r, k] = Jt[task[r], k]
+            Jdm[r, k] = Jdt[task[r], k]
         hm[r] = P[task[r]]
-        if inter[3 + r] >= 0:
-            f[r] = p[inter[3 + r]]
-    coef = np.zeros(3)
+        f[r] = p[inter[3 + r]] if inter[3 + r] >= 0 else 0.0
     for t in range(3):
-        if inter[t] >= 0:
-            coef[t] = p[inter[t]]
-    return Jm, Jdm, hm, coef, f
+        coef[t] = p[inter[t]] if inter[t] >= 0 else 0.0
 
 
 @njit(cache=True)
-def dynamics(rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, iw, mode, robot_only, q, qd, p, out):
+def dynamics(
+    rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, iw, mode, robot_only, q, qd, p, out, work
+):
     """The plant at true values ``p``: mode 0 ``M`` (n, n), 1 ``C(q, qd)`` (n, n), 2 ``G`` (n,); of the robot
     alone where ``robot_only`` is 1, else with the operator's or environment's terms (``m J^T S J``, ...,
     ``S = diag(iw)``).  ``qd`` is unused in modes 0 and 2."""
-    n = rot.shape[0]
-    pi = _inertial_values(pi_p, p)
-    z = np.zeros(n)
-    tau = np.empty(n)
+    n, m = rot.shape[0], task.shape[0]
+    # work: pi (n, 10), z, e, tau (n,), zero (3,), A (n, n), and for the interaction terms Jm, Jdm (m, n),
+    # hm, f, v (m,), coef (3,), JS (n, m), JJ, JJd (n, n); then _rnea's or _interaction_matrices'
+    pi = work[0 : 10 * n].reshape((n, 10))
+    z = work[10 * n : 11 * n]
+    e = work[11 * n : 12 * n]
+    tau = work[12 * n : 13 * n]
+    zero = work[13 * n : 13 * n + 3]
+    o = 13 * n + 3
+    A = work[o : o + n * n].reshape((n, n))
+    o += n * n
+    Jm = work[o : o + m * n].reshape((m, n))
+    Jdm = work[o + m * n : o + 2 * m * n].reshape((m, n))
+    o += 2 * m * n
+    hm = work[o : o + m]
+    f = work[o + m : o + 2 * m]
+    v = work[o + 2 * m : o + 3 * m]
+    coef = work[o + 3 * m : o + 3 * m + 3]
+    o += 3 * m + 3
+    JS = work[o : o + n * m].reshape((n, m))  # J^T S
+    JJ = work[o + n * m : o + n * m + n * n].reshape((n, n))
+    JJd = work[o + n * m + n * n : o + n * m + 2 * n * n].reshape((n, n))
+    rest = work[o + n * m + 2 * n * n :]
+    _inertial_values(pi_p, p, pi)
+    z[:] = 0.0
     if mode == 2:
-        _rnea(rot, trans, axis, pi, q, z, z, z, gvec, tau)
+        _rnea(rot, trans, axis, pi, q, z, z, z, gvec, tau, rest)
         if robot_only == 0:
-            Jm, Jdm, hm, coef, f = _interaction_matrices(
-                rot, trans, axis, task, tool0, tool_p, inter, sigma, q, z, p, n
-            )
-            tau += _mv(Jm.T, coef[2] * (iw * hm) + sigma[0] * f)
-        out[:] = tau
+            _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, z, p, Jm, Jdm, hm, coef, f, rest)
+            for r in range(m):
+                v[r] = coef[2] * (iw[r] * hm[r]) + sigma[0] * f[r]
+            for i in range(n):  # tau += J^T v
+                acc = 0.0
+                for r in range(m):
+                    acc += Jm[r, i] * v[r]
+                tau[i] += acc
+        for i in range(n):
+            out[i] = tau[i]
         return
-    e = np.zeros(n)
-    A = np.empty((n, n))
-    vel = z if mode == 0 else qd
+    zero[:] = 0.0
     for j in range(n):
         e[:] = 0.0
         e[j] = 1.0
         if mode == 0:
-            _rnea(rot, trans, axis, pi, q, z, z, e, np.zeros(3), tau)
+            _rnea(rot, trans, axis, pi, q, z, z, e, zero, tau, rest)
         else:
-            _rnea(rot, trans, axis, pi, q, qd, e, z, np.zeros(3), tau)
-        A[:, j] = tau
+            _rnea(rot, trans, axis, pi, q, qd, e, z, zero, tau, rest)
+        for i in range(n):
+            A[i, j] = tau[i]
     if robot_only == 0:
-        Jm, Jdm, hm, coef, f = _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, sigma, q, vel, p, n)
-        JS = Jm.T * iw  # J^T S
+        vel = z if mode == 0 else qd
+        _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, vel, p, Jm, Jdm, hm, coef, f, rest)
+        for i in range(n):
+            for r in range(m):
+                JS[i, r] = Jm[r, i] * iw[r]
+        _mm(JS, Jm, JJ)
         if mode == 0:
-            A += coef[0] * _mm(JS, Jm)
+            for i in range(n):
+                for j in range(n):
+                    A[i, j] += coef[0] * JJ[i, j]
         else:
-            A += coef[1] * _mm(JS, Jm) + coef[0] * _mm(JS, Jdm)
-    out[:] = A.ravel()
+            _mm(JS, Jdm, JJd)
+            for i in range(n):
+                for j in range(n):
+                    A[i, j] += coef[1] * JJ[i, j] + coef[0] * JJd[i, j]
+    for i in range(n):
+        for j in range(n):
+            out[i * n + j] = A[i, j]
 
 
 _GEOMETRY = ("rot", "trans", "axis")
