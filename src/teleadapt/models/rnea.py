@@ -30,7 +30,11 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.imputils import impl_ret_borrowed
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 __all__ = ["ChainArrays", "ENTRY_POINTS", "work_size"]
 
@@ -70,14 +74,69 @@ class ChainArrays(NamedTuple):
 
 
 # -- scratch ----------------------------------------------------------------------------------------------
-# Nothing here allocates: compiled code calls these functions at every step and every RK4 stage, where
-# small arrays from the heap cost about as much as the arithmetic.  Every entry point takes ``work``, a
-# flat float64 array of at least :func:`work_size` numbers whose contents on entry do not matter; each
-# function takes the arrays it needs from the front of the ``work`` it is given, as views (a contiguous
-# slice, reshaped: no copy, no allocation), and passes the rest, ``work[own:]``, to the functions it calls,
-# which do the same; functions called one after another share that rest.  ``_*_size`` is a function's own
-# part plus the largest of its callees'.  A compiled side passes a slot of its buffer (``rnea_work``,
-# :mod:`teleadapt.fast.layout`), the Python kernels of :mod:`teleadapt.models.numeric_chain` a new array.
+# Nothing here allocates: compiled code calls these functions at every step and every RK4 stage.  Every
+# entry point takes ``work``, a flat float64 array of at least :func:`work_size` numbers whose contents on
+# entry do not matter; each function takes the arrays it needs from the front of the ``work`` it is given,
+# as views (:func:`_view`, or a slice for a vector), and passes the rest, ``work[own:]``, to the functions
+# it calls, which do the same; functions called one after another share that rest.  ``_*_size`` is a
+# function's own part plus the largest of its callees'.  A compiled side passes a slot of its buffer
+# (``rnea_work``, :mod:`teleadapt.fast.layout`), the Python kernels of
+# :mod:`teleadapt.models.numeric_chain` a new array.
+@intrinsic
+def _view(typingctx, work, offset, shape):
+    """``work[offset:offset + prod(shape)].reshape(shape)`` (``work`` 1-D, C-contiguous; ``shape`` a tuple of
+    integers): the same view, built in place.  In compiled code ``reshape`` calls a C function of Numba's
+    (``numba_attempt_nocopy_reshape``) that the optimiser cannot see into: with a dozen views per kernel
+    call, views by reshape made the kernels 5 to 15 % slower than the small arrays they replace.  A view
+    past the end of ``work`` raises IndexError."""
+    if not (
+        isinstance(work, types.Array)
+        and work.ndim == 1
+        and work.layout == "C"
+        and isinstance(offset, types.Integer)
+        and isinstance(shape, types.BaseTuple)
+        and all(isinstance(d, types.Integer) for d in shape)
+    ):
+        return None
+    view_type = work.copy(ndim=len(shape), layout="C")
+
+    def codegen(context, builder, sig, args):
+        work_type, offset_type, shape_type = sig.args
+        ary = make_array(work_type)(context, builder, args[0])
+        intp = types.intp
+        start = context.cast(builder, args[1], offset_type, intp)
+        dims = [
+            context.cast(builder, d, t, intp)
+            for d, t in zip(cgutils.unpack_tuple(builder, args[2]), shape_type, strict=True)
+        ]
+        size = context.get_constant(intp, 1)
+        for d in dims:
+            size = builder.mul(size, d)
+        end = builder.add(start, size)
+        outside = builder.or_(
+            builder.icmp_signed("<", start, context.get_constant(intp, 0)),
+            builder.icmp_signed(">", end, ary.nitems),
+        )
+        with builder.if_then(outside, likely=False):
+            context.call_conv.return_user_exc(builder, IndexError, ("rnea: scratch (work) too small",))
+        strides, stride = [], ary.itemsize
+        for d in reversed(dims):
+            strides.insert(0, stride)
+            stride = builder.mul(stride, d)
+        out = make_array(sig.return_type)(context, builder)
+        populate_array(
+            out,
+            data=cgutils.gep_inbounds(builder, ary.data, start),
+            shape=dims,
+            strides=strides,
+            itemsize=ary.itemsize,
+            meminfo=ary.meminfo,
+        )
+        return impl_ret_borrowed(context, builder, sig.return_type, out._getvalue())
+
+    return view_type(work, offset, shape), codegen
+
+
 _KINEMATICS_W = 36  # _kinematics: tmp, step, zk (3,); Rf, Rj, Ra (3, 3)
 _POINT_JACOBIAN_W = 12  # _point_jacobian: a, b, t1, t2 (3,)
 _FORWARD_W = 45  # _forward: w, v, wr, vr, aw, al, t, s, zero (3,); Rj, Ra (3, 3)
@@ -245,9 +304,9 @@ def _kinematics(rot, trans, axis, q, qd, z, o, zd, od, R, p, w, pd, work):
     written into those arrays."""
     n = rot.shape[0]
     # work: tmp, step, zk (3,); Rf, Rj, Ra (3, 3)
-    vecs = work[0:9].reshape((3, 3))
+    vecs = _view(work, 0, (3, 3))
     tmp, step, zk = vecs[0], vecs[1], vecs[2]
-    mats = work[9:_KINEMATICS_W].reshape((3, 3, 3))
+    mats = _view(work, 9, (3, 3, 3))
     Rf, Rj, Ra = mats[0], mats[1], mats[2]
     for r in range(3):
         for c in range(3):
@@ -282,7 +341,7 @@ def _point_jacobian(z, o, zd, od, P, Pd, J, Jd, work):
     """``J`` (3, n) of a point ``P`` rigidly attached to the last link (velocity ``Pd``) and ``J_dot``."""
     n = z.shape[0]
     # work: a, b, t1, t2 (3,)
-    vecs = work[0:_POINT_JACOBIAN_W].reshape((4, 3))
+    vecs = _view(work, 0, (4, 3))
     a, b, t1, t2 = vecs[0], vecs[1], vecs[2], vecs[3]
     for k in range(n):
         for r in range(3):
@@ -309,11 +368,11 @@ def _tool_offset(tool0, tool_idx, vec, out):
 def _tool_views(work, n):
     """The outputs of :func:`_tool_terms` as views of ``work[:_tool_out_size(n)]``: P, J, Jd, b, B, Bd."""
     P = work[0:3]
-    J = work[3 : 3 + 3 * n].reshape((3, n))
-    Jd = work[3 + 3 * n : 3 + 6 * n].reshape((3, n))
-    b = work[3 + 6 * n : 12 + 6 * n].reshape((3, 3))
-    B = work[12 + 6 * n : 12 + 15 * n].reshape((3, 3, n))
-    Bd = work[12 + 15 * n : 12 + 24 * n].reshape((3, 3, n))
+    J = _view(work, 3, (3, n))
+    Jd = _view(work, 3 + 3 * n, (3, n))
+    b = _view(work, 3 + 6 * n, (3, 3))
+    B = _view(work, 12 + 6 * n, (3, 3, n))
+    Bd = _view(work, 12 + 15 * n, (3, 3, n))
     return P, J, Jd, b, B, Bd
 
 
@@ -325,11 +384,11 @@ def _tool_terms(rot, trans, axis, q, qd, a, P, J, Jd, b, B, Bd, work):
     n = rot.shape[0]
     # work: z, o, zd, od (n, 3); p, w, pd, Ra, tmp, Pd, bc, bcd, t1, t2 (3,); then _kinematics' or
     # _point_jacobian's
-    z = work[0 : 3 * n].reshape((n, 3))
-    o = work[3 * n : 6 * n].reshape((n, 3))
-    zd = work[6 * n : 9 * n].reshape((n, 3))
-    od = work[9 * n : 12 * n].reshape((n, 3))
-    vecs = work[12 * n : 12 * n + 30].reshape((10, 3))
+    z = _view(work, 0, (n, 3))
+    o = _view(work, 3 * n, (n, 3))
+    zd = _view(work, 6 * n, (n, 3))
+    od = _view(work, 9 * n, (n, 3))
+    vecs = _view(work, 12 * n, (10, 3))
     p, w, pd, Ra, tmp = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     Pd, bc, bcd, t1, t2 = vecs[5], vecs[6], vecs[7], vecs[8], vecs[9]
     rest = work[12 * n + 30 :]
@@ -362,10 +421,10 @@ def _forward(rot, trans, axis, q, qd, qdr, qddr, g, V, VR, AR, E, work):
     (n, 6) each, and the parent-to-child rotations ``E`` (n, 3, 3), written into those arrays."""
     n = rot.shape[0]
     # work: w, v, wr, vr, aw, al, t, s, zero (3,); Rj, Ra (3, 3)
-    vecs = work[0:27].reshape((9, 3))
+    vecs = _view(work, 0, (9, 3))
     w, v, wr, vr, aw = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     al, t, s, zero = vecs[5], vecs[6], vecs[7], vecs[8]
-    mats = work[27:_FORWARD_W].reshape((2, 3, 3))
+    mats = _view(work, 27, (2, 3, 3))
     Rj, Ra = mats[0], mats[1]
     for r in range(3):
         w[r] = 0.0
@@ -505,12 +564,12 @@ def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau, work):
     """``tau = M qddr + C(q, qd) qdr + G`` of the chain with inertial values ``pi`` (n, 10); gravity ``g``."""
     n = rot.shape[0]
     # work: V, VR, AR, F (n, 6), E (n, 3, 3), a, b, c, vxv, up (6,); then _forward's
-    V = work[0 : 6 * n].reshape((n, 6))
-    VR = work[6 * n : 12 * n].reshape((n, 6))
-    AR = work[12 * n : 18 * n].reshape((n, 6))
-    F = work[18 * n : 24 * n].reshape((n, 6))
-    E = work[24 * n : 33 * n].reshape((n, 3, 3))
-    vecs = work[33 * n : 33 * n + 30].reshape((5, 6))
+    V = _view(work, 0, (n, 6))
+    VR = _view(work, 6 * n, (n, 6))
+    AR = _view(work, 12 * n, (n, 6))
+    F = _view(work, 18 * n, (n, 6))
+    E = _view(work, 24 * n, (n, 3, 3))
+    vecs = _view(work, 33 * n, (5, 6))
     a, b, c, vxv, up = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     _forward(rot, trans, axis, q, qd, qdr, qddr, g, V, VR, AR, E, work[33 * n + 30 :])
     for i in range(n):  # every row of F is set here before the backward pass adds to it
@@ -538,13 +597,13 @@ def _robot_regressor(rot, trans, axis, q, qd, qdr, qddr, g, Y, work):
     """``Y`` (n, 10 n): ``Y pi = M qddr + C qdr + G`` for the stacked inertial values ``pi``."""
     n = rot.shape[0]
     # work: V, VR, AR (n, 6), E (n, 3, 3), U, K1, K2 (6, 10), col, tmp, vxv (6,); then _forward's
-    V = work[0 : 6 * n].reshape((n, 6))
-    VR = work[6 * n : 12 * n].reshape((n, 6))
-    AR = work[12 * n : 18 * n].reshape((n, 6))
-    E = work[18 * n : 27 * n].reshape((n, 3, 3))
-    mats = work[27 * n : 27 * n + 180].reshape((3, 6, 10))
+    V = _view(work, 0, (n, 6))
+    VR = _view(work, 6 * n, (n, 6))
+    AR = _view(work, 12 * n, (n, 6))
+    E = _view(work, 18 * n, (n, 3, 3))
+    mats = _view(work, 27 * n, (3, 6, 10))
     U, K1, K2 = mats[0], mats[1], mats[2]
-    vecs = work[27 * n + 180 : 27 * n + 198].reshape((3, 6))
+    vecs = _view(work, 27 * n + 180, (3, 6))
     col, tmp, vxv = vecs[0], vecs[1], vecs[2]
     _forward(rot, trans, axis, q, qd, qdr, qddr, g, V, VR, AR, E, work[27 * n + 198 :])
     Y[:, :] = 0.0
@@ -606,12 +665,12 @@ def _interaction_columns(rot, trans, axis, task, tool0, tool_k, sigma, mono, iw,
     n = rot.shape[0]
     m = task.shape[0]
     # work: Bs, Bds (4, m, n), hs, wm, wb (4, m), t (m,); then _interaction_basis'
-    Bs = work[0 : 4 * m * n].reshape((4, m, n))
-    Bds = work[4 * m * n : 8 * m * n].reshape((4, m, n))
+    Bs = _view(work, 0, (4, m, n))
+    Bds = _view(work, 4 * m * n, (4, m, n))
     o = 8 * m * n
-    hs = work[o : o + 4 * m].reshape((4, m))
-    wm = work[o + 4 * m : o + 8 * m].reshape((4, m))  # B qddr + Bd qdr
-    wb = work[o + 8 * m : o + 12 * m].reshape((4, m))  # B qdr
+    hs = _view(work, o, (4, m))
+    wm = _view(work, o + 4 * m, (4, m))  # B qddr + Bd qdr
+    wb = _view(work, o + 8 * m, (4, m))  # B qdr
     t = work[o + 12 * m : o + 13 * m]
     _interaction_basis(rot, trans, axis, task, tool0, tool_k, q, qd, Bs, Bds, hs, work[o + 13 * m :])
     for a in range(4):
@@ -693,7 +752,7 @@ def regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, cols, iw
     # work: z, e (n,), Y (n, 10 n + r); then _full_regressor's
     z = work[0:n]
     e = work[n : 2 * n]
-    Y = work[2 * n : 2 * n + n * nf].reshape((n, nf))
+    Y = _view(work, 2 * n, (n, nf))
     rest = work[2 * n + n * nf :]
     if mode == 2:
         _full_regressor(rot, trans, axis, gvec, task, tool0, tool_k, sigma, mono, iw, q, qd, qdr, qddr, 1, Y, rest)
@@ -755,20 +814,20 @@ def regressor_apply(
     full = work[0:nf]
     grad = work[nf : 2 * nf]
     o = 2 * nf
-    V = work[o : o + 6 * n].reshape((n, 6))
-    VR = work[o + 6 * n : o + 12 * n].reshape((n, 6))
-    AR = work[o + 12 * n : o + 18 * n].reshape((n, 6))
-    F = work[o + 18 * n : o + 24 * n].reshape((n, 6))
-    E = work[o + 24 * n : o + 33 * n].reshape((n, 3, 3))
+    V = _view(work, o, (n, 6))
+    VR = _view(work, o + 6 * n, (n, 6))
+    AR = _view(work, o + 12 * n, (n, 6))
+    F = _view(work, o + 18 * n, (n, 6))
+    E = _view(work, o + 24 * n, (n, 3, 3))
     o += 33 * n
-    mats = work[o : o + 180].reshape((3, 6, 10))
+    mats = _view(work, o, (3, 6, 10))
     U, K1, K2 = mats[0], mats[1], mats[2]
-    vecs = work[o + 180 : o + 210].reshape((5, 6))
+    vecs = _view(work, o + 180, (5, 6))
     col, tmp, vxv, vs, up = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     t = work[o + 210 : o + 213]
     zero = work[o + 213 : o + 216]
     o += 216
-    Yi = work[o : o + n * r].reshape((n, r))
+    Yi = _view(work, o, (n, r))
     rest = work[o + n * r :]
     full[:] = 0.0
     for c in range(pd):
@@ -843,7 +902,7 @@ def task(rot, trans, axis, task_axes, tool0, tool_idx, mode, q, qd, vec, out, wo
     a = work[0:3]
     P, Jt, Jd, b, B, Bd = _tool_views(work[3:], n)
     o = 3 + _tool_out_size(n)
-    acc = work[o : o + 3 * n].reshape((3, n))
+    acc = _view(work, o, (3, n))
     col = work[o + 3 * n : o + 3 * n + 3]
     if mode <= 2:
         _tool_offset(tool0, tool_idx, vec, a)
@@ -940,25 +999,25 @@ def dynamics(
     n, m = rot.shape[0], task.shape[0]
     # work: pi (n, 10), z, e, tau (n,), zero (3,), A (n, n), and for the interaction terms Jm, Jdm (m, n),
     # hm, f, v (m,), coef (3,), JS (n, m), JJ, JJd (n, n); then _rnea's or _interaction_matrices'
-    pi = work[0 : 10 * n].reshape((n, 10))
+    pi = _view(work, 0, (n, 10))
     z = work[10 * n : 11 * n]
     e = work[11 * n : 12 * n]
     tau = work[12 * n : 13 * n]
     zero = work[13 * n : 13 * n + 3]
     o = 13 * n + 3
-    A = work[o : o + n * n].reshape((n, n))
+    A = _view(work, o, (n, n))
     o += n * n
-    Jm = work[o : o + m * n].reshape((m, n))
-    Jdm = work[o + m * n : o + 2 * m * n].reshape((m, n))
+    Jm = _view(work, o, (m, n))
+    Jdm = _view(work, o + m * n, (m, n))
     o += 2 * m * n
     hm = work[o : o + m]
     f = work[o + m : o + 2 * m]
     v = work[o + 2 * m : o + 3 * m]
     coef = work[o + 3 * m : o + 3 * m + 3]
     o += 3 * m + 3
-    JS = work[o : o + n * m].reshape((n, m))  # J^T S
-    JJ = work[o + n * m : o + n * m + n * n].reshape((n, n))
-    JJd = work[o + n * m + n * n : o + n * m + 2 * n * n].reshape((n, n))
+    JS = _view(work, o, (n, m))  # J^T S
+    JJ = _view(work, o + n * m, (n, n))
+    JJd = _view(work, o + n * m + n * n, (n, n))
     rest = work[o + n * m + 2 * n * n :]
     _inertial_values(pi_p, p, pi)
     z[:] = 0.0
