@@ -217,6 +217,69 @@ def test_the_panda_ur5_scenario_converges_below_1_mm_at_1_khz_and_the_engines_ag
         np.testing.assert_allclose(fast.signals[key], ref.signals[key], rtol=0, atol=1e-9, err_msg=key)
 
 
+def test_the_compiled_rnea_step_and_plant_allocate_nothing():
+    """The RNEA kernels take their scratch from the side buffer (the ``rnea_work`` slot): a compiled controller
+    step, an RK4 step of the plant (M, C, G at each stage) and the true task signals allocate nothing, counted
+    by Numba's allocation statistics over 50 samples of the UR5 of ``panda_ur5`` (the operator's side: tool
+    offset and interaction terms)."""
+    from numba import njit
+    from numba.core.runtime import _nrt_python, rtsys
+
+    from teleadapt.fast import as_sampled
+    from teleadapt.fast.engine import side_buffer, side_module
+    from teleadapt.models.rnea import work_size
+    from teleadapt.scenarios.catalog import builtin_path
+    from teleadapt.sim.build import build_sampled, initial_state
+
+    if not hasattr(_nrt_python, "memsys_enable_stats"):
+        pytest.skip("this Numba has no switch for its allocation statistics")
+    sc = as_sampled(ta.load_scenario(builtin_path("panda_ur5")))
+    _, slave, _, ctrl = build_sampled(sc, "proposed")
+    x0 = initial_state(sc)
+    mod = side_module(slave.model)
+    A = slave.model.chain_arrays
+    assert mod.LAYOUT["rnea_work"][1] == work_size(6, 3, A.mono.shape[0]) > 0
+    b = side_buffer(mod, slave.plant, ctrl, x0["q_s"], x0["theta_hat_sd"], x0["theta_hat_sk"])
+    n, m, dt = mod.N, mod.MT, sc.timing.dt
+    true_task, controller_init, controller_step, advance = (
+        mod.true_task,
+        mod.controller_init,
+        mod.controller_step,
+        mod.advance,
+    )
+    Q, X_T, M_Q, M_X, M_XP = mod.Q, mod.X_T, mod.M_Q, mod.M_X, mod.M_XP
+
+    @njit
+    def run(b, samples):  # the slave against a peer that holds still 1 cm away
+        ok = True
+        for k in range(samples):
+            true_task(b, k * dt)
+            for i in range(n):
+                b[M_Q + i] = b[Q + i]
+            for i in range(m):
+                b[M_X + i] = b[X_T + i]
+            if k == 0:
+                controller_init(b)
+                for i in range(m):
+                    b[M_XP + i] = b[X_T + i] + 0.01
+            ok &= controller_step(b)
+            ok &= advance(b, k * dt, dt, 1)
+        return ok
+
+    assert run(b.copy(), 2)  # compiles
+    was_on = _nrt_python.memsys_stats_enabled()
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats().alloc
+        ok = run(b, 50)
+        allocations = rtsys.get_allocation_stats().alloc - before
+    finally:
+        if not was_on:
+            _nrt_python.memsys_disable_stats()
+    assert ok and np.all(np.isfinite(b))
+    assert allocations <= 1, allocations  # 1: unboxing the buffer (a call from Python), none per sample
+
+
 def test_a_symbolic_derivation_of_a_large_chain_is_announced_with_its_cost():
     from teleadapt.models.numeric_chain import symbolic_cost_note
 
