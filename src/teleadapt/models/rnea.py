@@ -87,7 +87,7 @@ def _view(typingctx, work, offset, shape):
     """``work[offset:offset + prod(shape)].reshape(shape)`` (``work`` 1-D, C-contiguous; ``shape`` a tuple of
     integers): the same view, built in place.  In compiled code ``reshape`` calls a C function of Numba's
     (``numba_attempt_nocopy_reshape``) that the optimiser cannot see into: with a dozen views per kernel
-    call, views by reshape made the kernels 5 to 15 % slower than the small arrays they replace.  A view
+    call, views by reshape made the kernels up to 20 % slower than the small arrays they replace.  A view
     past the end of ``work`` raises IndexError."""
     if not (
         isinstance(work, types.Array)
