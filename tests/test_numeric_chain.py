@@ -176,6 +176,27 @@ def test_the_recursive_regressor_products_equal_those_of_the_regressor(active):
         assert np.max(np.abs(grad - Y.T @ s)) <= 1e-13 * np.max(np.abs(Y.T @ s))
 
 
+@pytest.mark.parametrize("kind,active", [("operator", (True, True, True)), ("environment", (False, False, False))])
+def test_the_plant_bias_by_one_recursion_is_c_qd_plus_g(kind, active):
+    """The compiled plant's ``C(q, qd) qd + G(q)`` by one recursion (rnea.dynamics mode 3, ``k_bias``)
+    against ``C`` and ``G`` of the side model, with an operator's m, b, k and force and without."""
+    from teleadapt.models.rnea import dynamics, work_size
+
+    desc = load_description(_path("ur5"), tip="tool0")
+    side = side_model(desc, kind, gravity=9.81, active=active, force_axes=(0, 2) if kind == "operator" else ())
+    A, n = side.chain_arrays, desc.n
+    work = np.full(work_size(n, desc.m, A.mono.shape[0]), np.nan)
+    plant = (A.rot, A.trans, A.axis, A.gvec, A.task, A.tool0, A.tool_p, A.pi_p, A.inter, A.sigma, A.iw)
+    rng = np.random.default_rng(5)
+    for _ in range(8):
+        p = rng.uniform(0.1, 1.0, len(side.parameter_names))
+        q, qd = rng.uniform(-np.pi, np.pi, n), rng.uniform(-1.5, 1.5, n)
+        bias = np.empty(n)
+        dynamics(*plant, 3, 0, q, qd, p, bias, work)
+        ref = side.C(q, qd, p) @ qd + side.G(q, p)
+        assert np.max(np.abs(bias - ref)) <= 1e-12 * np.max(np.abs(ref)), kind
+
+
 def test_the_kinematic_estimate_is_affine_in_the_tool_offset():
     desc = load_description(_path("panda"))
     side = side_model(desc, "environment", gravity=0.0, active=(False, False, False))

@@ -93,6 +93,12 @@ def chain_kernels(side) -> str:
         "    _rnea.task_k(_A_rot, _A_trans, _A_axis, _A_task, _A_tool0, _A_tool_k, _b[_o_q:_o_q + N], "
         "_b[_o_qd:_o_qd + N], _b[_o_theta_k:_o_theta_k + W], _b[_o_J:_o_J + MT * N], "
         "_b[_o_J_dot:_o_J_dot + MT * N], _b[_o_basis:_o_basis + W * MT * N], _b[RNEA_W:RNEA_W + RW])",
+        "",
+        "",
+        "def k_bias(_b, _o_q, _o_qd, _o_p, _o_out):",
+        "    _rnea.dynamics(_A_rot, _A_trans, _A_axis, _A_gvec, _A_task, _A_tool0, _A_tool_p, _A_pi_p, _A_inter, "
+        "_A_sigma, _A_iw, 3, 0, _b[_o_q:_o_q + N], _b[_o_qd:_o_qd + N], _b[_o_p:_o_p + NP], _b[_o_out:_o_out + N], "
+        "_b[RNEA_W:RNEA_W + RW])",
     ]
     return "\n".join(lines) + "\n"
 
@@ -108,6 +114,10 @@ def k_task_k(_b, _o_q, _o_qd, _o_theta_k, _o_J, _o_J_dot, _o_basis):
 
 
 def k_Y_d_apply(_b, _o_q, _o_qd, _o_qdr, _o_qddr, _o_theta, _o_s, _o_tau, _o_grad):
+    pass
+
+
+def k_bias(_b, _o_q, _o_qd, _o_p, _o_out):
     pass
 """
 

@@ -534,14 +534,19 @@ def wall_force(b, o_q, o_qd, o_f):
 
 def acceleration(b, o_q, o_qd, o_qdd):
     """``qdd = M^-1 (tau - C qd - G + tau_friction - J^T f_wall)`` at ``P_T`` with the held torque ``TAU``
-    (the wall's term where ``WALL_ON``); False if singular."""
+    (the wall's term where ``WALL_ON``); False if singular.  On the RNEA path ``C qd + G`` is one kernel,
+    ``k_bias``."""
     k_M(b, o_q, P_T, MM)
-    k_C(b, o_q, o_qd, P_T, CC)
-    k_G(b, o_q, P_T, GG)
+    if FUSED_TASK:  # the RNEA path: C qd + G by one recursion into GG (C's n recursions skipped)
+        k_bias(b, o_q, o_qd, P_T, GG)
+    else:
+        k_C(b, o_q, o_qd, P_T, CC)
+        k_G(b, o_q, P_T, GG)
     for i in range(N):
         acc = 0.0
-        for j in range(N):
-            acc += b[CC + i * N + j] * b[o_qd + j]
+        if not FUSED_TASK:
+            for j in range(N):
+                acc += b[CC + i * N + j] * b[o_qd + j]
         v = b[o_qd + i]
         friction = -b[B_V + i] * v
         if b[F_COUL + i] != 0.0:

@@ -993,8 +993,9 @@ def _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, qd, p
 def dynamics(
     rot, trans, axis, gvec, task, tool0, tool_p, pi_p, inter, sigma, iw, mode, robot_only, q, qd, p, out, work
 ):
-    """The plant at true values ``p``: mode 0 ``M`` (n, n), 1 ``C(q, qd)`` (n, n), 2 ``G`` (n,); of the robot
-    alone where ``robot_only`` is 1, else with the operator's or environment's terms (``m J^T S J``, ...,
+    """The plant at true values ``p``: mode 0 ``M`` (n, n), 1 ``C(q, qd)`` (n, n), 2 ``G`` (n,), 3 the bias
+    ``C(q, qd) qd + G(q)`` (n,) by one recursion instead of the n that ``C`` takes; of the robot alone where
+    ``robot_only`` is 1, else with the operator's or environment's terms (``m J^T S J``, ...,
     ``S = diag(iw)``).  ``qd`` is unused in modes 0 and 2."""
     n, m = rot.shape[0], task.shape[0]
     # work: pi (n, 10), z, e, tau (n,), zero (3,), A (n, n), and for the interaction terms Jm, Jdm (m, n),
@@ -1021,6 +1022,24 @@ def dynamics(
     rest = work[o + n * m + 2 * n * n :]
     _inertial_values(pi_p, p, pi)
     z[:] = 0.0
+    if mode == 3:  # Slotine-Li's recursion at qd_r = qd, qdd_r = 0: C(q, qd) qd + G(q)
+        _rnea(rot, trans, axis, pi, q, qd, qd, z, gvec, tau, rest)
+        if robot_only == 0:  # + J^T S (b J qd + m J_dot qd) + J^T (k S h + sigma f*)
+            _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, qd, p, Jm, Jdm, hm, coef, f, rest)
+            for r in range(m):
+                jv, jdv = 0.0, 0.0
+                for k in range(n):
+                    jv += Jm[r, k] * qd[k]
+                    jdv += Jdm[r, k] * qd[k]
+                v[r] = iw[r] * (coef[1] * jv + coef[0] * jdv + coef[2] * hm[r]) + sigma[0] * f[r]
+            for i in range(n):  # tau += J^T v
+                acc = 0.0
+                for r in range(m):
+                    acc += Jm[r, i] * v[r]
+                tau[i] += acc
+        for i in range(n):
+            out[i] = tau[i]
+        return
     if mode == 2:
         _rnea(rot, trans, axis, pi, q, z, z, z, gvec, tau, rest)
         if robot_only == 0:
