@@ -197,6 +197,32 @@ def test_the_plant_bias_by_one_recursion_is_c_qd_plus_g(kind, active):
         assert np.max(np.abs(bias - ref)) <= 1e-12 * np.max(np.abs(ref)), kind
 
 
+def test_the_mass_matrix_with_rotations_computed_once_is_the_column_by_column_rnea():
+    """rnea._mass_matrix (the plant's M) against n recursions of rnea._rnea at rest with unit accelerations,
+    the computation it replaces: the same numbers, at random poses of the UR5 and the Panda."""
+    from teleadapt.models.rnea import _inertial_values, _mass_matrix, _rnea, work_size
+
+    rng = np.random.default_rng(6)
+    for name, tip in (("ur5", "tool0"), ("panda", None)):
+        desc = load_description(_path(name), tip=tip)
+        side = side_model(desc, "environment", gravity=9.81, active=(False, False, False))
+        A, n = side.chain_arrays, desc.n
+        work = np.full(work_size(n, desc.m, A.mono.shape[0]), np.nan)
+        for _ in range(5):
+            p = rng.uniform(0.1, 1.0, len(side.parameter_names))
+            pi = np.empty((n, 10))
+            _inertial_values(A.pi_p, p, pi)
+            q = rng.uniform(-np.pi, np.pi, n)
+            M = np.empty((n, n))
+            _mass_matrix(A.rot, A.trans, A.axis, pi, q, M, work)
+            ref, tau, z = np.empty((n, n)), np.empty(n), np.zeros(n)
+            for j in range(n):
+                _rnea(A.rot, A.trans, A.axis, pi, q, z, z, np.eye(n)[j], np.zeros(3), tau, work)
+                ref[:, j] = tau
+            np.testing.assert_array_equal(M, ref)
+            np.testing.assert_allclose(M, side.M(q, p), rtol=0, atol=0)  # the side model's kernel uses it
+
+
 def test_the_kinematic_estimate_is_affine_in_the_tool_offset():
     desc = load_description(_path("panda"))
     side = side_model(desc, "environment", gravity=0.0, active=(False, False, False))

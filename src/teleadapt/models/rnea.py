@@ -160,6 +160,11 @@ def _rnea_size(n):
 
 
 @njit(cache=True, inline="always")
+def _mass_matrix_size(n):
+    return 21 * n + 42
+
+
+@njit(cache=True, inline="always")
 def _robot_regressor_size(n):
     return 27 * n + 198 + _FORWARD_W
 
@@ -206,7 +211,8 @@ def _theta_d_size(n, r):
 
 @njit(cache=True, inline="always")
 def _dynamics_size(n, m):
-    return 13 * n + 3 * n * n + 3 * m * n + 3 * m + 6 + max(_rnea_size(n), _interaction_matrices_size(n))
+    rest = max(_rnea_size(n), _interaction_matrices_size(n), _mass_matrix_size(n))
+    return 13 * n + 3 * n * n + 3 * m * n + 3 * m + 6 + rest
 
 
 def work_size(n: int, m: int, r: int) -> int:
@@ -590,6 +596,59 @@ def _rnea(rot, trans, axis, pi, q, qd, qdr, qddr, g, tau, work):
             _to_parent(E[i], trans[i], F[i], up)
             for k in range(6):
                 F[i - 1, k] += up[k]
+
+
+@njit(cache=True)
+def _mass_matrix(rot, trans, axis, pi, q, M, work):
+    """``M(q)`` (n, n) of the chain: column ``j`` is :func:`_rnea` at rest without gravity and ``qddr = e_j``,
+    with the joint rotations computed once instead of once per column, and the terms that vanish at rest
+    (every velocity product, the accelerations of the links before ``j``) left out: the same numbers
+    (zeros aside, whose sign may differ) in a fraction of the time."""
+    n = rot.shape[0]
+    # work: E (n, 3, 3), AR, F (n, 6), aw, al, t, zero (3,), Rj, Ra (3, 3), a, up (6,)
+    E = _view(work, 0, (n, 3, 3))
+    AR = _view(work, 9 * n, (n, 6))
+    F = _view(work, 15 * n, (n, 6))
+    vecs = _view(work, 21 * n, (4, 3))
+    aw, al, t, zero = vecs[0], vecs[1], vecs[2], vecs[3]
+    mats = _view(work, 21 * n + 12, (2, 3, 3))
+    Rj, Ra = mats[0], mats[1]
+    six = _view(work, 21 * n + 30, (2, 6))
+    a, up = six[0], six[1]
+    for i in range(n):  # as _forward
+        _joint_rotation_into(rot[i], axis[i], q[i], Ra, Rj)
+        for r in range(3):
+            for c in range(3):
+                E[i, r, c] = Rj[c, r]
+    for r in range(3):
+        zero[r] = 0.0
+    for j in range(n):
+        for r in range(3):
+            aw[r] = 0.0
+            al[r] = 0.0
+        for i in range(j, n):  # _forward's accelerations; links before j stay at rest
+            _cross(trans[i], aw, t)
+            _rotate_in_place(E[i], al, t)
+            _rotate_in_place(E[i], aw, zero)
+            if i == j:
+                for c in range(3):
+                    aw[c] += axis[i, c]
+            for c in range(3):
+                AR[i, c], AR[i, 3 + c] = aw[c], al[c]
+        for i in range(n):  # _rnea's body forces, I a (zero before link j)
+            if i < j:
+                for k in range(6):
+                    F[i, k] = 0.0
+            else:
+                _inertia_times(pi[i], AR[i], a)
+                for k in range(6):
+                    F[i, k] = a[k]
+        for i in range(n - 1, -1, -1):  # _rnea's backward pass
+            M[i, j] = axis[i, 0] * F[i, 0] + axis[i, 1] * F[i, 1] + axis[i, 2] * F[i, 2]
+            if i > 0:
+                _to_parent(E[i], trans[i], F[i], up)
+                for k in range(6):
+                    F[i - 1, k] += up[k]
 
 
 @njit(cache=True)
@@ -1055,13 +1114,12 @@ def dynamics(
             out[i] = tau[i]
         return
     zero[:] = 0.0
-    for j in range(n):
+    if mode == 0:
+        _mass_matrix(rot, trans, axis, pi, q, A, rest)
+    for j in range(n if mode == 1 else 0):
         e[:] = 0.0
         e[j] = 1.0
-        if mode == 0:
-            _rnea(rot, trans, axis, pi, q, z, z, e, zero, tau, rest)
-        else:
-            _rnea(rot, trans, axis, pi, q, qd, e, z, zero, tau, rest)
+        _rnea(rot, trans, axis, pi, q, qd, e, z, zero, tau, rest)
         for i in range(n):
             A[i, j] = tau[i]
     if robot_only == 0:
