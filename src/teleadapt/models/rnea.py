@@ -1081,30 +1081,19 @@ def dynamics(
     rest = work[o + n * m + 2 * n * n :]
     _inertial_values(pi_p, p, pi)
     z[:] = 0.0
-    if mode == 3:  # Slotine-Li's recursion at qd_r = qd, qdd_r = 0: C(q, qd) qd + G(q)
-        _rnea(rot, trans, axis, pi, q, qd, qd, z, gvec, tau, rest)
-        if robot_only == 0:  # + J^T S (b J qd + m J_dot qd) + J^T (k S h + sigma f*)
-            _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, qd, p, Jm, Jdm, hm, coef, f, rest)
-            for r in range(m):
-                jv, jdv = 0.0, 0.0
-                for k in range(n):
-                    jv += Jm[r, k] * qd[k]
-                    jdv += Jdm[r, k] * qd[k]
-                v[r] = iw[r] * (coef[1] * jv + coef[0] * jdv + coef[2] * hm[r]) + sigma[0] * f[r]
-            for i in range(n):  # tau += J^T v
-                acc = 0.0
-                for r in range(m):
-                    acc += Jm[r, i] * v[r]
-                tau[i] += acc
-        for i in range(n):
-            out[i] = tau[i]
-        return
-    if mode == 2:
-        _rnea(rot, trans, axis, pi, q, z, z, z, gvec, tau, rest)
-        if robot_only == 0:
-            _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, z, p, Jm, Jdm, hm, coef, f, rest)
+    if mode >= 2:  # G, or with mode 3 Slotine-Li's recursion at qd_r = qd, qdd_r = 0: C(q, qd) qd + G(q)
+        vel = qd if mode == 3 else z
+        _rnea(rot, trans, axis, pi, q, vel, vel, z, gvec, tau, rest)
+        if robot_only == 0:  # + J^T (k S h + sigma f*), and with mode 3 + J^T S (b J qd + m J_dot qd)
+            _interaction_matrices(rot, trans, axis, task, tool0, tool_p, inter, q, vel, p, Jm, Jdm, hm, coef, f, rest)
             for r in range(m):
                 v[r] = coef[2] * (iw[r] * hm[r]) + sigma[0] * f[r]
+                if mode == 3:
+                    jv, jdv = 0.0, 0.0
+                    for k in range(n):
+                        jv += Jm[r, k] * qd[k]
+                        jdv += Jdm[r, k] * qd[k]
+                    v[r] += iw[r] * (coef[1] * jv + coef[0] * jdv)
             for i in range(n):  # tau += J^T v
                 acc = 0.0
                 for r in range(m):
