@@ -292,7 +292,7 @@ def _merge(parts: list[tuple[np.ndarray, RigidLink]]) -> RigidLink:
     masses = np.array([float(ln.mass) for _, ln in parts])  # type: ignore[arg-type]  # numbers, read here
     coms = [T[:3, :3] @ np.asarray(ln.com, float) + T[:3, 3] for T, ln in parts]
     mass = float(masses.sum())
-    com = sum(m * c for m, c in zip(masses, coms, strict=True)) / mass if mass > 0.0 else np.zeros(3)
+    com = np.sum([m * c for m, c in zip(masses, coms, strict=True)], axis=0) / mass if mass > 0.0 else np.zeros(3)
     inertia = np.zeros((3, 3))
     for (T, ln), m, c in zip(parts, masses, coms, strict=True):
         i = ln.inertia
