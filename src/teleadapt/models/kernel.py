@@ -10,6 +10,8 @@ output.  :class:`Kernel` keeps that structure — not a text — so that each ta
 * :meth:`Kernel.numba_source` — the same statements on one flat float64 buffer at offsets,
   ``k_Y_d(_b, _o_q, _o_qd, _o_qdr, _o_qddr, _o_out)``, pasted into the compiled engine's side modules
   (:mod:`teleadapt.fast.codegen`), the output row-major from ``_o_out``;
+* :meth:`Kernel.lanes_source` — the same statements for many runs at once on ``_B[slot, run]``, the run
+  index innermost (the SIMD probe of :mod:`teleadapt.bench.simd`);
 * :meth:`Kernel.to_json` / :meth:`Kernel.from_json` — plain lists for the kernel cache
   (:mod:`teleadapt.models.cache`).
 
@@ -140,6 +142,30 @@ class Kernel:
         body += [f"    {temp} = {expr}" for temp, expr in self.assignments]
         body += [f"    _b[_o_out + {self.flat_index(index)}] = {expr}" for index, expr in self.stores]
         return "\n".join([f"def {prefix}{self.name}({params}):"] + (body or ["    pass"])) + "\n"
+
+    def lanes_source(self, prefix: str = "kl_", trig: str = "math") -> str:
+        """The kernel for many runs at once, the run index innermost: ``prefix + name(_B, _o_arg, ..., _o_out)``.
+
+        ``_B`` is 2-D, ``_B[slot, run]`` (structure of arrays): the statements of :meth:`numba_source`
+        with ``_b[o]`` read as ``_B[o, _r]``, inside one loop over the runs ``_r`` — a loop LLVM can
+        vectorise across runs.  ``trig = "vector"`` prints ``sin``/``cos`` as
+        :mod:`teleadapt.fast.vector_math`'s (imported by the module as ``vector_math``), which vectorise;
+        ``"math"`` keeps :mod:`math`'s, one scalar call per run, and the same numbers as :meth:`numba_source`.
+        """
+        if trig not in ("math", "vector"):
+            raise ValueError(f"kernel {self.name}: trig must be 'math' or 'vector', got {trig!r}")
+
+        def expr(text: str) -> str:
+            if trig == "vector":  # SymPy prints math.sin( / math.cos( for the two functions
+                text = text.replace("math.sin(", "vector_math.sin(").replace("math.cos(", "vector_math.cos(")
+            return text
+
+        params = ", ".join(["_B"] + [f"_o_{a}" for a, _ in self.args] + ["_o_out"])
+        body = [f"        {s} = _B[_o_{arg} + {i}, _r]" for arg, scalars in self.args for i, s in enumerate(scalars)]
+        body += [f"        {temp} = {expr(e)}" for temp, e in self.assignments]
+        body += [f"        _B[_o_out + {self.flat_index(index)}, _r] = {expr(e)}" for index, e in self.stores]
+        head = [f"def {prefix}{self.name}({params}):", "    for _r in range(_B.shape[1]):"]
+        return "\n".join(head + (body or ["        pass"])) + "\n"
 
     def to_json(self) -> dict:
         """The record as plain dicts, lists, strings and integers (:meth:`from_json` reads it back)."""
