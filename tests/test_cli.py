@@ -179,3 +179,7 @@ def test_a_missed_bench_target_says_what_limits_it_from_the_same_run():
     )
     # one run on one core: 40,000 samples in 28 ms = 1.43e6/s; 2 cores at most 2.86e6; 1e7 needs 3.5x per core
     assert "1.43e+06" in why["batch_steps_per_s"] and "needs 3.5x per core" in why["batch_steps_per_s"]
+    assert "SIMD probe" not in why["batch_steps_per_s"]  # no probe in this result
+    res["simd_probe"] = {"scalar_ns": 20.2, "lanes_vector_ns": 6.5}
+    why = {t["target"]: t.get("limited_by") for t in _targets(res)}["batch_steps_per_s"]
+    assert "6.5 ns per run against 20.2 ns scalar (3.1x)" in why and "whole sample does not vectorise" in why

@@ -401,6 +401,23 @@ def _second_process(say) -> dict:
     return {"start_to_first_run_s": float(seconds), "cache_hits": int(hits), "cache_misses": int(misses)}
 
 
+def _simd_probe(say) -> dict:
+    from .simd import run_probe
+
+    p = run_probe()
+    if "error" in p:
+        say(f"  SIMD probe failed: {p['error']}")
+        return p
+    say(
+        f"  SIMD probe, plant kernels M, C, G of the 2-DOF arm per run, {p['runs']} runs: scalar "
+        f"{p['scalar_ns']:.1f} ns | run index innermost: with libm sin/cos {p['lanes_math_ns']:.1f} ns, "
+        f"with vector sin/cos {p['lanes_vector_ns']:.1f} ns (x{p['scalar_ns'] / p['lanes_vector_ns']:.1f}, "
+        f"max rel. diff {p['lanes_vector_max_rel_diff']:.1e}), float32 {p['lanes_vector_float32_ns']:.1f} ns "
+        f"(max rel. diff {p['lanes_vector_float32_max_rel_diff']:.1e})"
+    )
+    return p
+
+
 def _targets(res: dict) -> list[dict]:
     steps = {c["model"]: c["compiled_packed_us"] for c in res["controller_step"]}
     figures = {
@@ -439,12 +456,20 @@ def _batch_limit(res: dict, limit: float) -> str:
     c = res["contact_motion_1khz"]
     single = round(c["duration_s"] / c["dt_s"]) / c["compiled_metrics_only_s"]  # samples/s of one run on one core
     cores = max(b["threads"] for b in res["batch"])
-    return (
+    why = (
         f"each core advances one run at a time, at the single-run rate ({single:.3g} closed-loop steps/s, the "
         f"contact motion): {cores} cores give at most {cores * single:.3g}, so the target needs "
         f"{limit / (cores * single):.1f}x per core, which only SIMD across runs could give (not built: "
         "docs/architecture.md)"
     )
+    p = res.get("simd_probe", {})
+    if "lanes_vector_ns" in p:
+        why += (
+            f"; the SIMD probe of this run: the plant kernels M, C, G with the run index innermost take "
+            f"{p['lanes_vector_ns']:.1f} ns per run against {p['scalar_ns']:.1f} ns scalar "
+            f"({p['scalar_ns'] / p['lanes_vector_ns']:.1f}x), but the whole sample does not vectorise"
+        )
+    return why
 
 
 #: For a target not met, what limits it, from the figures of the same run.
@@ -477,6 +502,7 @@ def run_suite(quick: bool = False, say=print) -> dict:
     res["contact_motion_1khz"] = _contact_motion(quick, say)
     res["sample_breakdown"] = _sample_breakdown(res["contact_motion_1khz"], say)
     res["batch"] = _batch(quick, say)
+    res["simd_probe"] = _simd_probe(say)
     res["second_process"] = _second_process(say)
     res["targets"] = _targets(res)
     for t in res["targets"]:
