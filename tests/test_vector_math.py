@@ -95,3 +95,11 @@ def test_simd_probe_compiles_the_lanes_forms_with_numba_and_states_each_forms_er
     assert p["lanes_vector_max_rel_diff"] <= 1e-15
     assert 1e-9 < p["lanes_vector_float32_max_rel_diff"] <= 2**-22
     assert all(p[f"{k}_ns"] > 0 for k in ("scalar", "lanes_math", "lanes_vector", "lanes_vector_float32"))
+
+
+@pytest.mark.parametrize("kwargs,match", [({"runs": 0}, "runs must be an integer >= 1"), ({"seconds": 0.0}, "seconds")])
+def test_simd_probe_refuses_an_empty_measurement(kwargs, match):
+    from teleadapt.bench.simd import probe
+
+    with pytest.raises(ValueError, match=match):
+        probe(**kwargs)

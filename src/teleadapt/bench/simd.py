@@ -89,6 +89,11 @@ def probe(runs: int = 4096, repeats: int = 5, seconds: float = 0.05) -> dict:
     from ..scenarios.schema import load_scenario
     from ..sim.build import side_models
 
+    for field, value, low in (("runs", runs, 1), ("repeats", repeats, 1)):
+        if not isinstance(value, int) or value < low:
+            raise ValueError(f"simd probe: {field} must be an integer >= {low}, got {value!r}")
+    if not seconds > 0.0:
+        raise ValueError(f"simd probe: seconds must be > 0, got {seconds!r}")
     options = _llvm_setup()
     side = side_models(as_sampled(load_scenario(builtin_path("contact_motion"))))[1]
     text, at = _sources(side)
