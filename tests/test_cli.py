@@ -139,7 +139,10 @@ def test_bench_targets_are_judged_against_the_issue_limits():
             {"model": "6-DOF", "compiled_packed_us": 6.0},
         ],
         "contact_motion_1khz": {"compiled_metrics_only_s": 0.009, "ratio_metrics_only": 99.0},
-        "batch": [{"steps_per_s": 1e6}, {"steps_per_s": 3e7}],
+        "batch": [
+            {"steps_per_s": 1e6, "vectorised_steps_per_s": 2e6},
+            {"steps_per_s": 3e7, "vectorised_steps_per_s": 1e6},
+        ],
     }
     met = {t["target"]: t["met"] for t in _targets(res)}
     assert met == {
@@ -150,6 +153,8 @@ def test_bench_targets_are_judged_against_the_issue_limits():
         "batch_steps_per_s": True,
         "step_6dof_vs_pinocchio": None,  # no peer figure in this result
     }
+    res["batch"] = [{"steps_per_s": 1e6, "vectorised_steps_per_s": 1.2e7}]  # the faster of the two counts
+    assert {t["target"]: t["met"] for t in _targets(res)}["batch_steps_per_s"] is True
     res["controller_step"][1]["ratio_pinocchio"] = 3.0
     assert {t["target"]: t["met"] for t in _targets(res)}["step_6dof_vs_pinocchio"] is False
     res["controller_step"].pop()
@@ -162,7 +167,16 @@ def test_a_missed_bench_target_says_what_limits_it_from_the_same_run():
     res = {
         "controller_step": [{"model": "2-DOF", "compiled_packed_us": 0.5}],
         "contact_motion_1khz": {"compiled_metrics_only_s": 0.028, "ratio_metrics_only": 700.0},
-        "batch": [{"steps_per_s": 2.8e6, "threads": 2}],
+        "batch": [
+            {"runs": 100, "steps_per_s": 2.8e6, "threads": 2, "vectorised_steps_per_s": 3.2e6},
+            {
+                "runs": 1000,
+                "steps_per_s": 2.8e6,
+                "threads": 2,
+                "vectorised_steps_per_s": 3.5e6,
+                "vectorised_ratio_to_scalar": 1.25,
+            },
+        ],
         "sample_breakdown": {
             "plant_m_ns": 230.0,
             "plant_s_ns": 170.0,
@@ -179,7 +193,8 @@ def test_a_missed_bench_target_says_what_limits_it_from_the_same_run():
     )
     # one run on one core: 40,000 samples in 28 ms = 1.43e6/s; 2 cores at most 2.86e6; 1e7 needs 3.5x per core
     assert "1.43e+06" in why["batch_steps_per_s"] and "needs 3.5x per core" in why["batch_steps_per_s"]
+    assert "gave x1.25 of the scalar batch at 1000 runs" in why["batch_steps_per_s"]  # the best vectorised
     assert "SIMD probe" not in why["batch_steps_per_s"]  # no probe in this result
     res["simd_probe"] = {"scalar_ns": 20.2, "lanes_vector_ns": 6.5}
     why = {t["target"]: t.get("limited_by") for t in _targets(res)}["batch_steps_per_s"]
-    assert "6.5 ns per run against 20.2 ns scalar (3.1x)" in why and "whole sample does not vectorise" in why
+    assert "6.5 ns per run against 20.2 ns scalar (3.1x)" in why and "controllers do not vectorise" in why

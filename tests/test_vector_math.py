@@ -48,6 +48,19 @@ def test_vector_sin_cos_of_nan_and_infinity_are_nan():
     assert np.all(np.isnan(out[0])) and np.all(np.isnan(out[1]))
 
 
+def test_vector_sin_cos_beyond_the_range_stay_bounded_and_finite():
+    """A diverging run reaches huge angles: there the values are not libm's, but they stay finite and within
+    [-1, 1] (a little more, from the polynomials), so the plant's inertia stays a finite matrix as with libm."""
+    rng = np.random.default_rng(2)
+    x = np.concatenate(
+        [s * 10.0 ** rng.uniform(6.5, 308, 100_000) for s in (1.0, -1.0)] + [[1.7e308, 2.0**63, 2.0**64]]
+    )
+    out = [np.empty_like(x) for _ in range(4)]
+    _both(x, *out[:2], *out[2:])
+    for v in out[:2]:
+        assert np.all(np.isfinite(v)) and np.max(np.abs(v)) <= 1.0 + 1e-9
+
+
 def test_lanes_form_with_the_run_index_innermost_computes_each_runs_kernel():
     """``lanes_source`` on ``B[slot, run]``: with math's sin/cos every run's output equals the flat-buffer
     kernel's on that run's own buffer bit for bit; with the vector sin/cos to rounding (relative 1e-15 of

@@ -320,17 +320,22 @@ def _sample_breakdown(contact: dict, say) -> dict:
     return parts
 
 
+#: The batch metrics the bench compares between the scalar and the vectorised batch (defined in every run).
+_COMPARED = ("rms_position_error", "final_position_error", "max_position_error", "peak_torque_Nm")
+
+
 def _batch(quick: bool, say) -> list[dict]:
     import dataclasses
 
     import numba
 
-    from ..fast import as_sampled, prepare_batch, run_batch
+    from ..fast import BATCH_METRICS, as_sampled, prepare_batch, run_batch
     from ..scenarios.catalog import builtin_path
     from ..scenarios.schema import load_scenario
     from ..sim.run import simulate
 
     base = as_sampled(load_scenario(builtin_path("contact_motion")))
+    compared = [BATCH_METRICS.index(name) for name in _COMPARED]
     T = 0.2 if quick else 1.0
     steps = round(T / base.timing.dt) + 1
     one = dataclasses.replace(base, simulation=dataclasses.replace(base.simulation, output_dt=T))  # no recording
@@ -346,16 +351,24 @@ def _batch(quick: bool, say) -> list[dict]:
             for _ in range(B)
         ]
         run_batch(runs[:1], "proposed", duration=T)  # warm
+        run_batch(runs[:1], "proposed", duration=T, vectorised=True)
         t = time.perf_counter()
         job = prepare_batch(runs, "proposed", duration=T)
         setup = time.perf_counter() - t
+        lanes = prepare_batch(runs, "proposed", duration=T)
         t = time.perf_counter()
-        job.run()
+        scalar = job.run()
         wall = time.perf_counter() - t
-        rate = B * steps / wall
+        t = time.perf_counter()
+        vector = lanes.run(vectorised=True)
+        wall_v = time.perf_counter() - t
+        rate, rate_v = B * steps / wall, B * steps / wall_v
+        a, b = scalar[:, compared], vector[:, compared]
+        diff = float(np.max(np.abs(b - a) / np.maximum(np.abs(a), 1e-300)))
         say(
             f"  batch {B:>6} runs x {T:g} s: {rate:,.0f} closed-loop steps/s (NumPy {ref_rate:,.0f}) | "
-            f"x{rate / ref_rate:,.0f} | {wall:.3f} s, plus {setup:.3f} s packing in Python"
+            f"x{rate / ref_rate:,.0f} | {wall:.3f} s, plus {setup:.3f} s packing in Python | vectorised plants "
+            f"{rate_v:,.0f} steps/s (x{rate_v / rate:.2f} of scalar, metrics within {diff:.1e} relative)"
         )
         out.append(
             {
@@ -368,6 +381,10 @@ def _batch(quick: bool, say) -> list[dict]:
                 "numpy_steps_per_s": ref_rate,
                 "ratio": rate / ref_rate,
                 "threads": numba.get_num_threads(),
+                "vectorised_wall_s": wall_v,
+                "vectorised_steps_per_s": rate_v,
+                "vectorised_ratio_to_scalar": rate_v / rate,
+                "vectorised_max_rel_diff": diff,
             }
         )
     return out
@@ -425,7 +442,7 @@ def _targets(res: dict) -> list[dict]:
         "step_6dof_us": steps.get("6-DOF"),
         "contact_40s_ms": res["contact_motion_1khz"]["compiled_metrics_only_s"] * 1e3,
         "contact_40s_ratio": res["contact_motion_1khz"]["ratio_metrics_only"],
-        "batch_steps_per_s": max(b["steps_per_s"] for b in res["batch"]),
+        "batch_steps_per_s": max(max(b["steps_per_s"], b["vectorised_steps_per_s"]) for b in res["batch"]),
         "step_6dof_vs_pinocchio": next(
             (c.get("ratio_pinocchio") for c in res["controller_step"] if c["model"] == "6-DOF"), None
         ),
@@ -456,18 +473,20 @@ def _batch_limit(res: dict, limit: float) -> str:
     c = res["contact_motion_1khz"]
     single = round(c["duration_s"] / c["dt_s"]) / c["compiled_metrics_only_s"]  # samples/s of one run on one core
     cores = max(b["threads"] for b in res["batch"])
+    best = max(res["batch"], key=lambda b: b["vectorised_steps_per_s"])
     why = (
-        f"each core advances one run at a time, at the single-run rate ({single:.3g} closed-loop steps/s, the "
-        f"contact motion): {cores} cores give at most {cores * single:.3g}, so the target needs "
-        f"{limit / (cores * single):.1f}x per core, which only SIMD across runs could give (not built: "
-        "docs/architecture.md)"
+        f"the scalar batch advances one run per core at the single-run rate ({single:.3g} closed-loop steps/s, "
+        f"the contact motion): {cores} cores give at most {cores * single:.3g}, so the target needs "
+        f"{limit / (cores * single):.1f}x per core; the vectorised batch (plants SIMD across runs, the "
+        f"controllers still run by run) gave x{best['vectorised_ratio_to_scalar']:.2f} of the scalar batch "
+        f"at {best['runs']} runs: the controllers do not vectorise (docs/architecture.md)"
     )
     p = res.get("simd_probe", {})
     if "lanes_vector_ns" in p:
         why += (
             f"; the SIMD probe of this run: the plant kernels M, C, G with the run index innermost take "
             f"{p['lanes_vector_ns']:.1f} ns per run against {p['scalar_ns']:.1f} ns scalar "
-            f"({p['scalar_ns'] / p['lanes_vector_ns']:.1f}x), but the whole sample does not vectorise"
+            f"({p['scalar_ns'] / p['lanes_vector_ns']:.1f}x)"
         )
     return why
 

@@ -167,17 +167,30 @@ def side_module_source(side) -> str:
         f"RW = {rw}\nROBOT = {side.robot!r}\nKIND = {side.kind!r}\n\n"
     ) + layout_source(dimensions(side.n, side.m, side.p_d, side.w, len(side.parameter_names), rw))
     if side.method == "rnea":
-        kernels = chain_kernels(side)
+        kernels, lanes = chain_kernels(side), "\n\nLANES = False\n"
     else:
         kernels = "\n\n".join(_kernel_record(side, k).numba_source() for k in KERNELS) + _NO_FUSED_TASK
+        lanes = _lanes_source(side)
     return (
         _HEADER.format(what=f"the {side.kind} model of {side.robot}")
         + dims
         + kernels
         + "\n\n"
         + _template("side_template.py")
+        + lanes
         + _jit_footer()
     )
+
+
+def _lanes_source(side) -> str:
+    """The plant for many runs at once (:mod:`teleadapt.fast.lanes_template`), from the kernel records."""
+    from . import vector_math
+
+    # Numba's cache notices changes of this module's own file only, and vector_math is compiled in
+    digest = hashlib.sha256(Path(vector_math.__file__).read_bytes()).hexdigest()[:16]
+    kernels = "\n\n".join(_kernel_record(side, k).lanes_source("kl_", "vector") for k in ("M", "C", "G"))
+    head = f"\n\n# teleadapt.fast.vector_math {digest}\nLANES = True\n\n\n"
+    return head + kernels + "\n\n" + _template("lanes_template.py")
 
 
 def loop_module_source(master_module: str, slave_module: str) -> str:

@@ -348,6 +348,10 @@ def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
     return out
 
 
+#: Runs per block of a vectorised batch (:meth:`BatchJob.run`): the touched slots of a block stay in cache.
+LANES = 64
+
+
 @dataclasses.dataclass
 class BatchJob:
     """Packed runs of :func:`prepare_batch`, ready for :meth:`run` (which advances them in place)."""
@@ -361,21 +365,57 @@ class BatchJob:
     seeds: np.ndarray
     threshold: float
 
-    def run(self, threads: int | None = None) -> np.ndarray:
-        """Advance every run; returns the metrics, shape ``(runs, len(BATCH_METRICS))``."""
+    def why_not_vectorised(self) -> str | None:
+        """Why :meth:`run` cannot take ``vectorised=True`` for these runs, or None if it can."""
+        if self.bm_all.shape[0] == 0:
+            return None
+        for tag, mod, rows in (("master", self.loop.SM, self.bm_all), ("slave", self.loop.SS, self.bs_all)):
+            if not mod.LANES:
+                return f"the {tag} model of {mod.ROBOT} is built by recursive Newton-Euler (no kernel records)"
+            for what, slot in mod.LANES_UNSUPPORTED + (("sensor noise", mod.J_NOISE), ("sensor noise", mod.T_NOISE)):
+                if np.any(rows[:, slot] != 0.0):
+                    return (
+                        f"the {tag} side of some run has a {what}"
+                        if what != "sensor noise"
+                        else (f"the {tag} side of some run has sensor noise (drawn per run in order: the scalar batch)")
+                    )
+        return None
+
+    def run(self, threads: int | None = None, *, vectorised: bool = False, lanes: int = LANES) -> np.ndarray:
+        """Advance every run; returns the metrics, shape ``(runs, len(BATCH_METRICS))``.
+
+        ``vectorised``: advance the plants of up to ``lanes`` runs at once (structure of arrays, SIMD
+        across runs: :mod:`teleadapt.fast.lanes_template`), the controllers run by run; each run's metrics
+        are those of the scalar batch to rounding (``sin``/``cos`` differ in the last bit).  For a plant
+        without a wall, hand or piecewise-linear force, without sensor noise, and with kernel records
+        (:meth:`why_not_vectorised` says which is missing); ``ValueError`` otherwise.
+        """
         import numba
 
         metrics = np.zeros((self.bm_all.shape[0], len(BATCH_METRICS)))
         if metrics.shape[0] == 0:
             return metrics
+        if vectorised:
+            if not (isinstance(lanes, int) and 1 <= lanes <= 4096):
+                raise ValueError(f"batch: lanes must be an integer in [1, 4096], got {lanes!r}")
+            why = self.why_not_vectorised()
+            if why is not None:
+                raise ValueError(f"batch: vectorised=True needs a plant it covers, but {why}; use vectorised=False")
         previous = numba.get_num_threads()
         if threads is not None:
             # numba.config sets NUMBA_NUM_THREADS at run time (from the environment), so its stub lacks it
             numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
         try:
-            self.loop.batch(
-                self.bm_all, self.bs_all, self.steps, self.dt, self.substeps, self.seeds, self.threshold, metrics
-            )
+            if vectorised:
+                runs = self.bm_all.shape[0]
+                per_block = -(-runs // -(-runs // lanes))  # blocks of equal size, none above lanes
+                self.loop.batch_lanes(
+                    self.bm_all, self.bs_all, self.steps, self.dt, self.substeps, self.threshold, metrics, per_block
+                )
+            else:
+                self.loop.batch(
+                    self.bm_all, self.bs_all, self.steps, self.dt, self.substeps, self.seeds, self.threshold, metrics
+                )
         finally:
             numba.set_num_threads(previous)
         return metrics
@@ -428,7 +468,9 @@ def prepare_batch(scenarios, controller: str, *, duration: float | None = None) 
     )
 
 
-def run_batch(scenarios, controller: str, *, duration: float | None = None, threads: int | None = None) -> np.ndarray:
+def run_batch(
+    scenarios, controller: str, *, duration: float | None = None, threads: int | None = None, vectorised: bool = False
+) -> np.ndarray:
     """Metrics of many runs advanced together in one compiled, parallel loop: shape ``(runs, 7)``.
 
     Every scenario must share the two side models (same robot, gravity, interaction terms and
@@ -438,6 +480,7 @@ def run_batch(scenarios, controller: str, *, duration: float | None = None, thre
     samples; the largest ``|tau|`` [N m]; 1.0 if the run diverged (metrics NaN); samples done.  The names
     are those of :func:`teleadapt.summary` (:data:`teleadapt.analysis.metrics.RUN_METRICS`).  Sensor noise is
     drawn per run from Numba's generator seeded with the scenario's ``sensors.seed`` plus its index.
-    ``threads``: Numba threads (default: all cores).
+    ``threads``: Numba threads (default: all cores).  ``vectorised``: advance the plants of many runs at
+    once (:meth:`BatchJob.run`).
     """
-    return prepare_batch(scenarios, controller, duration=duration).run(threads)
+    return prepare_batch(scenarios, controller, duration=duration).run(threads, vectorised=vectorised)

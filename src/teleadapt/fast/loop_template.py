@@ -27,6 +27,8 @@ from numba import prange
 # --- template ---
 #: Status codes of :func:`run`.
 OK, SINGULAR, NONFINITE = 0, 1, 2
+#: Small functions Numba inlines into their callers.
+INLINE = ("_copy", "_accumulate")
 
 
 def _copy(src, o_src, dst, o_dst, size):
@@ -75,16 +77,7 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
     if draw:
         np.random.seed(seed)
     msg_m, msg_s = np.empty(2 * SM.MT), np.empty(2 * SS.MT)
-    SM.true_task(bm, 0.0)
-    SS.true_task(bs, 0.0)
-    _copy(bm, SM.Q, bm, SM.M_Q, SM.N)  # SampledPEB.init(q0, h(q0)) with exact values
-    _copy(bm, SM.X_T, bm, SM.M_X, SM.MT)
-    _copy(bs, SS.Q, bs, SS.M_Q, SS.N)
-    _copy(bs, SS.X_T, bs, SS.M_X, SS.MT)
-    SM.controller_init(bm)
-    SS.controller_init(bs)
-    _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)  # X_EST and XD_EST are adjacent slots
-    _copy(bs, SS.X_EST, msg_s, 0, 2 * SS.MT)
+    live_init(bm, bs, msg_m, msg_s)
     # the channel: what each receiver holds (msg_m: the master's message the slave holds), the send sample
     # of it (-1: the one primed at initialisation), rings of messages in flight, and arrivals per sample
     ring_len_m, ring_len_s = _max_offset(d_m) + 1, _max_offset(d_s) + 1
@@ -92,7 +85,8 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
     arr_m, arr_s = np.full(steps + 1, -1, np.int64), np.full(steps + 1, -1, np.int64)
     held_m, held_s = -1, -1
     w_rec = SM.RECORD_WIDTH + SS.RECORD_WIDTH
-    sum_sq, e_max, e, peak, last_above = 0.0, 0.0, 0.0, 0.0, -1
+    acc = np.zeros(ACC_SIZE)
+    acc[ACC_LAST_ABOVE] = -1.0
     status, k, row, o_noise = OK, 0, 0, 0
     for k in range(steps + 1):
         t = k * dt
@@ -113,19 +107,7 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
         if not _step_controllers(bm, bs, msg_m, msg_s):
             status = SINGULAR
             break
-        e2 = 0.0
-        for i in range(SM.MT):
-            d = bm[SM.X_T + i] - bs[SS.X_T + i]
-            e2 += d * d
-        e = math.sqrt(e2)
-        sum_sq += e2
-        e_max = max(e_max, e)
-        if e >= threshold:
-            last_above = k
-        for i in range(SM.N):
-            peak = max(peak, abs(bm[SM.TAU + i]))
-        for i in range(SS.N):
-            peak = max(peak, abs(bs[SS.TAU + i]))
+        _accumulate(bm, bs, acc, k, threshold)
         if every > 0 and (k % every == 0 or k == steps):  # the end point is always recorded
             _copy(bs, SS.X_T, bm, SM.M_XP, SM.MT)  # the peer's true task signals, for V
             _copy(bs, SS.XD_T, bm, SM.M_XDP, SM.MT)
@@ -146,37 +128,68 @@ def run(bm, bs, steps, dt, substeps, every, rec, noise, draw, seed, threshold, m
         if not (SM.advance(bm, t, dt, substeps) and SS.advance(bs, t, dt, substeps)):
             status = NONFINITE
             break
+    _write_metrics(metrics, acc, status, k, steps, dt)
+    return status, k
+
+
+#: The streaming sums of :func:`_accumulate`, in one small array per run.
+ACC_SUM_SQ, ACC_E_MAX, ACC_E, ACC_PEAK, ACC_LAST_ABOVE, ACC_SIZE = 0, 1, 2, 3, 4, 5
+
+
+def _accumulate(bm, bs, acc, k, threshold):
+    """Add sample ``k`` to the streaming metrics: ``e = ||x_m - x_s||`` of the true task positions, its
+    squares' sum, its largest value, the last sample with ``e >= threshold``, and the largest ``|tau|``."""
+    e2 = 0.0
+    for i in range(SM.MT):
+        d = bm[SM.X_T + i] - bs[SS.X_T + i]
+        e2 += d * d
+    e = math.sqrt(e2)
+    acc[ACC_E] = e
+    acc[ACC_SUM_SQ] += e2
+    acc[ACC_E_MAX] = max(acc[ACC_E_MAX], e)
+    if e >= threshold:
+        acc[ACC_LAST_ABOVE] = k
+    peak = acc[ACC_PEAK]
+    for i in range(SM.N):
+        peak = max(peak, abs(bm[SM.TAU + i]))
+    for i in range(SS.N):
+        peak = max(peak, abs(bs[SS.TAU + i]))
+    acc[ACC_PEAK] = peak
+
+
+def _write_metrics(metrics, acc, status, k, steps, dt):
+    """:data:`METRICS` of a run that stopped at sample ``k`` with ``status`` (NaN but ``diverged`` unless OK)."""
     nan = math.nan
     if status == OK:
+        last_above = acc[ACC_LAST_ABOVE]
         settled = nan if last_above == steps else (last_above + 1) * dt
         metrics[I_SETTLING_TIME_S] = 0.0 if last_above < 0 else settled
-        metrics[I_RMS_POSITION_ERROR] = math.sqrt(sum_sq / (steps + 1))
-        metrics[I_FINAL_POSITION_ERROR] = e
-        metrics[I_MAX_POSITION_ERROR] = e_max
-        metrics[I_PEAK_TORQUE_NM] = peak
+        metrics[I_RMS_POSITION_ERROR] = math.sqrt(acc[ACC_SUM_SQ] / (steps + 1))
+        metrics[I_FINAL_POSITION_ERROR] = acc[ACC_E]
+        metrics[I_MAX_POSITION_ERROR] = acc[ACC_E_MAX]
+        metrics[I_PEAK_TORQUE_NM] = acc[ACC_PEAK]
         metrics[I_DIVERGED] = 0.0
     else:
         for i in range(metrics.size):
             metrics[i] = nan
         metrics[I_DIVERGED] = 1.0
     metrics[I_SAMPLES] = k + 1
-    return status, k
 
 
 def live_init(bm, bs, msg_m, msg_s):
-    """Start a live run (:mod:`teleadapt.play`): what :func:`run` does before its first sample.
+    """What :func:`run` does before its first sample (and the start of a live run, :mod:`teleadapt.play`).
 
     ``msg_m``, ``msg_s`` (``2 MT`` each) receive the messages each receiver holds at the start.
     """
     SM.true_task(bm, 0.0)
     SS.true_task(bs, 0.0)
-    _copy(bm, SM.Q, bm, SM.M_Q, SM.N)
+    _copy(bm, SM.Q, bm, SM.M_Q, SM.N)  # SampledPEB.init(q0, h(q0)) with exact values
     _copy(bm, SM.X_T, bm, SM.M_X, SM.MT)
     _copy(bs, SS.Q, bs, SS.M_Q, SS.N)
     _copy(bs, SS.X_T, bs, SS.M_X, SS.MT)
     SM.controller_init(bm)
     SS.controller_init(bs)
-    _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)
+    _copy(bm, SM.X_EST, msg_m, 0, 2 * SM.MT)  # X_EST and XD_EST are adjacent slots
     _copy(bs, SS.X_EST, msg_s, 0, 2 * SS.MT)
 
 
@@ -252,3 +265,84 @@ def batch(bm_all, bs_all, steps, dt, substeps, seeds, threshold, metrics):
 
 
 batch.parallel = True
+
+
+def batch_lanes(bm_all, bs_all, steps, dt, substeps, threshold, metrics, lanes):
+    """:func:`batch` with each plant advanced for ``lanes`` runs at once (``SM.advance_lanes``: SIMD).
+
+    The runs are split into blocks of at most ``lanes``, in parallel over the cores; within a block every
+    run takes each sample as :func:`run` does (one-sample channel, no sensor noise: the caller checks),
+    then both plants of all its running runs advance together on the transposed buffers.  Each run's
+    numbers are :func:`batch`'s but for the last bits of ``sin``/``cos`` in the plant.
+    """
+    runs = bm_all.shape[0]
+    blocks = (runs + lanes - 1) // lanes
+    for blk in prange(blocks):
+        r0 = blk * lanes
+        r1 = min(r0 + lanes, runs)
+        _lanes_block(bm_all, bs_all, r0, r1, steps, dt, substeps, threshold, metrics)
+
+
+batch_lanes.parallel = True
+
+
+def _lanes_block(bm_all, bs_all, r0, r1, steps, dt, substeps, threshold, metrics):
+    """Advance runs ``r0 .. r1 - 1`` to the end (:func:`batch_lanes`); rows are taken whole (C layout)."""
+    runs = r1 - r0
+    pm, ps = np.ascontiguousarray(bm_all[r0:r1].T), np.ascontiguousarray(bs_all[r0:r1].T)  # B[slot, run]
+    msg_m, msg_s = np.empty((runs, 2 * SM.MT)), np.empty((runs, 2 * SS.MT))
+    acc = np.zeros((runs, ACC_SIZE))
+    status = np.full(runs, -1, np.int64)  # -1: running
+    stop = np.zeros(runs, np.int64)  # the sample at which each run stopped
+    none = np.empty(0)
+    for r in range(runs):
+        live_init(bm_all[r0 + r], bs_all[r0 + r], msg_m[r], msg_s[r])
+        acc[r, ACC_LAST_ABOVE] = -1.0
+    for k in range(steps + 1):
+        t = k * dt
+        running = 0
+        for r in range(runs):
+            if status[r] >= 0:
+                continue
+            bm, bs = bm_all[r0 + r], bs_all[r0 + r]
+            SM.true_task(bm, t)
+            SS.true_task(bs, t)
+            SS.sense(bs, none, SM.sense(bm, none, 0))
+            # the one-sample channel: each holds the peer's message of the sample before (the primed one at 0)
+            if not _step_controllers(bm, bs, msg_m[r], msg_s[r]):
+                status[r], stop[r] = SINGULAR, k
+                continue
+            _accumulate(bm, bs, acc[r], k, threshold)
+            _copy(bm, SM.X_EST, msg_m[r], 0, 2 * SM.MT)  # send
+            _copy(bs, SS.X_EST, msg_s[r], 0, 2 * SS.MT)
+            if k == steps:
+                status[r], stop[r] = OK, k
+                continue
+            for i in range(SM.N):
+                pm[SM.TAU + i, r] = bm[SM.TAU + i]
+            for i in range(SS.N):
+                ps[SS.TAU + i, r] = bs[SS.TAU + i]
+            running += 1
+        if running == 0:
+            break
+        SM.advance_lanes(pm, t, dt, substeps)
+        SS.advance_lanes(ps, t, dt, substeps)
+        for r in range(runs):
+            if status[r] >= 0:
+                continue
+            ok = _take_state(pm, r, bm_all[r0 + r], SM.Q, SM.QD, SM.N)
+            ok &= _take_state(ps, r, bs_all[r0 + r], SS.Q, SS.QD, SS.N)
+            if not ok:
+                status[r], stop[r] = NONFINITE, k
+    for r in range(runs):
+        _write_metrics(metrics[r0 + r], acc[r], status[r], stop[r], steps, dt)
+
+
+def _take_state(B, r, b, o_q, o_qd, n):
+    """Copy run ``r``'s plant state ``Q, QD`` from ``B[:, r]`` into its buffer ``b``; False if not finite."""
+    ok = True
+    for i in range(n):
+        b[o_q + i] = B[o_q + i, r]
+        b[o_qd + i] = B[o_qd + i, r]
+        ok &= math.isfinite(b[o_q + i]) and math.isfinite(b[o_qd + i])
+    return ok

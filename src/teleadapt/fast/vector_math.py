@@ -8,7 +8,8 @@ minimax polynomials on ``[-pi/4, pi/4]``, the quadrant by selects — so a loop 
 code.  Accuracy (tests/test_vector_math.py): within 2**-52 (2.2e-16) of ``math.sin``/``math.cos``, and 2 units
 in the last place where the value exceeds 1e-3, for ``|x| <= 1e6`` rad; beyond ``2**20 pi/2`` the
 three-part reduction loses digits (libm switches to Payne–Hanek), so these are for angles, not for
-arbitrary arguments.  NaN and infinite arguments give NaN.
+arbitrary arguments: there the values stay within [-1, 1] but are not those of libm (a diverging
+simulation keeps finite trigonometry, as with libm).  NaN and infinite arguments give NaN.
 """
 
 import numpy as np
@@ -19,6 +20,8 @@ _PIO2_1 = 1.57079632673412561417e00
 _PIO2_2 = 6.07710050630396597660e-11
 _PIO2_3 = 2.02226624879595063154e-21
 _TWO_OVER_PI = 0.6366197723675814
+_R_MAX = 1.0  # above pi/4 plus any rounding of the reduction within the range: only garbage is clipped
+_X_FINITE = 1.7976931348623157e308  # the largest float: beyond it, +-inf
 
 # fdlibm's __kernel_sin and __kernel_cos coefficients
 _S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
@@ -32,12 +35,14 @@ def _quadrant_value(x, shift):
     """``cos(x)`` for ``shift = 0``, ``sin(x) = cos(x - pi/2)`` for ``shift = 3``."""
     k = np.floor(x * _TWO_OVER_PI + 0.5)  # a float (math.floor gives an integer, which overflows)
     r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3  # x - k pi/2, |r| <= pi/4
+    r = r if abs(r) <= _R_MAX else (_R_MAX if r > 0.0 else -_R_MAX)  # beyond the range: bounded (NaN stays)
     z = r * r
     s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
     c = 1.0 - 0.5 * z + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
-    q = (int(k) + shift) & 3  # cos(r + q pi/2) = c, -s, -c, s
+    q = int(k - 4.0 * np.floor(k * 0.25)) + shift  # k mod 4, exact for any finite k (int(k) overflows)
     v = s if q & 1 else c
-    return -v if (q + 1) & 2 else v
+    v = -v if (q + 1) & 2 else v
+    return v if abs(x) <= _X_FINITE else np.nan
 
 
 @njit(inline="always")
