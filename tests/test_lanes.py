@@ -89,20 +89,25 @@ def test_a_vectorised_batch_agrees_with_the_scalar_batch(scenario):
     assert np.all(a[:, COL["samples"]] == 301)
 
 
-def test_a_run_that_diverges_stops_alone_at_the_scalar_batchs_sample():
-    """One run of five with gains 1e7 times too high: it stops (not finite) at the same sample as in the scalar
-    batch, its metrics NaN; the other four go on to the end and agree."""
+def test_runs_that_stop_stop_alone_at_the_scalar_batchs_sample():
+    """Of five runs, one has gains 1e7 times too high (its state stops being finite) and one an estimated link
+    length of zero, put into its buffer (its estimated Jacobian is singular at once): each stops at the same
+    sample as in the scalar batch, its metrics NaN; the other three go on to the end and agree."""
     runs = _runs("free_motion", 5)
     wild = runs[2]
     runs[2] = dataclasses.replace(
         wild, gains={**wild.gains, "K_m": wild.gains["K_m"] * 1e7, "K_s": wild.gains["K_s"] * 1e7}
     )
     scalar, vector = (prepare_batch(runs, "proposed", duration=0.5) for _ in range(2))
+    for job in (scalar, vector):
+        o, _ = job.loop.SM.LAYOUT["theta_hat_k"]
+        job.bm_all[4, o + 1] = 0.0
     a = scalar.run(threads=1)
     b = vector.run(threads=1, vectorised=True, lanes=5)
-    assert a[2, COL["diverged"]] == 1.0 and a[2, COL["samples"]] < 501
-    assert np.isnan(b[2, COL["rms_position_error"]])
-    assert np.all(a[[0, 1, 3, 4], COL["samples"]] == 501)
+    assert a[2, COL["diverged"]] == 1.0 and 2 < a[2, COL["samples"]] < 501
+    assert a[4, COL["diverged"]] == 1.0 and a[4, COL["samples"]] == 1
+    assert np.all(np.isnan(b[[2, 4], COL["rms_position_error"]]))
+    assert np.all(a[[0, 1, 3], COL["samples"]] == 501)
     _agree(scalar, vector, a, b)
 
 
@@ -113,7 +118,7 @@ def test_a_plant_the_lanes_do_not_cover_is_refused_by_name():
     assert "wall" in job.why_not_vectorised()
     with pytest.raises(ValueError, match="slave side of some run has a wall"):
         job.run(vectorised=True)
-    for lanes in (0, 5000, 2.5):
+    for lanes in (0, 5000, 2.5, True):
         with pytest.raises(ValueError, match=r"lanes must be an integer in \[1, 4096\]"):
             prepare_batch(runs, "proposed", duration=0.01).run(vectorised=True, lanes=lanes)
     noisy = prepare_batch([as_sampled(load_scenario(builtin_path("rehab_experiment")))], "proposed", duration=0.01)

@@ -372,13 +372,11 @@ class BatchJob:
         for tag, mod, rows in (("master", self.loop.SM, self.bm_all), ("slave", self.loop.SS, self.bs_all)):
             if not mod.LANES:
                 return f"the {tag} model of {mod.ROBOT} is built by recursive Newton-Euler (no kernel records)"
-            for what, slot in mod.LANES_UNSUPPORTED + (("sensor noise", mod.J_NOISE), ("sensor noise", mod.T_NOISE)):
+            noise = "has sensor noise (drawn per run in order: the scalar batch keeps each run's stream)"
+            checks = [(f"has a {what}", slot) for what, slot in mod.LANES_UNSUPPORTED]
+            for what, slot in checks + [(noise, mod.J_NOISE), (noise, mod.T_NOISE)]:
                 if np.any(rows[:, slot] != 0.0):
-                    return (
-                        f"the {tag} side of some run has a {what}"
-                        if what != "sensor noise"
-                        else (f"the {tag} side of some run has sensor noise (drawn per run in order: the scalar batch)")
-                    )
+                    return f"the {tag} side of some run {what}"
         return None
 
     def run(self, threads: int | None = None, *, vectorised: bool = False, lanes: int = LANES) -> np.ndarray:
@@ -396,7 +394,7 @@ class BatchJob:
         if metrics.shape[0] == 0:
             return metrics
         if vectorised:
-            if not (isinstance(lanes, int) and 1 <= lanes <= 4096):
+            if isinstance(lanes, bool) or not (isinstance(lanes, int) and 1 <= lanes <= 4096):
                 raise ValueError(f"batch: lanes must be an integer in [1, 4096], got {lanes!r}")
             why = self.why_not_vectorised()
             if why is not None:
