@@ -348,7 +348,8 @@ def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:
     return out
 
 
-#: Runs per block of a vectorised batch (:meth:`BatchJob.run`): the touched slots of a block stay in cache.
+#: Runs per block of a vectorised batch (:meth:`BatchJob.run`): long loops for the vector units, and a block's
+#: buffers (64 runs x 2 sides x about 5 kB for the 2-DOF arms) fit a core's L2 cache.
 LANES = 64
 
 
