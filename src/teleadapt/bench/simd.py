@@ -2,8 +2,9 @@
 
 The scalar batch advances one run per core at the single-run rate (:mod:`teleadapt.fast.loop_template`'s
 ``batch``; ``batch_lanes`` vectorises the plants).  This probe measures the best case of the other
-layout — the run index innermost — on the part of a sample that suits it best: the plant kernels ``M``, ``C``, ``G`` of the 2-DOF arm (straight-line
-code from :class:`~teleadapt.models.kernel.Kernel` records), per run, in four forms timed in one process:
+layout — the run index innermost — on the part of a sample that suits it best: the plant kernels ``M``,
+``C``, ``G`` of the 2-DOF arm (straight-line code from :class:`~teleadapt.models.kernel.Kernel` records),
+per run, in four forms timed in one process:
 
 * ``scalar``: :meth:`~teleadapt.models.kernel.Kernel.numba_source` on each run's own buffer, as the
   engine runs them;
