@@ -205,3 +205,34 @@ def test_estimates_that_drift_slowly_into_a_singular_loop_are_not_blamed_on_the_
     assert "the loop gain P_m P_s has reached an eigenvalue 1" in reason
     assert "adapt more slowly (smaller L)" in reason
     assert "gains are too large" not in reason and EXACT not in reason
+
+
+def test_a_singular_loop_between_arms_of_different_joint_counts_reads_as_one_line():
+    """Issue 26, item 2: a 7-joint master and a 6-joint slave (the Panda-UR5 study) whose loop is singular
+    at the start.  The master believes its inertia 1.5 times too heavy, the slave 1.5 times too light,
+    both kinematics exact: ``P_m = 1.5 I``, ``P_s = I / 1.5``, so ``P_m P_s = I`` — singular, though neither
+    side's estimates are exact.  The diagnosis builds ``diag(M_m, M_s)`` of 7 + 6 joints (it stacked two
+    blocks of the master's size and died in ``np.block``) and says why in one line."""
+    import teleadapt as ta
+    from teleadapt.sim.build import resolve_scenario, side_models
+
+    sc = resolve_scenario(ta.load_scenario(ta.builtin_scenario("panda_ur5")))
+    sc = dataclasses.replace(
+        sc,
+        timing=dataclasses.replace(sc.timing, policy="continuous"),
+        simulation=dataclasses.replace(sc.simulation, peer_acceleration="exact"),
+    )
+    fields = {}
+    for spec, model, tag, scale in zip((sc.master, sc.slave), side_models(sc), ("master", "slave"), (1.5, 1 / 1.5)):
+        theta_d = model.theta_d(model.parameter_vector(spec.robot.values(spec.parameters)))
+        fields[tag] = dict(
+            theta_hat_d0=tuple(scale * theta_d),
+            theta_hat_k0=tuple(spec.robot.theta_k_values(spec.parameters)),
+        )
+    for tag, f in fields.items():
+        sc = _bypass(sc, tag, **f)
+    assert (sc.master.robot.n, sc.slave.robot.n) == (7, 6)
+    message = _at_start(sc)
+    assert "\n" not in message and "Traceback" not in message
+    assert "the loop gain P_m P_s has reached an eigenvalue 1" in message, message
+    assert "cond(diag(M_m, M_s))" in message, message

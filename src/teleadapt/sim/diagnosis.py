@@ -98,10 +98,13 @@ def _facts(e) -> dict:
 
 
 def _inertia_condition(sides) -> float:
-    """``cond(diag(M_m, M_s))``: the true inertia of both sides, as the loop matrix holds it."""
+    """``cond(diag(M_m, M_s))``: the true inertia of both sides, as the loop matrix holds it (``n_m + n_s``
+    square: the two sides may differ in their joint count)."""
     fm, fs = sides
-    n = fm["M"].shape[0]
-    return condition_number(np.block([[fm["M"], np.zeros((n, n))], [np.zeros((n, n)), fs["M"]]]))
+    n_m, n_s = fm["M"].shape[0], fs["M"].shape[0]
+    D = np.zeros((n_m + n_s, n_m + n_s))
+    D[:n_m, :n_m], D[n_m:, n_m:] = fm["M"], fs["M"]
+    return condition_number(D)
 
 
 def _gains(sides) -> str:
