@@ -20,6 +20,7 @@ ill-scaled inertia, or (d) estimates driven fast by large gains; a diverged stat
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -236,3 +237,42 @@ def test_a_singular_loop_between_arms_of_different_joint_counts_reads_as_one_lin
     assert "\n" not in message and "Traceback" not in message
     assert "the loop gain P_m P_s has reached an eigenvalue 1" in message, message
     assert "cond(diag(M_m, M_s))" in message, message
+
+
+def _sampled_free_motion(**master):
+    """The free-motion study at 1 kHz (the compiled engine's timing), the master's table edited."""
+    d = raw_scenario("free_motion")
+    d["master"].update(master)
+    d["timing"] = {"policy": "sampled", "dt": 0.001, "substeps": 1}
+    d["simulation"]["peer_acceleration"] = "filtered"
+    return parse_scenario(d)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_a_sampled_run_diverging_on_stiff_friction_says_which_signal_side_and_why(engine):
+    """Issue 26, item 16: a sampled run whose state overflowed said only "the state of side 'm' became
+    non-finite".  Viscous joint friction of 1e4 N m s/rad on the two-link arm is a mode of ~1e5 1/s, far
+    beyond what RK4 at h = 1 ms integrates (lambda h <= 2.785; the xArm7's published <dynamics> on its
+    1e-4 kg m^2 wrist did the same).  The failure names the signals, the master's plant mode, the
+    friction that makes it and the substeps that would do."""
+    sc = _sampled_free_motion(friction={"viscous": [1e4, 1e4], "coulomb": [0.0, 0.0]})
+    with pytest.raises(SimulationError) as info:
+        simulate(sc, "proposed", duration=0.2, engine=engine)
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert re.search(r"\bqd?_m\b.* became non-finite", message), message
+    assert "the master's plant has a mode of" in message and "RK4" in message, message
+    assert "master.friction" in message and "raise timing.substeps to at least" in message, message
+    assert "slave's plant" not in message, message  # the slave has no friction: it is not blamed
+
+
+def test_a_sampled_run_diverging_on_gains_too_large_for_the_sample_names_the_velocity_loop():
+    """Gains a thousand times the study's: the velocity loop runs at ~1e5 1/s, r dt ~ 100 at 1 kHz."""
+    d = raw_scenario("free_motion")
+    d["gains"].update(K_m=2e5, K_s=2e5)
+    d["timing"] = {"policy": "sampled", "dt": 0.001, "substeps": 1}
+    d["simulation"]["peer_acceleration"] = "filtered"
+    with pytest.raises(SimulationError) as info:
+        simulate(parse_scenario(d), "proposed", duration=0.2)
+    message = str(info.value)
+    assert "velocity loop" in message and "too fast for the sample" in message and "reduce K_" in message, message

@@ -22,6 +22,7 @@ from teleadapt.fast.engine import as_sampled
 from teleadapt.models.model import ROBOTS
 from teleadapt.scenarios.schema import PlantSpec, ScenarioError, parse_scenario, read_scenario_text
 from teleadapt.sim.build import build_sampled, resolve_scenario
+from teleadapt.sim.closed_loop import SimulationError
 from teleadapt.sim.mujoco_plant import MujocoPlant
 
 
@@ -185,3 +186,16 @@ def test_the_papers_attached_operator_and_environment_match():
     for key in ("x_m", "x_s"):
         assert np.abs(mj[key] - ref[key]).max() < 1e-4
     assert np.abs(mj["f_h"] - ref["f_h"]).max() < 0.05 * np.abs(ref["f_h"]).max()
+
+
+def test_a_mujoco_run_that_diverges_says_which_signal_and_why():
+    """Issue 26, item 16: on the MuJoCo plant a diverging run said only "became non-finite".  Gains a
+    thousand times the free-motion study's make the velocity loop ~1e5 1/s at 1 kHz: the failure names the
+    signals and that loop (MuJoCo integrates the plant itself, so RK4's limit is not blamed)."""
+    d = tomllib.loads(ta.builtin_scenario("free_motion").read_text())
+    d["gains"].update(K_m=2e5, K_s=2e5)
+    with pytest.raises(SimulationError) as info:
+        ta.simulate(_on(parse_scenario(d), "mujoco"), "proposed", duration=0.2)
+    message = str(info.value)
+    assert "became non-finite" in message and "\n" not in message, message
+    assert "velocity loop" in message and "too fast for the sample" in message and "RK4" not in message, message

@@ -51,6 +51,7 @@ from ..sim.result import Result
 from ..sim.signals import signal_key
 from .codegen import load_module, loop_module_source, side_module_source
 from .layout import BATCH_METRICS
+from .layout import slot as layout_slot
 
 __all__ = [
     "BATCH_METRICS",
@@ -324,14 +325,54 @@ def simulate_compiled(sc, controller: str, *, duration: float | None = None, cha
     t = np.arange(rows) * every * sc.timing.dt
     t[-1] = steps * sc.timing.dt  # the last sample, as the NumPy loop times it (k dt)
     if status != loop.OK:  # keep the samples recorded before the failure at sample k
-        why = "the estimated Jacobian became singular" if status == loop.SINGULAR else "the state became non-finite"
         t_fail = (k + int(status != loop.SINGULAR)) * sc.timing.dt
         done = -(-k // every) if status == loop.SINGULAR else k // every + 1
+        partial = Result(t=t[:done], signals=_signals(rec[:done], sm, ss), meta=meta) if done else None
+        if status == loop.SINGULAR:
+            why = "the estimated Jacobian became singular"
+        else:
+            why = _divergence(sc, (master, slave), (sm, ss), (bm, bs), partial, k * sc.timing.dt)
         reason = f"t = {t_fail:.6g} s: {why}"
         meta.update(status="failed", failure={"time_s": t_fail, "reason": reason})
-        partial = Result(t=t[:done], signals=_signals(rec[:done], sm, ss), meta=meta) if done else None
         raise SimulationError(f"{sc.name}/{controller}: {reason}", time=t_fail, result=partial)
     return Result(t=t, signals=_signals(rec, sm, ss), meta=meta)
+
+
+#: The recorded signals a :class:`~teleadapt.sim.diagnosis.LastSample` takes (the side's tag appended).
+_LAST = ("q", "qd", "theta_hat_d", "theta_hat_k", "tau")
+
+
+def _divergence(sc, sides, modules, buffers, partial, t_last: float) -> str:
+    """Why the compiled run's state became non-finite after the sample at ``t_last`` [s]: which signals
+    (the buffers' ``q`` and ``qd`` slots), and :func:`~teleadapt.sim.diagnosis.diagnose_divergence` at the
+    first and the last finite recorded samples (every ``output_dt``; none recorded: the start alone)."""
+    from ..sim.diagnosis import LastSample, diagnose_divergence
+    from ..sim.signals import signal_key
+
+    bad = tuple(
+        f"{name}_{tag}"
+        for mod, b, tag in zip(modules, buffers, "ms", strict=True)
+        for name in ("q", "qd")
+        if not np.all(np.isfinite(layout_slot(b, mod, name)))
+    )
+    sig = partial.signals if partial is not None else {}
+    rows = [] if partial is None else [0, len(partial.t) - 1]
+    keys = [signal_key(nm, tag, mod.KIND) for mod, tag in zip(modules, "ms", strict=True) for nm in _LAST]
+    finite = [r for r in rows if all(np.all(np.isfinite(sig[key][r])) for key in keys)]
+
+    def at(row: int) -> list[LastSample]:
+        out = []
+        for side, mod, tag in zip(sides, modules, "ms", strict=True):
+            q, qd, th_d, th_k, tau = (np.asarray(sig[signal_key(nm, tag, mod.KIND)][row], float) for nm in _LAST)
+            mine = tuple(b for b in bad if b.endswith(f"_{tag}"))
+            out.append(
+                LastSample(tag, float(partial.t[row]), side.plant, side.controller, q, qd, th_d, th_k, tau, mine)
+            )
+        return out
+
+    if not finite:
+        return f"{', '.join(bad) or 'the state'} became non-finite after the sample at t = {t_last:.6g} s"
+    return diagnose_divergence(at(finite[-1]), sc.timing.dt, sc.timing.substeps, start=at(finite[0]))
 
 
 def _signals(rec: np.ndarray, sm, ss) -> dict[str, np.ndarray]:

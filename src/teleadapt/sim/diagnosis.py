@@ -10,12 +10,20 @@ builds.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
 __all__ = [
     "condition_number",
     "diagnose_loop",
     "diagnose_jacobian",
+    "diagnose_divergence",
+    "plant_fastest_mode",
+    "LastSample",
+    "RK4_LIMIT",
     "JACOBIAN_CONDITION",
     "EXACT_LOOP_GAIN",
     "FAST_ADAPTATION",
@@ -34,6 +42,13 @@ EXACT_LOOP_GAIN = 1e-3
 #: 2.9e-6 s with alpha = 25 1/s (free_motion), 3.4e-3 s with L_d = 2000 and 0.035 s with the paper's gains
 #: (planar3_free_motion without joint damping, whose null-space drift keeps theta_hat_d moving).
 FAST_ADAPTATION = 1e-3
+#: ``|lambda| h`` beyond which classical RK4 does not integrate a decaying real mode ``-lambda`` stably
+#: (where its stability region meets the negative real axis: ``1 + z + z^2/2 + z^3/6 + z^4/24 = 1``).
+RK4_LIMIT = 2.785
+#: ``r dt`` beyond which a velocity loop of rate ``r`` [1/s] closed through a zero-order hold of period ``dt``
+#: [s] is unstable (the forward-Euler boundary ``|1 - r dt| = 1``; :mod:`teleadapt.control.tuning` keeps
+#: ``r dt <= 0.35`` for a margin).
+SAMPLED_LOOP_LIMIT = 2.0
 _SIDE_NAMES = {"m": "master", "s": "slave"}
 
 
@@ -266,3 +281,125 @@ def diagnose_jacobian(own) -> str:
         f"its condition number is {f['cond_J_hat']:.3g} at q_{f['tag']} = {_vec(f['q'])} rad"
     )
     return f"the estimated Jacobian J_hat_{f['tag']} of the {f['name']} cannot be inverted: {cause}"
+
+
+# -- a sampled run's state that became non-finite ----------------------------------------------------------
+@dataclass(frozen=True)
+class LastSample:
+    """One side's last finite sample of a sampled run: its true plant and law, the state ``q`` [rad],
+    ``qd`` [rad/s], the estimates and the torque ``tau`` [N m] held over the sample that diverged, and
+    which of the side's signals were no longer finite after it (``("q_s", "qd_s")``, empty if unknown)."""
+
+    tag: str
+    t: float
+    plant: Any
+    law: Any
+    q: np.ndarray
+    qd: np.ndarray
+    theta_hat_d: np.ndarray
+    theta_hat_k: np.ndarray
+    tau: np.ndarray
+    bad: tuple[str, ...] = ()
+    rk4: bool = True  # the plant integrated by classical RK4 (False: MuJoCo's own integrator)
+
+
+def plant_fastest_mode(plant, t: float, q, qd, tau) -> float:
+    """Largest ``|eigenvalue|`` [1/s] of the plant's ODE ``(q, qd)' = (qd, qdd(t, q, qd, tau))`` at the given
+    state under the held torque, its Jacobian by central differences (friction, a wall, an attached hand or
+    environment: whatever the plant's acceleration contains); ``inf`` where it cannot be evaluated."""
+    q, qd = np.asarray(q, float), np.asarray(qd, float)
+    n = q.size
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    try:
+        with np.errstate(all="ignore"):
+            for j in range(2 * n):
+                step = 1e-6 * max(1.0, abs(q[j] if j < n else qd[j - n]))
+                dq, dv = np.zeros(n), np.zeros(n)
+                (dq if j < n else dv)[j % n] = step
+                hi = plant.acceleration(t, q + dq, qd + dv, tau)
+                lo = plant.acceleration(t, q - dq, qd - dv, tau)
+                A[n:, j] = (hi - lo) / (2 * step)
+        lam = np.linalg.eigvals(A)
+    except (ValueError, np.linalg.LinAlgError, OverflowError):
+        return np.inf
+    return float(np.max(np.abs(lam))) if np.all(np.isfinite(lam)) else np.inf
+
+
+def _friction_share(plant, q) -> float:
+    """The fastest mode [1/s] of the plant's joint friction alone at rest, ``max eig(M^-1 diag(B_v + F_c /
+    v_c))`` (its slope at zero velocity), 0 without friction."""
+    fr = getattr(plant, "friction", None)
+    if fr is None or not fr.active:
+        return 0.0
+    D = np.diag(np.asarray(fr.viscous, float) + np.asarray(fr.coulomb, float) / fr.v_c)
+    M = plant.model.M(q, plant.p)
+    return float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(M, D)))))
+
+
+def _loop_rate(e: LastSample) -> float:
+    """The side's velocity-loop rate ``max eig(M^-1 (J_hat^T K J_hat + k_D I))`` [1/s] at the sample."""
+    from ..control.tuning import velocity_loop_rate
+
+    law = e.law
+    J_hat = law.model.J_k(e.q, e.theta_hat_k)
+    M = e.plant.model.M(e.q, e.plant.p)
+    return velocity_loop_rate(M, J_hat, law.gains.K, getattr(law, "joint_damping", 0.0))
+
+
+def diagnose_divergence(samples: list[LastSample], dt: float, substeps: int, start: Sequence[LastSample] = ()) -> str:
+    """Why a sampled run's state became non-finite, from each side's last finite sample (and its first,
+    ``start``, where a divergence grew from the beginning): what went non-finite, then the first cause that
+    applies on either side at either instant — the plant too stiff for RK4 at ``h = dt / substeps`` (its
+    fastest mode ``lambda`` with ``lambda h > RK4_LIMIT``: the continuous engine's stiffness diagnosis, here
+    on the plant the sample integrates; joint friction named when it makes the mode), a velocity loop too
+    fast for the sample (``r dt > SAMPLED_LOOP_LIMIT``), else the rates found, so that a user sees which
+    side, which signal and how far from stable."""
+    bad = [b for e in samples for b in e.bad] or [f"the {_SIDE_NAMES[e.tag]}'s state" for e in samples]
+    head = f"{', '.join(bad)} became non-finite after the sample at t = {samples[0].t:.6g} s"
+    for group in (list(start), list(samples)):
+        causes, facts = _divergence_causes(group, dt, substeps) if group else ([], [])
+        if causes:
+            break
+    if not causes:
+        causes.append("neither plant is too stiff for RK4 nor either velocity loop too fast for dt there")
+    return f"{head}: {'; and '.join(causes)} (at t = {group[0].t:.6g} s: {'; '.join(facts)})"
+
+
+def _divergence_causes(samples: list[LastSample], dt: float, substeps: int) -> tuple[list[str], list[str]]:
+    """``(causes, facts)`` of :func:`diagnose_divergence` at one instant."""
+    h = dt / substeps
+    facts, causes = [], []
+    for e in samples:
+        name = _SIDE_NAMES[e.tag]
+        lam = plant_fastest_mode(e.plant, e.t, e.q, e.qd, e.tau)
+        fric = _friction_share(e.plant, e.q)
+        try:
+            rate = _loop_rate(e)
+        except (ValueError, np.linalg.LinAlgError):
+            rate = np.inf
+        facts.append(
+            f"{name}: |qd| = {np.max(np.abs(e.qd)):.3g} rad/s, |tau| = {np.max(np.abs(e.tau)):.3g} N m, "
+            f"plant mode {lam:.3g} 1/s, velocity loop {rate:.3g} 1/s"
+        )
+        if e.rk4 and np.isfinite(lam) and lam * h > RK4_LIMIT:
+            need = int(np.ceil(lam * dt / RK4_LIMIT))
+            why = (
+                f"its joint friction ({name}.friction: viscous up to {max(e.plant.friction.viscous):.3g} N m s/rad, "
+                f"Coulomb up to {max(e.plant.friction.coulomb):.3g} N m, a mode of {fric:.3g} 1/s on its inertia) "
+                "makes it stiff"
+                if fric >= 0.5 * lam
+                else "its dynamics (inertia, friction, contact, hand) are that stiff there"
+            )
+            causes.append(
+                f"the {name}'s plant has a mode of {lam:.3g} 1/s, and RK4 with h = dt / substeps = {h:.3g} s "
+                f"integrates only modes below {RK4_LIMIT / h:.3g} 1/s (lambda h = {lam * h:.3g} > {RK4_LIMIT}): "
+                f"{why}; raise timing.substeps to at least {need} or make the plant less stiff"
+            )
+        elif rate * dt > SAMPLED_LOOP_LIMIT:
+            causes.append(
+                f"the {name}'s velocity loop max eig(M^-1 (J_hat^T K J_hat + k_D I)) = {rate:.3g} 1/s is too fast for "
+                f"the sample: r dt = {rate * dt:.3g} > {SAMPLED_LOOP_LIMIT:g} (the rule keeps r dt <= 0.35, "
+                f"teleadapt.control.tuning): reduce K_{e.tag} (and joint_damping) or dt"
+            )
+    return causes, facts

@@ -104,15 +104,22 @@ def simulate_sampled(
             break
         if k == steps:
             break
+        before = [(q[i], qd[i]) for i in range(2)]
+        estimates = [(st.theta_hat_d.copy(), st.theta_hat_k.copy()) for st in states] if k == 0 else []
+        if k == 0:
+            first = (before, taus, estimates)
+        bad: list[str] = []
         for i, tag in enumerate(_TAGS):  # step 3
             try:
                 with np.errstate(all="ignore"):  # finiteness is checked explicitly below
                     q[i], qd[i] = plants[i].step(t, q[i], qd[i], taus[i], dt, substeps)
             except (ValueError, OverflowError):  # math.cos(inf) in a generated kernel
                 q[i] = np.full_like(q[i], np.nan)
-            if not (np.all(np.isfinite(q[i])) and np.all(np.isfinite(qd[i]))):
-                failure = (t + dt, f"t = {t + dt:.6g} s: the state of side '{tag}' became non-finite")
-        if failure is not None:
+            bad += [f"{name}_{tag}" for name, v in (("q", q[i]), ("qd", qd[i])) if not np.all(np.isfinite(v))]
+        if bad:
+            last = (before, taus, [(st.theta_hat_d, st.theta_hat_k) for st in states])
+            why = _divergence(plants, controllers, last, first, bad, t, timing)
+            failure = (t + dt, f"t = {t + dt:.6g} s: {why}")
             break
         if progress is not None:
             progress(t + dt)
@@ -121,6 +128,34 @@ def simulate_sampled(
         result.meta.update(status="failed", failure={"time_s": float(failure[0]), "reason": failure[1]})
         raise SimulationError(failure[1], time=float(failure[0]), result=result if records else None)
     return result
+
+
+def _divergence(plants, controllers, last, first, bad, t: float, timing) -> str:
+    """The diagnosis of a state that became non-finite over the sample from ``t`` [s]
+    (:func:`~teleadapt.sim.diagnosis.diagnose_divergence`), from each side's last finite state and its
+    first; ``last`` and ``first`` are ``([(q, qd)], [tau], [(theta_hat_d, theta_hat_k)])``, one entry per side."""
+    from .diagnosis import LastSample, diagnose_divergence
+
+    def at(sample, when: float) -> list[LastSample]:
+        qs, taus, estimates = sample
+        return [
+            LastSample(
+                tag=tag,
+                t=when,
+                plant=plants[i],
+                law=controllers[i].law,
+                q=qs[i][0],
+                qd=qs[i][1],
+                theta_hat_d=estimates[i][0],
+                theta_hat_k=estimates[i][1],
+                tau=taus[i],
+                bad=tuple(b for b in bad if b.endswith(f"_{tag}")),
+                rk4=isinstance(plants[i], Plant),
+            )
+            for i, tag in enumerate(_TAGS)
+        ]
+
+    return diagnose_divergence(at(last, t), timing.dt, timing.substeps, start=at(first, 0.0))
 
 
 def stack_records(records: list[dict]) -> dict[str, np.ndarray]:
