@@ -224,7 +224,8 @@ def test_a_singular_loop_between_arms_of_different_joint_counts_reads_as_one_lin
         simulation=dataclasses.replace(sc.simulation, peer_acceleration="exact"),
     )
     fields = {}
-    for spec, model, tag, scale in zip((sc.master, sc.slave), side_models(sc), ("master", "slave"), (1.5, 1 / 1.5)):
+    sides = zip((sc.master, sc.slave), side_models(sc), ("master", "slave"), (1.5, 1 / 1.5), strict=True)
+    for spec, model, tag, scale in sides:
         theta_d = model.theta_d(model.parameter_vector(spec.robot.values(spec.parameters)))
         fields[tag] = dict(
             theta_hat_d0=tuple(scale * theta_d),
