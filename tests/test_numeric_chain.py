@@ -27,6 +27,7 @@ import teleadapt as ta
 from teleadapt.cli import main
 from teleadapt.models.model import side_model
 from teleadapt.models.rnea import full_regressor
+from teleadapt.models.urdf import load_urdf
 from teleadapt.robot import load_description
 
 ROBOTS_DIR = Path(
@@ -39,8 +40,9 @@ CASES = {
     "ur5": ("ur_description/urdf/ur5_robot.urdf", ["--tip", "tool0"], 36),
     "ur10": ("ur_description/urdf/ur10_robot.urdf", ["--tip", "tool0"], 36),
     "panda": ("panda_description/urdf/panda.urdf", [], 43),
-    "so100": ("so_arm_description/urdf/so100.urdf", [], 38),
-    "so101": ("so_arm_description/urdf/so101.urdf", [], 38),
+    # five arm joints: the gripper's jaw is not the arm's tip (it was: 6 joints, 38 parameters; issue 26)
+    "so100": ("so_arm_description/urdf/so100.urdf", [], 31),
+    "so101": ("so_arm_description/urdf/so101.urdf", [], 31),
     "twodofs": ("asr_twodof_description/urdf/TwoDofs.urdf", ["--task-axes", "xy"], 4),
     "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", ["--task-axes", "yz"], 6),
 }
@@ -64,6 +66,25 @@ def test_check_model_passes_on_the_example_robot_data_urdfs(name, capsys):
         print(f"\n  check-model {name}: {seconds:.2f} s ({out.splitlines()[2].strip()})")
 
 
+def _pinocchio_model(path, locked=()):
+    """Pinocchio's model of the URDF ``path`` with the joints ``locked`` (off our chain: the SO-100's jaw)
+    locked at zero.  Its joints are renamed ``NAME__joint`` first: ``buildReducedModel`` refuses a joint
+    named like a link (the SO-100's joint and link ``gripper``: "several frames match")."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    for j in root.iter("joint"):
+        if j.get("name") is not None and j.find("parent") is not None:
+            j.set("name", f"{j.get('name')}__joint")
+    for m in root.iter("mimic"):
+        m.set("joint", f"{m.get('joint')}__joint")
+    model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
+    if locked:
+        ids = [model.getJointId(f"{j}__joint") for j in locked]
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+    return model
+
+
 def _pinocchio_regressor(model, data, q, v, a):
     Y = pin.computeJointTorqueRegressor(model, data, q, v, a)
     # Pinocchio orders each body's inertia entries xx, xy, yy, xz, yz, zz; ours xx, xy, xz, yy, yz, zz
@@ -80,7 +101,7 @@ def test_the_regressor_is_pinocchios_and_the_base_count_its_rank(name):
     side = side_model(desc, "environment", gravity=9.81, active=(False, False, False))
     assert side.method == "rnea" and side.p_d == p_d
     A = side.chain_arrays
-    model = pin.buildModelFromUrdf(str(_path(name)))
+    model = _pinocchio_model(_path(name), load_urdf(_path(name), tip=tip).locked)
     assert model.nv == desc.n
     data = model.createData()
     rng = np.random.default_rng(3)
@@ -343,8 +364,8 @@ def test_init_scenario_writes_a_converging_scenario_for_a_published_urdf(tmp_pat
     args = ["init-scenario", str(_path("ur5")), "--tip", "tool0", "--duration", "8", "--out", str(out)]
     assert main(args) == 0, capsys.readouterr().err
     checked = [ln for ln in out.read_text().splitlines() if ln.startswith("# checked: ")]
-    assert len(checked) == 2
-    for line in checked:
+    assert len(checked) == 4 and "[6]" in checked[2] and "against [6]" in checked[3]  # [6] and how far apart
+    for line in checked[:2]:
         assert float(line.split(" to ")[1].split(" m in ")[0]) < 1e-3, line
     sc = ta.resolve_scenario(ta.load_scenario(out))
     for spec in (sc.master, sc.slave):

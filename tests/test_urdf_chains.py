@@ -8,6 +8,9 @@ point is the tip link's frame.  M, C qd + G, G, the tool position and its Jacobi
 
 from __future__ import annotations
 
+import importlib.metadata
+from pathlib import Path
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -238,8 +241,8 @@ def test_tip_selection(tmp_path, capsys):
     with pytest.raises(URDFError, match=r"ambiguous: links 'aux_link', 'tool' each end a chain of 3") as err:
         load_urdf("branch.urdf", BRANCH)
     assert "\n" not in str(err.value)
-    with pytest.raises(URDFError, match=r"ambiguous: links 'leftfinger', 'rightfinger'"):
-        load_urdf("gripper.urdf", GRIPPER)
+    # fingers moved by a joint into a link named like a gripper's part: the arm ends at the hand they hang from
+    assert load_urdf("gripper.urdf", GRIPPER).tip == "hand"
     with pytest.raises(URDFError, match=r"tip link 'toool' is not a link of branch.urdf; links: \[") as err:
         load_urdf("branch.urdf", BRANCH, tip="toool")
     assert "\n" not in str(err.value)
@@ -307,3 +310,82 @@ def test_fixed_rotations_at_gimbal_lock_compose_exactly(tmp_path, rpy):
     text = FIXED.replace('"0.2 0 0.05" rpy="0.3 -0.4 0.2"', f'"0.2 0 0.05" rpy="{rpy}"')
     assert rpy in text
     _agree(_desc(tmp_path, text, "gimbal", ["l1.mass", "l2.mass", "j2.x"]), _reference(text, "tool"), states=3)
+
+
+# (g) the default tip: the package's SRDF, else not a gripper's finger or jaw (issue 26, item 3) ---------------
+#: a 3-joint arm whose gripper has a revolute jaw: the longest chain runs into the jaw
+JAW = _robot(
+    "jawed",
+    _link("base"),
+    _link("l1", _inertial(1.5, "0 0 0.1")),
+    _link("l2", _inertial(1.2, "0.15 0 0")),
+    _link("l3", _inertial(0.8, "0.1 0 0")),
+    _link("gripper_body", _inertial(0.3, "0.02 0 0")),
+    _link("moving_jaw", _inertial(0.05, "0.03 0 0")),
+    _joint("j1", "revolute", "base", "l1", axis="0 0 1"),
+    _joint("j2", "revolute", "l1", "l2", "0 0 0.2", axis="0 1 0"),
+    _joint("j3", "revolute", "l2", "l3", "0.3 0 0", axis="0 1 0"),
+    _joint("mount", "fixed", "l3", "gripper_body", "0.2 0 0"),
+    _joint("jaw_joint", "revolute", "gripper_body", "moving_jaw", "0.05 0 0", axis="0 0 1"),
+)
+
+SRDF = """<?xml version="1.0"?>
+<robot name="jawed">
+  <group name="arm"><joint name="j1"/><joint name="j2"/><joint name="j3"/>
+    <chain base_link="base" tip_link="moving_jaw"/></group>
+  <end_effector name="ee" parent_link="moving_jaw" group="arm"/>
+</robot>
+"""
+
+
+def test_a_gripper_jaw_does_not_become_the_arms_last_joint(tmp_path):
+    """Without an SRDF the jaw's joint would be the chain's fourth joint (the longest chain runs into it);
+    a moving joint into a finger or jaw ends the arm at the link the gripper hangs from, the jaw locked."""
+    ch = load_urdf("jawed.urdf", JAW)
+    assert ch.tip == "gripper_body" and ch.joint_names == ("j1", "j2", "j3") and ch.locked == ("jaw_joint",)
+    assert ch.tip_source == "the end of the longest chain"
+    # the same through an SRDF whose chain runs to the jaw (only its list of joints stops before it)
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "srdf").mkdir()
+    (tmp_path / "robots" / "jawed.urdf").write_text(JAW)
+    (tmp_path / "srdf" / "jawed.srdf").write_text(SRDF)
+    by_srdf = load_urdf(tmp_path / "robots" / "jawed.urdf")
+    assert by_srdf.tip == "gripper_body" and len(by_srdf.joints) == 3
+    assert by_srdf.tip_source == "the arm's end in jawed.srdf"
+    # a tip given is taken as given: the jaw's joint is then the fourth joint
+    assert len(load_urdf(tmp_path / "robots" / "jawed.urdf", tip="moving_jaw").joints) == 4
+
+
+def test_the_srdf_end_effector_breaks_a_tie(tmp_path):
+    """The branched arm's two leaves tie (3 joints each); an SRDF beside it naming its end effector picks."""
+    (tmp_path / "branch.urdf").write_text(BRANCH)
+    (tmp_path / "branch.srdf").write_text(
+        '<robot name="branched"><group name="arm"><chain base_link="base" tip_link="tool"/></group>'
+        '<end_effector name="ee" parent_link="tool" group="arm"/></robot>'
+    )
+    ch = load_urdf(tmp_path / "branch.urdf")
+    assert ch.tip == "tool" and ch.joint_names == ("j1", "j2", "j3") and "branch.srdf" in ch.tip_source
+
+
+ROBOTS = importlib.metadata.distribution("example-robot-data").locate_file(
+    "cmeel.prefix/share/example-robot-data/robots"
+)
+
+
+@pytest.mark.parametrize(
+    "file, tip, joints, why",
+    [
+        ("z1_description/urdf/z1.urdf", "gripperStator", 6, "z1.srdf"),  # its SRDF's chain runs to the jaw
+        ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", 6, "kinova.srdf"),  # tie with fingers
+        ("panda_description/urdf/panda_collision.urdf", "panda_hand_tcp", 7, "panda.srdf"),  # the package's SRDF
+        ("xarm_description/urdf/xarm7.urdf", "link_eef", 7, "xarm7.srdf"),  # a group without an end effector
+        ("talos_data/robots/talos_left_arm.urdf", "wrist_left_ft_tool_link", 6, "talos.srdf"),  # a chain's tip
+        ("so_arm_description/urdf/so100.urdf", "gripper", 5, "longest chain"),  # no SRDF: the jaw is the gripper's
+    ],
+)
+def test_the_default_tip_of_published_arms_is_the_arms_end(file, tip, joints, why):
+    """Issue 26, item 3: the default tip of the published arms of example-robot-data, as a user would pick
+    it.  Before, z1's and the SO-100's were their grippers' moving jaws (the jaw joint the chain's last),
+    and the Kinova's a tie with its finger tips."""
+    ch = load_urdf(Path(str(ROBOTS)) / file)
+    assert (ch.tip, len(ch.joints)) == (tip, joints) and why in ch.tip_source, ch

@@ -543,7 +543,7 @@ def urdf_description(
 
 def _urdf_summary(file: str, ch) -> str:
     """One line on what was read of a URDF: joints, tip, merged and locked links, massless links."""
-    out = f"URDF {file}: {len(ch.joints)} revolute joints to tip '{ch.tip}'"
+    out = f"URDF {file}: {len(ch.joints)} revolute joints to tip '{ch.tip}' ({ch.tip_source})"
     if ch.locked:
         out += "; joints off the chain locked at zero: " + ", ".join(map(str, ch.locked))
     if ch.merged:

@@ -1,8 +1,11 @@
 """Load the serial chain to one tip link of a URDF into :mod:`teleadapt.models.chain` descriptions.
 
 The URDF is a tree of links; the model is the chain of ``revolute`` and ``continuous`` joints from the
-root link to a *tip* link (by default the end of the longest chain, counted in revolute and continuous
-joints).  The tool point of the position task is the tip link's frame origin.  Read as Pinocchio reads
+root link to a *tip* link.  By default the tip is the arm's end as the package's SRDF names it (its end
+effector, moved back past any moving joint the arm's group leaves out, such as a gripper's jaw:
+:func:`srdf_of`), else the end of the longest chain counted in revolute and continuous joints, where a
+moving joint into a finger or jaw (:data:`GRIPPER_PART`) ends the arm at the link the gripper hangs from.
+The tool point of the position task is the tip link's frame origin.  Read as Pinocchio reads
 a URDF:
 
 * ``fixed`` joints anywhere (a base frame, mid-chain, a flange, a sensor): the child link is merged
@@ -23,6 +26,7 @@ the mass matrix singular, and is reported, naming the links.  Every refusal is a
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +36,7 @@ import numpy as np
 from .chain import RevoluteJoint, RigidLink, rotation_rpy
 from .plausibility import implausible
 
-__all__ = ["UrdfChain", "URDFError", "load_urdf"]
+__all__ = ["UrdfChain", "URDFError", "load_urdf", "srdf_of", "GRIPPER_PART"]
 
 _MOVING = ("revolute", "continuous")
 _TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
@@ -60,6 +64,7 @@ class UrdfChain:
     link_names: tuple[str | None, ...] = ()  # the URDF names of the moving links, in chain order
     without_inertial: tuple[str | None, ...] = ()  # moving links with no <inertial> and nothing merged with mass
     tip: str | None = None  # the tip link
+    tip_source: str = field(default="given", compare=False)  # how the tip was chosen, for messages
     merged: tuple[str | None, ...] = ()  # links merged into a chain body (or the world): fixed or locked on it
     locked: tuple[str | None, ...] = ()  # joints off the chain, locked at zero
     damping: tuple[float, ...] = field(default=(), compare=False)
@@ -157,6 +162,8 @@ def _tree(root_el: ET.Element) -> _Tree:
                 raise URDFError(f"joint '{j.get('name')}': unknown link '{ln}'")
         parent_joint[c] = j
         children.setdefault(parent_link, []).append(j)
+    if not links:
+        raise URDFError("the document has no <link>: it describes no robot")
     roots = [name for name in links if name not in parent_joint]
     if len(roots) != 1:
         raise URDFError(f"the links do not form a tree with one root: roots {roots}")
@@ -193,14 +200,36 @@ def _only_revolute_or_fixed(tree: _Tree, link: str | None) -> bool:
     return True
 
 
+#: A link named like a gripper's moving part (a finger, a jaw, a knuckle, a "gripperMover"): the moving
+#: joint into it belongs to the gripper, not to the arm ("gripper" alone names the gripper's body).
+GRIPPER_PART = re.compile(r"finger|jaw|knuckle|gripper_?mov", re.IGNORECASE)
+
+
+def _arm_end(tree: _Tree, leaf: str | None) -> str | None:
+    """``leaf``, or, where the way to it passes a joint that moves a gripper's part (:data:`GRIPPER_PART`:
+    revolute, continuous or prismatic), the link that joint hangs from (the first such joint from the
+    root), unless no revolute joint would be left (a robot finger)."""
+    for j in _path(tree, leaf):
+        if j.get("type") != "fixed" and GRIPPER_PART.search(str(_link_of(j, "child"))):
+            mount = _link_of(j, "parent")
+            return mount if _moving_count(tree, mount) > 0 else leaf  # a robot that is all finger stays whole
+    return leaf
+
+
 def _default_tip(tree: _Tree) -> str | None:
-    """The leaf link with the most revolute and continuous joints from the root (of several, the only one
-    reached through revolute and fixed joints alone: a hand rather than its prismatic fingers); a one-line
+    """The end of the arm's longest chain: each leaf link, or where a gripper's finger or jaw leads to it
+    the link the gripper hangs from (:func:`_arm_end`), counted in revolute and continuous joints from the
+    root; of several, a leaf itself rather than a gripper's mount, then the only one reached through
+    revolute and fixed joints alone (a hand rather than its prismatic fingers); a one-line
     :class:`URDFError` listing the candidates when several still tie."""
     leaves = [name for name in tree.links if not tree.children.get(name)]
-    counts = {name: _moving_count(tree, name) for name in leaves}
+    ends = {name: _arm_end(tree, name) for name in leaves}
+    counts = {end: _moving_count(tree, end) for end in ends.values()}
     best = max(counts.values())
-    tips = [name for name in leaves if counts[name] == best]
+    tips = [end for end in dict.fromkeys(ends.values()) if counts[end] == best]
+    if len(tips) > 1:  # a tie: a leaf itself, not a link a gripper's moving part hangs from
+        whole = [name for name in tips if ends.get(name) == name]
+        tips = whole or tips
     if len(tips) > 1:  # a tie: the one reached through revolute and fixed joints only (a hand, not a finger)
         rigid = [name for name in tips if _only_revolute_or_fixed(tree, name)]
         if len(rigid) == 1:
@@ -211,6 +240,78 @@ def _default_tip(tree: _Tree) -> str | None:
             'revolute joints from the root; choose one (tip = "LINK" in a scenario, --tip LINK)'
         )
     return tips[0]
+
+
+# -- the tip an SRDF names -----------------------------------------------------------------------------------
+def srdf_of(path: str | Path) -> Path | None:
+    """The SRDF a robot package ships for the URDF ``path``: ``NAME.srdf`` beside it or in the package's
+    ``srdf/`` folder (``robots/NAME.urdf`` or ``urdf/NAME.urdf`` beside ``srdf/NAME.srdf``: the layout of
+    ROS description packages and example-robot-data), else the only SRDF that folder holds; None when
+    there is none."""
+    p = Path(path)
+    folder = p.parent.parent / "srdf"
+    for candidate in (p.with_suffix(".srdf"), folder / f"{p.stem}.srdf"):
+        if candidate.is_file():
+            return candidate
+    others = sorted(folder.glob("*.srdf")) if folder.is_dir() else []
+    return others[0] if len(others) == 1 else None
+
+
+def _group(srdf: ET.Element, name: str | None, tree: _Tree) -> tuple[set[str | None], str | None, set[str | None]]:
+    """The joints of the SRDF group ``name`` (those it lists, those of its ``<chain>`` and of the groups it
+    includes), its chain's tip link where that is a link here, and the joints it lists by name."""
+    joints: set[str | None] = set()
+    listed: set[str | None] = set()
+    tip = None
+    todo, seen = [name], set()
+    while todo:
+        gname = todo.pop()
+        if gname in seen:
+            continue
+        seen.add(gname)
+        for g in srdf.findall("group"):
+            if g.get("name") != gname:
+                continue
+            listed |= {j.get("name") for j in g.findall("joint")}
+            joints |= listed
+            for ch in g.findall("chain"):
+                if ch.get("tip_link") in tree.links:
+                    tip = tip or ch.get("tip_link")
+                    joints |= {j.get("name") for j in _path(tree, ch.get("tip_link"))}
+            todo += [sub.get("name") for sub in g.findall("group")]
+    return joints, tip, listed
+
+
+def _srdf_tip(tree: _Tree, srdf: ET.Element) -> str | None:
+    """The arm's tip by an SRDF, or None where it names none that is a link here.
+
+    The end effector's ``parent_link``, else the ``tip_link`` of the group whose chain has the most moving
+    joints here, else the deepest link reached through the joints of the group with the most moving
+    joints; then moved towards the root past the first moving joint that the arm's group does not hold,
+    or that it holds only through its ``<chain>`` and that leads into a gripper's finger or jaw
+    (:data:`GRIPPER_PART`): a jaw is not the arm's tip where the SRDF's chain runs to it but its list of
+    joints stops before it."""
+    moving = {j.get("name") for j in tree.parent_joint.values() if j.get("type") in _MOVING}
+    ee = next((e for e in srdf.findall("end_effector") if e.get("parent_link") in tree.links), None)
+    groups = [_group(srdf, g.get("name"), tree) for g in srdf.findall("group")]
+    if ee is not None:
+        tip = ee.get("parent_link")
+        arm, _, listed = _group(srdf, ee.get("parent_group") or ee.get("group"), tree)
+    elif any(g[1] is not None for g in groups):
+        arm, tip, listed = max((g for g in groups if g[1] is not None), key=lambda g: len(g[0] & moving))
+    else:
+        arm, _, listed = max(groups, key=lambda g: len(g[0] & moving), default=(set(), None, set()))
+        inside = [ln for ln in tree.links if all(j.get("name") in arm for j in _path(tree, ln))]
+        tip = max(inside, key=lambda ln: (_moving_count(tree, ln), len(_path(tree, ln))), default=None)
+        if tip is None or not arm & moving:
+            return None
+    for j in _path(tree, tip):
+        name = j.get("name")
+        if j.get("type") not in _MOVING or not arm & moving:
+            continue
+        if name not in arm or (name not in listed and GRIPPER_PART.search(str(_link_of(j, "child")))):
+            return _link_of(j, "parent")
+    return tip
 
 
 def _path(tree: _Tree, tip: str | None) -> list[ET.Element]:
@@ -377,13 +478,20 @@ def load_urdf(path: str | Path, text: str | None = None, tip: str | None = None)
     text
         The URDF document itself, optional.
     tip
-        The link whose frame origin is the tool point; default: the leaf link with the most revolute and
-        continuous joints from the root (an error lists the candidates when several tie).
+        The link whose frame origin is the tool point; default: the arm's end by the SRDF beside the file
+        (:func:`srdf_of`; not for ``text``), else the end of the longest chain (see the module docstring;
+        an error lists the candidates when several tie).  ``UrdfChain.tip_source`` says which.
     """
     root = _parse(path, text)
     tree = _tree(root)
+    tip_source = "given"
     if tip is None:
-        tip = _default_tip(tree)
+        srdf = srdf_of(path) if text is None else None
+        if srdf is not None:
+            tip = _srdf_tip(tree, _parse(srdf, None))
+            tip_source = f"the arm's end in {srdf.name}"
+        if tip is None:
+            tip, tip_source = _default_tip(tree), "the end of the longest chain"
     elif tip not in tree.links:
         raise URDFError(f"tip link '{tip}' is not a link of {Path(path).name}; links: {sorted(map(str, tree.links))}")
     path_joints = _path(tree, tip)
@@ -436,6 +544,7 @@ def load_urdf(path: str | Path, text: str | None = None, tip: str | None = None)
             if tree.links[n].find("inertial") is None and ln.mass == 0.0 and not any(ln.inertia)
         ),
         tip=tip,
+        tip_source=tip_source,
         merged=tuple(name for parts in bodies for _, _, name in parts[1:]),
         locked=tuple(locked),
         damping=tuple(cols[0]),
