@@ -309,12 +309,41 @@ def test_init_scenario_writes_a_scenario_that_converges_for_every_built_in_robot
     out = tmp_path / f"{robot}.toml"
     assert main(["init-scenario", robot, "--duration", "10", "--out", str(out)]) == 0, capsys.readouterr().err
     checked = [ln for ln in out.read_text().splitlines() if ln.startswith("# checked: ")]
-    assert len(checked) == 2 and "continuous time" in checked[0] and "1 kHz, 2^20-count encoders" in checked[1]
+    assert len(checked) == 4 and "continuous time" in checked[0] and "1 kHz, 2^20-count encoders" in checked[1]
+    assert "[6]'s (kinematics not adapted)" in checked[2] and "the proposed scheme against [6]" in checked[3]
     unit = "px" if robot == "two_link_camera" else "m"
-    for line in checked:
+    for line in checked[:2]:
         final = float(line.split(" to ")[1].split(f" {unit} in ")[0])
         assert final < (1.0 if unit == "px" else 1e-3), line
     resolve_scenario(ta.load_scenario(out))
+
+
+def test_init_scenario_writes_a_scenario_that_can_show_the_papers_point(workspace, tmp_path, capsys):
+    """Issue 26, item 4: for this 3-DOF URDF arm init-scenario wrote the same believed values on both sides
+    and ``L_mk = L_sk = 0.012`` (sized at unit joint rates), under which the kinematic estimates did not
+    move: the proposed scheme and [6] gave the same run to the last digit.  Now the sides believe
+    differently (the slave half as far off), ``L_k`` is sized at the start's reference motion, the
+    estimates move by a good share of their error within the run, and the header says how far the two
+    schemes differ — numbers the test reads back from a run of its own."""
+    root, _ = workspace
+    out = tmp_path / "arm3.toml"
+    assert main(["init-scenario", str(root / "arms" / "arm3.urdf"), "--duration", "8", "--out", str(out)]) == 0
+    sc = resolve_scenario(ta.load_scenario(out))
+    assert sc.master.believed != sc.slave.believed
+    for name, v in sc.master.believed.items():  # the slave: half the master's error, the same sign
+        true = sc.slave.robot.values(sc.slave.parameters).get(name)
+        if true is not None and v != true:
+            assert sc.slave.believed[name] - true == pytest.approx(0.5 * (v - true), rel=1e-4, abs=1e-9)
+    runs = {c: ta.simulate(sc, c) for c in ("proposed", "baseline")}
+    for tag in "ms":
+        th = runs["proposed"][f"theta_hat_{tag}k"]
+        true = np.asarray(runs["proposed"].meta[f"theta_k_true_{tag}"])
+        # moved by more than 5 % of its error (9 % and 27 % measured; with L_k sized at unit rates, 0.01 %)
+        assert np.linalg.norm(th[-1] - th[0]) > 0.05 * np.linalg.norm(th[0] - true)
+    e_p, e_b = (runs[c].position_error[-1] for c in ("proposed", "baseline"))
+    assert e_p != e_b
+    header = next(ln for ln in out.read_text().splitlines() if "the proposed scheme against [6]" in ln)
+    assert f"final |x_m - x_s| {e_p:.3g} against {e_b:.3g} m" in header, header
 
 
 def test_init_scenario_refuses_what_it_cannot_make_converge(workspace, tmp_path, capsys):
@@ -352,4 +381,4 @@ def test_init_scenario_pairs_two_different_robots(workspace, tmp_path, capsys):
     assert sc.robot == "spatial_three_dof+arm3" and sc.slave.robot.name == "arm3"
     assert set(sc.master.believed) <= set(sc.master.robot.parameter_names)
     assert set(sc.slave.believed) <= set(sc.slave.robot.parameter_names)
-    assert sum(ln.startswith("# checked: ") for ln in out.read_text().splitlines()) == 2
+    assert sum(ln.startswith("# checked: ") for ln in out.read_text().splitlines()) == 4

@@ -12,15 +12,32 @@ What it chooses, and why (the written file says it too):
 * **gravity** — 0 by default (the robots' own controllers compensate it): in free motion with nobody
   holding the master the law has no restoring term for the arms' common motion, which a gravity
   estimate's error then accelerates (docs/architecture.md, "Gravity and the common motion");
-* **believed values** — every uncertain value off its true one by ``margin`` (default 20 %), above or
-  below as keeps the loop gains through the peer smallest (:func:`_believed`), so that
-  ``theta_hat(0) = theta(believed)`` is wrong in both the dynamics and the kinematics, as in the paper's
-  studies;
+* **joint friction** — none by default (``--friction none``): a URDF's ``<dynamics>`` values are left out
+  of the true robots, for the reason gravity is: the paper's law has no friction term, torque-controlled
+  arms compensate their joints' friction, and the values published (often a simulator's tuning) can stop
+  the arm or make it too stiff to integrate: Coulomb friction smoothed over 1 mrad/s is a damping of
+  ``F_c / v_c`` (1000 N m s/rad for 1 N m) that a wrist link of 1e-4 kg m^2 turns into a mode of 1e7 1/s,
+  which neither RK4 at 1 kHz (stable below about 2.8 / h) nor an explicit solver in 20 s can follow
+  (:func:`friction_rate`).  ``--friction urdf`` keeps them, with ``substeps`` chosen for that mode, or
+  refuses in one line where no practical number of substeps suffices;
+* **believed values** — every uncertain value off its true one by ``margin`` (default 20 %) on the master
+  and by half of it on the slave, above or below as keeps the loop gains through the peer smallest
+  (:func:`_believed`), so that ``theta_hat(0) = theta(believed)`` is wrong in both the dynamics and the
+  kinematics and the two sides believe differently, as in the paper's studies (the same signs on both
+  sides: opposite ones make the kinematic gain of the common motion ``1/(ab)`` nearly one, which the
+  common motion then follows undamped, amplified by ``1/|ab - 1|``);
 * **gains** — ``K`` so that the fastest velocity-loop rate ``r_max = max eig(M^-1 J_hat^T K J_hat)`` at the
   start is ``RATE_TARGET`` (100 1/s): a 1 kHz controller then runs at ``r_max dt = 0.1``, well inside the
   rule ``r_max dt <= 0.35`` of :mod:`teleadapt.control.tuning`; ``alpha`` (the position-error rate of
-  (17)) 1/s, slow against ``r_max``; adaptation gains ``L_d``, ``L_k`` scaled by the regressors' size at
-  the start, so that the estimates move by a fraction of their error per second rather than per sample.
+  (17)) 1/s, slow against ``r_max``; ``L_d`` scaled by the dynamic regressor's size at the start
+  (``1/|Y_d|^2`` at unit rates); ``L_k`` from the motion the start's error asks for, so that the kinematic
+  estimates move within the run: ``L_k = c alpha / (K |Y_k(q0, qd_r0)|^2)`` with ``qd_r0 = J_hat^+ alpha
+  (x_peer - x)`` the reference joint rates at the start (:func:`_kinematic_gain`; with ``c = 1`` the
+  published arms' estimates move by a tenth to most of their error while the error decays); where the
+  check fails with ``c = 1`` it is tried with ``c = 0.1`` (:data:`KINEMATIC_RESPONSES`);
+* **the paper's point, measured** — the check below also runs the scheme of [6] (kinematics not
+  adapted) and the written file says how far the two differ: final errors, settling times, and how far
+  the kinematic estimates moved.
 
 The scenario is then resolved (start poses, estimates, Jacobians checked) before the file is written, so
 that a bad choice is an error here, not a surprise in ``reproduce``.
@@ -36,12 +53,31 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["add_parser", "scenario_text", "RATE_TARGET"]
+__all__ = ["add_parser", "scenario_text", "friction_rate", "RATE_TARGET", "FRICTION_CHOICES"]
+
+#: What ``--friction`` may say of the true robots' joint friction.
+FRICTION_CHOICES = ("none", "urdf")
 
 #: Fastest velocity-loop rate [1/s] the chosen ``K`` gives at the start (``r_max dt = 0.1`` at 1 kHz).
 RATE_TARGET = 100.0
+#: The position-error rate ``alpha`` [1/s] of (18) written: slow against ``RATE_TARGET``.
+ALPHA = 1.0
 #: Decay rate [1/s] of a redundant arm's null-space modes under the joint damping ``k_D`` chosen for it.
 NULL_RATE = 20.0
+#: ``L_k K |Y_k(q0, qd_r0)|^2 / alpha`` [-]: the kinematic adaptation's rate at the start's reference motion,
+#: over the rate ``alpha`` at which that motion decays.  At 1 the estimates of the published arms moved by
+#: 11-86 % of their initial error in the check's run (xArm7, UR5, Kinova; at 0.1, by 1-12 %); the paper's
+#: free-motion study has 12-14.  Where the estimates then become close to exact on both sides, the exact
+#: algebraic loop turns singular (the two-link arm at 0.3 s, its lengths both kinematic and dynamic), so
+#: :data:`KINEMATIC_RESPONSES` are tried in turn at each start pose.
+KINEMATIC_RESPONSE = 1.0
+#: The kinematic responses init-scenario tries at each start pose, the first whose check converges written.
+KINEMATIC_RESPONSES = (KINEMATIC_RESPONSE, 0.1)
+#: ``lambda h`` below which classical RK4 integrates a decaying mode ``-lambda`` stably (the real-axis
+#: boundary of its stability region is 2.785), with a margin.
+RK4_STABLE = 2.0
+#: At most this many RK4 substeps per sample for a stiff plant (``--friction urdf``).
+MAX_SUBSTEPS = 64
 
 
 def _gain_for_rate(M, J_hat, k_D: float, rate) -> float:
@@ -84,7 +120,19 @@ def add_parser(sub) -> None:
         default=3,
         help="start poses (seeds --seed, --seed + 1, ...) to check before giving up (default 3)",
     )
-    p.add_argument("--margin", type=float, default=0.2, help="relative error of every believed value (default 0.2)")
+    p.add_argument(
+        "--margin",
+        type=float,
+        default=0.2,
+        help="relative error of every believed value on the master (default 0.2); the slave's is half of it",
+    )
+    p.add_argument(
+        "--friction",
+        choices=FRICTION_CHOICES,
+        default="none",
+        help="the true robots' joint friction: none (default: the arms' own controllers compensate it, as they "
+        "do gravity) or the URDF's <dynamics> values (with RK4 substeps chosen for the stiffness they give)",
+    )
     p.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
     p.add_argument(
         "--gravity",
@@ -132,8 +180,9 @@ def handle(args) -> int:
     if not name.isidentifier():
         name = f"s_{name}"
     failures: list[str] = []
-    for attempt in range(1 if args.no_check else args.tries):
-        seed = args.seed + attempt
+    # each start pose with the kinematic adaptation of KINEMATIC_RESPONSES in turn: the first that converges
+    attempts = [(args.seed + a, r) for a in range(1 if args.no_check else args.tries) for r in KINEMATIC_RESPONSES]
+    for seed, response in attempts[:1] if args.no_check else attempts:
         try:
             text = scenario_text(
                 args.master,
@@ -146,10 +195,12 @@ def handle(args) -> int:
                 tip=args.tip,
                 slave_tip=args.slave_tip,
                 margin=args.margin,
+                friction=args.friction,
                 duration=args.duration,
                 gravity=args.gravity,
                 seed=seed,
                 folder=out.parent,
+                kinematic_response=response,
             )
         except (ScenarioError, ValueError) as exc:
             print(f"teleadapt init-scenario: {exc}", file=sys.stderr)
@@ -157,15 +208,17 @@ def handle(args) -> int:
         if args.no_check:
             break
         print(
-            f"teleadapt init-scenario: running the proposed scheme on it, start pose of seed {seed} "
-            "(--no-check skips this) ...",
+            f"teleadapt init-scenario: running the proposed scheme on it, start pose of seed {seed}, kinematic "
+            f"adaptation {response:g} alpha (--no-check skips this) ...",
             file=sys.stderr,
         )
         ok, lines = check_scenario_text(text, out.parent)
         if ok:
             text = text.replace(_CHECK_MARK, "\n".join(f"# checked: {line}" for line in lines), 1)
             break
-        failures.append(f"start pose of seed {seed}:\n    " + "\n    ".join(lines))
+        failures.append(
+            f"start pose of seed {seed}, kinematic adaptation {response:g} alpha:\n    " + "\n    ".join(lines)
+        )
     else:
         print(
             "teleadapt init-scenario: the scenario chosen for this robot does not converge, so it was not "
@@ -190,15 +243,15 @@ def check_scenario_text(text: str, folder: Path) -> tuple[bool, list[str]]:
     """Run the proposed scheme on the scenario ``text`` (robot paths relative to ``folder``) for its whole
     duration, in continuous time and at 1 kHz with 2^20-count encoders and filtered velocities (the file's
     own timing and its counterpart); converged when both runs end with ``||x_m - x_s||`` below the
-    settling threshold (1 mm, or 1 px).  Returns ``(ok, one line per run)``."""
+    settling threshold (1 mm, or 1 px).  The scheme of [6] then runs in the file's own timing, and one
+    more line says how far the two differ (:func:`_comparison`).  Returns ``(ok, one line per run)``."""
     import dataclasses
     import tomllib
 
     from .analysis.metrics import settling_threshold
     from .fast.engine import as_sampled
     from .scenarios.schema import SensorSpec, TimingSpec, parse_scenario
-    from .sim.closed_loop import SimulationError
-    from .sim.run import simulate
+    from .sim.build import resolve_scenario
 
     sc = parse_scenario(tomllib.loads(text), base_dir=folder)
     if sc.timing.policy == "sampled":
@@ -210,30 +263,73 @@ def check_scenario_text(text: str, folder: Path) -> tuple[bool, list[str]]:
         sampled = sc
     else:
         continuous = sc
-        sampled = dataclasses.replace(as_sampled(sc), sensors=SensorSpec(2**20, 0.0, 0.0, False, 0))
+        # the true plants' friction integrated stably at 1 kHz (one RK4 step per sample without friction)
+        resolved = resolve_scenario(sc)
+        steps, _ = stable_substeps([(s.robot, s.q0, *s.friction) for s in (resolved.master, resolved.slave)], 1e-3)
+        sampled = dataclasses.replace(as_sampled(sc, substeps=steps), sensors=SensorSpec(2**20, 0.0, 0.0, False, 0))
     # a well-tuned scenario takes a few thousand integrator steps: one that needs CHECK_MAX_STEPS is too stiff
     continuous = dataclasses.replace(
         continuous, simulation=dataclasses.replace(continuous.simulation, max_steps=CHECK_MAX_STEPS)
     )
     threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
-    unit = sc.task_unit
-    ok, lines = True, []
-    for what, case in (("continuous time", continuous), ("1 kHz, 2^20-count encoders", sampled)):
-        try:
-            r = simulate(case, "proposed")
-        except SimulationError as exc:
-            ok = False
-            reason = re.sub(r"^t = [^:]* s: ", "", str(exc).split(": ", 1)[-1])
-            lines.append(f"{what}: failed at t = {exc.time:.3g} s: {reason[:300]}")
-            continue
-        e = np.linalg.norm(r.signals["x_m"] - r.signals["x_s"], axis=1)
-        good = bool(e[-1] < threshold)
-        ok &= good
-        lines.append(
-            f"{what}: the proposed scheme's |x_m - x_s| goes from {e[0]:.3g} to {e[-1]:.3g} {unit} in "
-            f"{r.t[-1]:g} s" + ("" if good else f", not below {threshold:g} {unit}")
-        )
+    cases = {"continuous time": continuous, "1 kHz, 2^20-count encoders": sampled}
+    own = "continuous time" if sc.timing.policy == "continuous" else "1 kHz, 2^20-count encoders"
+    ok, lines, runs = True, [], {}
+    for what, case in cases.items():
+        runs[what], line = _checked_run(case, "proposed", what, threshold, sc.task_unit)
+        lines.append(line)
+        ok &= runs[what] is not None and bool(runs[what].position_error[-1] < threshold)
+    if ok:
+        r6, line = _checked_run(cases[own], "baseline", own, threshold, sc.task_unit)
+        lines.append(line.replace("the proposed scheme's", "[6]'s (kinematics not adapted)"))
+        if r6 is not None:
+            lines.append(_comparison(runs[own], r6, threshold, sc.task_unit))
     return ok, lines
+
+
+def _checked_run(case, controller: str, what: str, threshold: float, unit: str):
+    """``(result or None, one line)`` of one run of the check."""
+    from .sim.closed_loop import SimulationError
+    from .sim.run import simulate
+
+    try:
+        r = simulate(case, controller)
+    except SimulationError as exc:
+        reason = re.sub(r"^t = [^:]* s: ", "", str(exc).split(": ", 1)[-1])
+        return None, f"{what}: failed at t = {exc.time:.3g} s: {reason[:300]}"
+    e = r.position_error
+    good = bool(e[-1] < threshold)
+    return r, (
+        f"{what}: the proposed scheme's |x_m - x_s| goes from {e[0]:.3g} to {e[-1]:.3g} {unit} in "
+        f"{r.t[-1]:g} s" + ("" if good else f", not below {threshold:g} {unit}")
+    )
+
+
+def _comparison(proposed, baseline, threshold: float, unit: str) -> str:
+    """One line on how far the proposed scheme and [6] differ on the same run: the final errors, when
+    each settles below ``threshold``, and how far the proposed scheme's kinematic estimates moved against
+    their initial error (the master's and the slave's)."""
+    from .analysis.metrics import settling_time
+
+    e_p, e_b = proposed.position_error[-1], baseline.position_error[-1]
+    t_p, t_b = settling_time(proposed, threshold), settling_time(baseline, threshold)
+    moved = []
+    for tag in "ms":
+        th = proposed[f"theta_hat_{tag}k"]
+        true = np.asarray(proposed.meta[f"theta_k_true_{tag}"], float)
+        error0 = float(np.linalg.norm(th[0] - true))
+        step = float(np.linalg.norm(th[-1] - th[0]))
+        moved.append(f"{step / error0:.0%}" if error0 > 0 else f"{step:.3g}")
+
+    def when(t):
+        return "never" if t is None else f"at {t:.3g} s"
+
+    ratio = f"{e_b / e_p:.3g}x" if e_p > 0 else "inf x"
+    return (
+        f"the proposed scheme against [6]: final |x_m - x_s| {e_p:.3g} against {e_b:.3g} {unit} ([6] {ratio} "
+        f"the proposed scheme's), below {threshold:g} {unit} {when(t_p)} against {when(t_b)}; the kinematic "
+        f"estimates moved by {moved[0]} (master) and {moved[1]} (slave) of their initial error"
+    )
 
 
 def _robot_entry(spec: str, folder: Path) -> str:
@@ -277,7 +373,16 @@ def _start_pose(model, p, n: int, seed: int, box=None) -> np.ndarray:
         if c < best_c:
             best, best_c = q, c
     if best is None:
-        raise ValueError("no well-conditioned start pose found: the robot's task map does not move the tool")
+        Js = np.array([model.J(q, p) for q in qs[:20]])
+        still = [j + 1 for j in range(n) if not np.any(np.abs(Js[:, :, j]) > 1e-12 * max(np.abs(Js).max(), 1e-300))]
+        names = ", ".join(str(desc_joint) for desc_joint in still)
+        why = (
+            f": the tool point lies on the axis of joint {names} (in chain order), which therefore never moves it;"
+            " choose a tip link beyond that joint (--tip)"
+            if still
+            else ": the Jacobian is rank-deficient at every pose drawn (the task axes need more joints)"
+        )
+        raise ValueError(f"no well-conditioned start pose found{why}")
     return best
 
 
@@ -338,9 +443,11 @@ EXHAUSTIVE_SIGNS = 10
 
 
 def _believed(sides, margin: float) -> list[dict[str, float]]:
-    """Believed values of each side ``(desc, q0)``: every non-zero uncertain value ``margin`` above or below
-    its true one, the signs chosen so that the loop gains through the peer are as far below one as these
-    margins allow (the same signs on both sides when they are the same robot).
+    """Believed values of each side ``(desc, q0)``: every non-zero uncertain value ``margin`` (the master)
+    or ``margin / 2`` (the slave) above or below its true one, the signs chosen so that the loop gains
+    through the peer are as far below one as these margins allow (the same signs on both sides when they
+    are the same robot: the sides then believe differently, as in the paper's studies, and the
+    kinematic gain of the common motion stays away from one).
 
     The signs matter (docs/architecture.md, "What init-scenario chooses"): on the sliding manifold the two
     arms' common motion is fed back through the kinematic gain ``J_m J_hat_m^+ J_s J_hat_s^+`` and the
@@ -359,6 +466,7 @@ def _believed(sides, margin: float) -> list[dict[str, float]]:
     if not same:
         groups.append((ds, (_loop_gain(ds, qs), None)))
     out = []
+    signs_of = []
     for desc, gains in groups:
         # a kinematic value that is zero (a tool offset the URDF does not give) is believed a tenth of the
         # robot's reach times the margin off: a tool of uncertain length on a flange
@@ -399,8 +507,93 @@ def _believed(sides, margin: float) -> list[dict[str, float]]:
                         best, c_best, improved = trial, c, True
         if not math.isfinite(cost(best)):
             raise ValueError(f"{desc.name}: no believed values {margin:.0%} off keep the estimated inertia positive")
-        out.append(values(best))
-    return out * 2 if same else out
+        signs_of.append((values, best))
+    out = [values(best) for values, best in signs_of]
+    if same:  # the slave: the master's signs, half the margin (values() is linear in the margin)
+        values, best = signs_of[0]
+        half = values([0.0] * len(best))
+        out.append({k: half[k] + 0.5 * (v - half[k]) for k, v in out[0].items()})
+    else:
+        values, best = signs_of[1]
+        half = values([0.0] * len(best))
+        out[1] = {k: half[k] + 0.5 * (v - half[k]) for k, v in out[1].items()}
+    return out
+
+
+def friction_rate(desc, q0, viscous, coulomb, v_c: float = 1e-3) -> float:
+    """The fastest decay rate [1/s] that joint friction gives the robot ``desc`` at ``q0`` [rad]: the largest
+    eigenvalue of ``M(q0)^-1 diag(B_v + F_c / v_c)``, viscous ``B_v`` [N m s/rad] and Coulomb ``F_c`` [N m]
+    smoothed over ``v_c`` [rad/s] (:class:`teleadapt.sim.friction.Friction`: its slope at rest)."""
+    from .models.model import side_model
+
+    bare = side_model(desc, "environment", active=(False, False, False))
+    M = bare.M(np.asarray(q0, float), bare.parameter_vector(desc.values()))
+    B = np.diag(np.asarray(viscous, float) + np.asarray(coulomb, float) / v_c)
+    return float(np.max(np.linalg.eigvals(np.linalg.solve(M, B)).real))
+
+
+def _urdf_friction(desc) -> tuple[list[float], list[float]]:
+    """The URDF's ``<dynamics>`` of ``desc``'s joints: viscous [N m s/rad] and Coulomb [N m]; zeros without."""
+    fr = desc.joint_friction or ()
+    if not fr:
+        return [0.0] * desc.n, [0.0] * desc.n
+    return [float(f.damping) for f in fr], [float(f.friction) for f in fr]
+
+
+def _friction_lines(desc, choice: str) -> list[str]:
+    """The side's ``friction`` entry and its comment: written only where the URDF gives friction."""
+    viscous, coulomb = _urdf_friction(desc)
+    if not any(viscous) and not any(coulomb):
+        return []
+    if choice == "urdf":
+        return [
+            "# the URDF's <dynamics> joint friction, which the controllers do not model (--friction urdf)",
+            f"friction = {{ viscous = {_vec(viscous)}, coulomb = {_vec(coulomb)} }}",
+        ]
+    zero = _vec([0.0] * desc.n)
+    return [
+        f"# the URDF's <dynamics> joint friction (viscous up to {max(viscous):g} N m s/rad, Coulomb up to "
+        f"{max(coulomb):g} N m)",
+        "# is left out: the paper's law has no friction term and the arm's own joint controllers compensate it,",
+        "# as they do gravity (init-scenario --friction urdf keeps it)",
+        f"friction = {{ viscous = {zero}, coulomb = {zero} }}",
+    ]
+
+
+def stable_substeps(sides, dt: float) -> tuple[int, float]:
+    """``(substeps, rate)``: the RK4 substeps per sample ``dt`` [s] that integrate the fastest joint-friction
+    mode of ``sides`` (``(desc, q0, viscous, coulomb)`` each) stably, ``rate dt / substeps <= RK4_STABLE``,
+    and that rate [1/s] (:func:`friction_rate`)."""
+    rate = max(friction_rate(desc, q0, vis, cou) for desc, q0, vis, cou in sides)
+    return max(1, math.ceil(rate * dt / RK4_STABLE)), rate
+
+
+def _substeps_for(desc, q0, dt: float, tag: str) -> int:
+    """:func:`stable_substeps` of the URDF friction of one side; a ``ValueError`` naming the mode where
+    more than :data:`MAX_SUBSTEPS` would be needed."""
+    viscous, coulomb = _urdf_friction(desc)
+    need, rate = stable_substeps([(desc, q0, viscous, coulomb)], dt)
+    if need > MAX_SUBSTEPS:
+        raise ValueError(
+            f"--friction urdf: the {tag}'s URDF friction (viscous up to {max(viscous):g} N m s/rad, Coulomb up to "
+            f"{max(coulomb):g} N m smoothed over 1 mrad/s) makes its fastest mode {rate:.3g} 1/s at the start "
+            f"(the lightest joint inertia against that damping): RK4 at {1 / dt:g} Hz would need {need} substeps "
+            f"per sample (at most {MAX_SUBSTEPS}); leave the friction out (--friction none, the default)"
+        )
+    return need
+
+
+def _kinematic_gain(model, spec, peer, alpha: float, K: float, response: float = KINEMATIC_RESPONSE) -> float:
+    """``L_k = response alpha / (K |Y_k(q0, qd_r0)|^2)`` [m^2/(N s) for lengths]: the kinematic
+    adaptation's rate ``K L_k |Y_k|^2`` at the reference joint rates ``qd_r0 = J_hat^+ alpha (x_peer - x)``
+    the start's error asks for is ``response alpha``, so the estimates move by a share of their
+    error while that motion decays at ``alpha`` (a gain sized at unit joint rates, 1/|Y_k(q0, 1)|^2, is
+    three orders of magnitude smaller for a 2 % start error, and the estimates then hardly move)."""
+    q = np.asarray(spec.q0, float)
+    J_hat = model.J_k(q, np.asarray(spec.theta_hat_k0, float))
+    qd_r0 = np.linalg.pinv(J_hat) @ (alpha * (np.asarray(peer.x0, float) - np.asarray(spec.x0, float)))
+    excitation = float(np.sum(model.Y_k(q, qd_r0) ** 2))
+    return response * alpha / max(K * excitation, 1e-300)
 
 
 def _reach(desc) -> float:
@@ -436,10 +629,12 @@ def scenario_text(
     tip: str | None = None,
     slave_tip: str | None = None,
     margin: float = 0.2,
+    friction: str = "none",
     duration: float = 20.0,
     gravity: float = 0.0,
     seed: int = 0,
     folder: Path = Path("."),
+    kinematic_response: float = KINEMATIC_RESPONSE,
 ) -> str:
     """The TOML text of a scenario for ``master`` (and ``slave``, default the same robot); see the module
     docstring for what is chosen.  ``folder`` is where the file will live (robot paths are written
@@ -498,8 +693,11 @@ def scenario_text(
     sides = {}
     believed_all = _believed(((dm, q_m), (ds, q_s)), margin)
     sides_info = (("master", dm, q_m, x_m, believed_all[0]), ("slave", ds, q_s, x_s, believed_all[1]))
+    substeps = 1
     for tag, desc, q0, x0, believed in sides_info:
         sides[tag] = (desc, q0, x0, believed)
+        if friction == "urdf":  # the check runs the file at 1 kHz too, whatever its timing
+            substeps = max(substeps, _substeps_for(desc, q0, 1e-3, tag))
         add("")
         add(f"[{tag}]")
         add(f'robot = "{entries[tag]}"')
@@ -512,8 +710,10 @@ def scenario_text(
             add(f'tip = "{side_tip}"                     # the link whose origin is the tool point')
         add(f"x0 = {_vec(x0)}          # start [{desc.task_unit}], by inverse kinematics from ik_seed")
         add(f"ik_seed = {_vec(q0)}     # rad")
-        add(f"# what the controller believes: every uncertain value {margin:.0%} off its true (file) value, above or")
-        add("# below as keeps the loop gains through the peer smallest (teleadapt.init_scenario._believed)")
+        lines.extend(_friction_lines(desc, friction))
+        side_margin = margin if tag == "master" else margin / 2
+        add(f"# what the controller believes: every uncertain value {side_margin:.0%} off its true (file) value, above")
+        add("# or below as keeps the loop gains through the peer smallest (teleadapt.init_scenario._believed)")
         add("believed = { " + ", ".join(f"{k} = {_fmt(v)}" for k, v in believed.items()) + " }")
     # gains: first a provisional document to size them from the resolved start
     doc = tomllib.loads(
@@ -538,20 +738,22 @@ def scenario_text(
         M = side.model.M(q, side.p)
         J_hat = side.model.J_k(q, np.asarray(spec.theta_hat_k0, float))
         gains[f"K_{tag}"] = _gain_for_rate(M, J_hat, k_D, velocity_loop_rate)
-        # adaptation: L ~ 1 / |Y|^2 at a unit reference motion, so the estimates respond in about a second
+        # dynamic adaptation: L ~ 1 / |Y_d|^2 at a unit reference motion, the estimates responding in about
+        # a second; kinematic adaptation: from the start's reference motion (_kinematic_gain)
         n = spec.robot.n
         Y_d = side.model.Y_d(q, np.zeros(n), np.ones(n), np.ones(n))
-        Y_k = side.model.Y_k(q, np.ones(n))
         gains[f"L_{tag}d"] = 1.0 / max(float(np.sum(Y_d**2)), 1e-12)
-        gains[f"L_{tag}k"] = 1.0 / max(gains[f"K_{tag}"] * float(np.sum(Y_k**2)), 1e-12)
+        peer = sc.slave if tag == "m" else sc.master
+        gains[f"L_{tag}k"] = _kinematic_gain(side.model, spec, peer, ALPHA, gains[f"K_{tag}"], kinematic_response)
     add("")
     add("[gains]")
     add(
         f"# K_m, K_s: the fastest velocity-loop rate max eig(M^-1 J_hat^T K J_hat) at the start is {RATE_TARGET:g} 1/s,"
     )
     add("# r_max dt = 0.1 at 1 kHz (the rule r_max dt <= 0.35: teleadapt.control.tuning); alpha: position-error")
-    add("# rate [1/s]; L_*d, L_*k: adaptation gains, 1/|Y|^2 of the regressors at the start (unit rates)")
-    add("alpha = 1.0")
+    add("# rate [1/s]; L_*d: 1/|Y_d|^2 at the start (unit rates); L_*k: K L_k |Y_k|^2 = " + f"{kinematic_response:g}")
+    add("# alpha at the start's reference motion, so that the kinematic estimates move within the run")
+    add(f"alpha = {_fmt(ALPHA)}")
     if redundant:
         add("null_space_gain = 1.0                # 1/s: a redundant arm's null-space motion pulled towards q_null")
         if dm.n == ds.n:
@@ -567,7 +769,8 @@ def scenario_text(
     if timing == "sampled":
         add('policy = "sampled"                # controllers at 1 kHz with zero-order-hold torques')
         add("dt = 0.001                         # s")
-        add("substeps = 1")
+        stiff = "" if substeps == 1 else "              # RK4 steps per sample, for the URDF friction's stiffness"
+        add(f"substeps = {substeps}{stiff}")
         add("")
         add("[simulation]")
         add('peer_acceleration = "filtered"     # a sampled controller differentiates the peer\'s velocity')
