@@ -317,17 +317,98 @@ def test_delay_study_writes_its_table_figures_and_verdict(tmp_path):
     proc = _reproduce("--out", str(out), "--scenario", "delay_study", "--duration", "1")
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((out / "delay_study.json").read_text())
-    from teleadapt.delay_study import CASES, CONTROLLERS, MOTIONS
+    from teleadapt.delay_study import CASES, CONTROLLERS, MOTIONS, READINGS
 
-    assert set(doc["runs"]) == {f"{m}/{c}/{k}" for m in MOTIONS for c in CASES for k in CONTROLLERS}
+    assert READINGS == ("filtered", "zero") and doc["peer_acceleration"] == list(READINGS)
+    expected = {f"{m}/{c}/{k}/{a}" for m in MOTIONS for c in CASES for k in CONTROLLERS for a in READINGS}
+    assert set(doc["runs"]) == expected
+    assert all(e["peer_acceleration"] == key.rsplit("/", 1)[1] for key, e in doc["runs"].items())
     report = (out / "report.md").read_text()
     assert "## Where the paper's law stops converging (as measured)" in report
+    for label in ("proposed, ẍ_peer filtered", "proposed, ẍ_peer zero"):  # each column names its reading
+        assert report.count(label) >= len(MOTIONS), label
     assert "delay_study_error.png" in report and (out / "delay_study_error.png").stat().st_size > 0
     assert (out / "delay_study_200ms.png").stat().st_size > 0
-    run = doc["runs"]["free/200 ms/delay_robust"]
+    run = doc["runs"]["free/200 ms/delay_robust/zero"]
     assert run["status"] == "ok" and run["max_received_age_s"] == pytest.approx(0.2)
     bad = _reproduce("--out", str(tmp_path / "x"), "--scenario", "delay_study", "--delay", "10")
     assert bad.returncode == 2 and "the delay study sets its own channels" in bad.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ("--scenario", "delay_study", "--peer-acceleration", "exact"),
+            "--peer-acceleration: unknown reading 'exact'; choose from filtered, zero",
+        ),
+        (
+            ("--scenario", "delay_study", "--peer-acceleration", "zero,zero"),
+            "--peer-acceleration: 'zero' is given twice",
+        ),
+        (("--scenario", "delay_study", "--peer-acceleration", ","), "--peer-acceleration: give at least one"),
+        (("--scenario", "free_motion", "--peer-acceleration", "zero"), "--peer-acceleration: only the delay study"),
+    ],
+    ids=["unknown", "twice", "empty", "not_the_study"],
+)
+def test_delay_study_peer_acceleration_option_refuses_bad_readings(tmp_path, args, message):
+    bad = _reproduce("--out", str(tmp_path / "x"), *args)
+    assert bad.returncode == 2 and message in bad.stderr, bad.stderr
+    assert "Traceback" not in bad.stderr and not (tmp_path / "x").exists()
+
+
+def test_delay_study_runs_the_readings_the_option_names(tmp_path):
+    """``--peer-acceleration zero`` runs that reading alone, and the report names no other."""
+    import json
+
+    out = tmp_path / "study"
+    proc = _reproduce(
+        "--out", str(out), "--scenario", "delay_study", "--duration", "0.2", "--controllers", "proposed",
+        "--peer-acceleration", "zero",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((out / "delay_study.json").read_text())
+    assert doc["peer_acceleration"] == ["zero"] and doc["runs"]
+    assert all(key.endswith("/proposed/zero") and e["peer_acceleration"] == "zero" for key, e in doc["runs"].items())
+    report = (out / "report.md").read_text()
+    assert "proposed, ẍ_peer zero" in report and "ẍ_peer filtered" not in report.split("## Figures")[0]
+
+
+def test_papers_law_at_200ms_diverges_with_the_filtered_peer_acceleration_and_settles_without():
+    """Issue 26, item 5 (docs/delay.md): "stops converging from 20 ms" belongs to the filtered reading of
+    ẍ_peer; with the term left out the same law settles at 200 ms (measured: below 1 mm from 20.3 s, where
+    the filtered reading diverges at 16.2 s).  The study's verdict names the reading of each statement."""
+    from teleadapt.delay_study import run_case, run_key, study_scenarios, verdict, with_peer_acceleration
+
+    sc = study_scenarios(25.0)["free"]
+    channel = ChannelSpec(delay_ms=200.0, delay_ms_slave_to_master=200.0)
+    results = {}
+    for reading in ("filtered", "zero"):
+        entry, _ = run_case(with_peer_acceleration(sc, reading), "proposed", channel)
+        assert entry["peer_acceleration"] == reading
+        results[run_key("free", "200 ms", "proposed", reading)] = entry
+    filtered, zero = results["free/200 ms/proposed/filtered"], results["free/200 ms/proposed/zero"]
+    assert filtered["status"] == "diverged" and 10.0 < filtered["time_s"] < 20.0
+    assert zero["status"] == "ok" and zero["settling_time_s"] < 25.0 and zero["final_position_error"] < 1e-3
+    said = {r: verdict(results, "free", "proposed", r) for r in ("filtered", "zero")}
+    assert (
+        "ẍ_peer filtered" in said["filtered"] and f"200 ms (diverged at {filtered['time_s']:.3g} s)" in said["filtered"]
+    )
+    assert "ẍ_peer zero" in said["zero"] and "stays there at 200 ms" in said["zero"]
+
+
+def test_delay_robust_does_not_read_the_peer_acceleration():
+    """``delay_robust`` feeds no peer acceleration forward: its runs are the same under both readings, so
+    the study's two columns of it agree (docs/delay.md)."""
+    from teleadapt.delay_study import CASES, study_scenarios, with_peer_acceleration
+    from teleadapt.fast.engine import simulate_compiled
+
+    sc = dataclasses.replace(study_scenarios(2.0)["free"], channel=CASES["200 ms"])
+    a, b = (simulate_compiled(with_peer_acceleration(sc, r), "delay_robust") for r in ("filtered", "zero"))
+    for key in ("x_m", "x_s", "tau_m", "tau_s", "theta_hat_mk"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    with pytest.raises(ValueError, match="peer_acceleration: unknown reading 'exact'; choose from filtered, zero"):
+        with_peer_acceleration(sc, "exact")
 
 
 def test_delay_robust_kinematic_update_is_local_and_ignores_the_peer():

@@ -5,16 +5,19 @@ counterpart, 60 s; once as it is, once with Remark 1's projection of the kinemat
 :data:`THETA_K_BOX`, once with a constant operator force :data:`CONSTANT_FORCE_N`) over a channel with
 one-way delay 0, 10, 20, 50, 100, 200 and 500 ms (both directions), 0-50 ms jitter with 5 % Bernoulli loss,
 and a time-varying delay (100 ms +- 50 ms, period 2 s), under the paper's law (``proposed``), the
-dynamics-only ``baseline`` and ``delay_robust``, on the compiled engine.
+dynamics-only ``baseline`` and ``delay_robust``, on the compiled engine, each under both readings of the
+peer's acceleration in ``qdd_r`` (:data:`READINGS`: a filtered difference of the late velocity, or the term
+left out; ``--peer-acceleration`` chooses).  Where the paper's law stops converging depends on the reading
+(docs/delay.md), so every run, table row, verdict and figure line names its reading.
 Per run: final, RMS and largest task error, settling time (below the scenario's threshold and staying), peak
 torque, the RMS force transparency error in contact, the largest age of a message stepped with, and, for a
 run that diverges, when (the engines stop with "the state became non-finite").
 
 A diverged run is a measurement here, not an error: the command exits 0 once every run has run (2 on bad
 input, 130 when interrupted, as ``reproduce``).  The folder holds ``delay_study.json`` (every number),
-``report.md`` (the tables and a plain statement of where the paper's law stops converging, as measured),
-``delay_study_error.png`` (final error against delay) and ``delay_study_200ms.png`` (the error against time
-at 200 ms).
+``report.md`` (the tables and a plain statement of where the paper's law stops converging under each
+reading, as measured), ``delay_study_error.png`` (final error against delay) and ``delay_study_200ms.png``
+(the error against time at 200 ms).
 """
 
 from __future__ import annotations
@@ -35,10 +38,15 @@ __all__ = [
     "DELAYS_MS",
     "MOTIONS",
     "NAME",
+    "READINGS",
+    "READING_LABELS",
     "THETA_K_BOX",
+    "run_key",
     "run_study",
     "run_case",
     "study_scenarios",
+    "verdict",
+    "with_peer_acceleration",
 ]
 
 #: The name ``reproduce --scenario`` knows the study by.
@@ -70,6 +78,13 @@ MOTIONS = {
 }
 #: The controllers compared (``--controllers`` chooses others).
 CONTROLLERS = ("proposed", "baseline", "delay_robust")
+#: The readings of the peer's task acceleration ``xdd_peer`` in ``qdd_r`` (docs/architecture.md, "How q̈ᵣ is
+#: obtained") every case runs under (``--peer-acceleration`` chooses): ``"filtered"``, a filtered difference of
+#: the late velocity (20 Hz; the delay scenarios' default), and ``"zero"``, the term ``M_hat J_hat^-1
+#: xdd_peer`` left out (the rehabilitation replica's reading).  ``"exact"`` has no sampled-time form.
+READINGS = ("filtered", "zero")
+#: How the report and the figures name a reading.
+READING_LABELS = {"filtered": "ẍ_peer filtered", "zero": "ẍ_peer zero"}
 #: The case whose time plots are drawn.
 TIME_PLOT_CASE = "200 ms"
 
@@ -102,8 +117,21 @@ def study_scenarios(duration: float | None = None) -> dict[str, object]:
     return out
 
 
+def with_peer_acceleration(sc, reading: str):
+    """``sc`` with ``qdd_r``'s peer acceleration read as ``reading`` (one of :data:`READINGS`)."""
+    if reading not in READINGS:
+        raise ValueError(f"peer_acceleration: unknown reading {reading!r}; choose from {', '.join(READINGS)}")
+    return dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, peer_acceleration=reading))
+
+
+def run_key(motion: str, case: str, controller: str, reading: str) -> str:
+    """The key of one run in ``delay_study.json``'s ``runs``: ``motion/case/controller/reading``."""
+    return f"{motion}/{case}/{controller}/{reading}"
+
+
 def run_case(sc, controller: str, channel: ChannelSpec):
-    """One run on the compiled engine: ``(metrics dict, Result or None)``; a divergence is a result."""
+    """One run on the compiled engine: ``(metrics dict, Result or None)``; a divergence is a result.  The
+    dict names the run's reading of the peer acceleration (``peer_acceleration``)."""
     from .analysis.metrics import (
         peak_torque,
         rms_per_axis,
@@ -122,6 +150,7 @@ def run_case(sc, controller: str, channel: ChannelSpec):
     except SimulationError as exc:
         r = exc.result
         entry = {"status": "diverged", "time_s": exc.time, "reason": str(exc)}
+    entry["peer_acceleration"] = sc.simulation.peer_acceleration
     if r is None or r.t.size == 0:
         return entry, None
     threshold = settling_threshold(sc.task_unit, sc.settling_threshold)
@@ -147,6 +176,15 @@ def _fmt(v, scale=1.0, digits=3) -> str:
     return f"{v * scale:#.{digits}g}"
 
 
+#: What each reading is, in the report.
+_READING_TEXT = {
+    "filtered": "a filtered difference (20 Hz) of the late peer velocity, fed forward through `M̂ Ĵ⁻¹`",
+    "zero": "the term `M̂ Ĵ⁻¹ ẍ_peer` left out",
+}
+#: The line style of a reading in the figures.
+_READING_STYLE = {"filtered": "-", "zero": "--"}
+
+
 def _cell(e: dict, contact: bool) -> str:
     if e["status"] != "ok":
         return f"diverged at {e['time_s']:.3g} s (peak τ before: {_fmt(e.get('peak_torque_Nm'))} N m)"
@@ -163,12 +201,12 @@ def _cell(e: dict, contact: bool) -> str:
     return "; ".join(parts)
 
 
-def verdict(results: dict, motion: str, controller: str = "proposed") -> str:
-    """A plain sentence: at which constant delays ``controller`` converged (settled and stayed), at which
-    it settled not or diverged."""
+def verdict(results: dict, motion: str, controller: str = "proposed", reading: str = "filtered") -> str:
+    """A plain sentence: at which constant delays ``controller``, with the peer acceleration read as
+    ``reading``, converged (settled and stayed), at which it settled not or diverged."""
     conv, bad = [], []
     for d in DELAYS_MS:
-        e = results.get(f"{motion}/{d:g} ms/{controller}")
+        e = results.get(run_key(motion, f"{d:g} ms", controller, reading))
         if e is None:
             continue
         if e["status"] == "ok" and e["settling_time_s"] is not None:
@@ -177,15 +215,21 @@ def verdict(results: dict, motion: str, controller: str = "proposed") -> str:
             bad.append(f"{d:g} ms (bounded, not settled: final {_fmt(e['final_position_error'], 1e3)} mm)")
         else:
             bad.append(f"{d:g} ms (diverged at {e['time_s']:.3g} s)")
+    who = f"{controller}, {READING_LABELS[reading]}, {motion} motion"
     if not conv and not bad:
-        return f"- {controller}, {motion} motion: not run."
+        return f"- {who}: not run."
     good = f"settles below the threshold and stays there at {', '.join(conv)} ms" if conv else "settles at no delay"
-    return f"- **{controller}, {motion} motion**: {good}; " + (
-        f"does not at {', '.join(bad)}." if bad else "that is every one-way delay run."
-    )
+    return f"- **{who}**: {good}; " + (f"does not at {', '.join(bad)}." if bad else "that is every one-way delay run.")
 
 
-def render(results: dict, controllers, scenarios: dict, figures: list[str]) -> str:
+def _columns(controllers, readings) -> list[tuple[str, str]]:
+    """(controller, reading) pairs, a controller's readings side by side."""
+    return [(c, a) for c in controllers for a in readings]
+
+
+def render(results: dict, controllers, scenarios: dict, figures: list[str], readings=READINGS) -> str:
+    columns = _columns(controllers, readings)
+    agree = "delay_robust" in controllers and len(readings) > 1
     lines = [
         "# Delay study (issue 13)",
         "",
@@ -193,48 +237,67 @@ def render(results: dict, controllers, scenarios: dict, figures: list[str]) -> s
         "(docs/delay.md). Task error `‖x_m − x_s‖`; settling: below the threshold (1 mm) and staying there; "
         "e_f: RMS force transparency error `f_h + f_e` per axis. Delays are one-way, both directions.",
         "",
+        "Every case runs under each reading of the peer's acceleration `ẍ_peer` in `q̈ᵣ` named here: "
+        + "; ".join(f"`{READING_LABELS[a]}`: {_READING_TEXT[a]}" for a in readings)
+        + "."
+        + (" `delay_robust` feeds no peer acceleration forward: its readings agree." if agree else ""),
+        "",
         "## Where the paper's law stops converging (as measured)",
         "",
     ]
     for motion in MOTIONS:
-        for c in controllers:
-            lines.append(verdict(results, motion, c))
+        for c, a in columns:
+            lines.append(verdict(results, motion, c, a))
     for motion, sc in scenarios.items():
         lines += ["", f"## {motion.capitalize()} motion — {sc.title}, {sc.duration:g} s", ""]
-        lines.append("| channel | " + " | ".join(controllers) + " |")
-        lines.append("|---|" + "---|" * len(controllers))
+        lines.append("| channel | " + " | ".join(f"{c}, {READING_LABELS[a]}" for c, a in columns) + " |")
+        lines.append("|---|" + "---|" * len(columns))
         for case in CASES:
             cells = []
-            for c in controllers:
-                e = results.get(f"{motion}/{case}/{c}")
+            for c, a in columns:
+                e = results.get(run_key(motion, case, c, a))
                 cells.append("not run" if e is None else _cell(e, motion.startswith("contact")))
             lines.append(f"| {case} | " + " | ".join(cells) + " |")
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     return "\n".join(lines) + "\n"
 
 
-def error_figure(results: dict, controllers):
+def error_figure(results: dict, controllers, readings=READINGS):
     import matplotlib.pyplot as plt
 
     from .analysis.plots import fit_title
 
     fig, axs = plt.subplots(1, len(MOTIONS), figsize=(17, 3.8), constrained_layout=True, squeeze=False)
     x = np.arange(len(DELAYS_MS))
+    colors = {c: f"C{i}" for i, c in enumerate(controllers)}
     for ax, motion in zip(axs[0], MOTIONS, strict=True):
-        for c in controllers:
+        for c, a in _columns(controllers, readings):
             ok, div = [], []
             for i, d in enumerate(DELAYS_MS):
-                e = results.get(f"{motion}/{d:g} ms/{c}")
+                e = results.get(run_key(motion, f"{d:g} ms", c, a))
                 if e is None:
                     continue
                 if e["status"] == "ok":
                     ok.append((i, max(e["final_position_error"], 1e-12)))
                 else:
                     div.append(i)
-            line = ax.semilogy([p[0] for p in ok], [p[1] for p in ok], "o-", label=c)[0] if ok else None
-            color = line.get_color() if line is not None else None
-            if div:
-                ax.semilogy(div, [1.0] * len(div), "x", ms=10, mew=2, color=color, label=f"{c}: diverged")
+            label = f"{c}, {READING_LABELS[a]}"
+            if ok:
+                ax.semilogy(
+                    [p[0] for p in ok], [p[1] for p in ok], "o" + _READING_STYLE[a], color=colors[c], label=label
+                )
+            if div:  # the readings' markers side by side, not on top of each other
+                shift = 0.15 * (readings.index(a) - (len(readings) - 1) / 2)
+                marker = "x" if a == "filtered" else "+"
+                ax.semilogy(
+                    [i + shift for i in div],
+                    [1.0] * len(div),
+                    marker,
+                    ms=10,
+                    mew=2,
+                    color=colors[c],
+                    label=f"{label}: diverged",
+                )
         ax.axhline(1e-3, color="k", lw=0.8, ls=":", label="1 mm")
         ax.set_xticks(x, [f"{d:g}" for d in DELAYS_MS])
         ax.set_xlabel("one-way delay [ms]")
@@ -242,34 +305,42 @@ def error_figure(results: dict, controllers):
         ax.set_title(f"{motion} motion")
         ax.grid(True, alpha=0.3, which="both")
     axs[0][0].legend(loc="best", fontsize=8)
-    fit_title(fig, "Final task error against one-way delay (x at 1 m: the run diverged)")
+    fit_title(
+        fig,
+        "Final task error against one-way delay (x, + at 1 m: the run diverged; solid: ẍ_peer filtered, dashed: zero)",
+    )
     return fig
 
 
-def time_figure(runs: dict, controllers):
+def time_figure(runs: dict, controllers, readings=READINGS):
     import matplotlib.pyplot as plt
 
     from .analysis.plots import fit_title
 
     fig, axs = plt.subplots(1, len(MOTIONS), figsize=(17, 3.8), constrained_layout=True, squeeze=False)
+    colors = {c: f"C{i}" for i, c in enumerate(controllers)}
     for ax, motion in zip(axs[0], MOTIONS, strict=True):
-        for c in controllers:
-            r = runs.get((motion, c))
+        for c, a in _columns(controllers, readings):
+            r = runs.get((motion, c, a))
             if r is not None:
-                ax.semilogy(r.t, np.maximum(r.position_error, 1e-12), label=c)
+                error = np.maximum(r.position_error, 1e-12)
+                ax.semilogy(r.t, error, _READING_STYLE[a], color=colors[c], label=f"{c}, {READING_LABELS[a]}")
         ax.axhline(1e-3, color="k", lw=0.8, ls=":", label="1 mm")
         ax.set_xlabel("time [s]")
         ax.set_ylabel("$||x_m - x_s||$ [m]")
         ax.set_title(f"{motion} motion")
         ax.grid(True, alpha=0.3, which="both")
     axs[0][0].legend(loc="best", fontsize=8)
-    fit_title(fig, f"Task error at {TIME_PLOT_CASE} one-way delay")
+    fit_title(fig, f"Task error at {TIME_PLOT_CASE} one-way delay (solid: ẍ_peer filtered, dashed: zero)")
     return fig
 
 
-def run_study(folder, scenarios: dict, controllers: tuple[str, ...], quiet: bool = False) -> int:
+def run_study(
+    folder, scenarios: dict, controllers: tuple[str, ...], quiet: bool = False, readings: tuple[str, ...] = READINGS
+) -> int:
     """Run every case into ``folder`` (a :class:`teleadapt.reproduce.ResultsFolder`, opened and locked by the
-    caller) for the ``scenarios`` of :func:`study_scenarios`; 0 when every run ran, 130 when interrupted."""
+    caller) for the ``scenarios`` of :func:`study_scenarios`, under each of ``readings`` (of
+    :data:`READINGS`); 0 when every run ran, 130 when interrupted."""
     from tqdm import tqdm
 
     results: dict[str, dict] = {}
@@ -280,30 +351,32 @@ def run_study(folder, scenarios: dict, controllers: tuple[str, ...], quiet: bool
         doc = {
             "study": NAME,
             "controllers": list(controllers),
+            "peer_acceleration": list(readings),
             "cases": {k: dataclasses.asdict(v) for k, v in CASES.items()},
             "durations_s": {m: sc.duration for m, sc in scenarios.items()},
             "theta_k_box_m": list(THETA_K_BOX),
             "runs": results,
         }
         folder.write_text("delay_study.json", json.dumps(doc, indent=2))
-        folder.write_text("report.md", render(results, controllers, scenarios, figures))
+        folder.write_text("report.md", render(results, controllers, scenarios, figures, readings))
         folder.set_status(status)
 
-    work = [(m, case, c) for m in scenarios for case in CASES for c in controllers]
+    variants = {(m, a): with_peer_acceleration(sc, a) for m, sc in scenarios.items() for a in readings}
+    work = [(m, case, c, a) for m in scenarios for case in CASES for c, a in _columns(controllers, readings)]
     try:
-        for motion, case, c in tqdm(work, desc=NAME, unit="run", disable=quiet):
-            entry, r = run_case(scenarios[motion], c, CASES[case])
-            results[f"{motion}/{case}/{c}"] = entry
+        for motion, case, c, a in tqdm(work, desc=NAME, unit="run", disable=quiet):
+            entry, r = run_case(variants[(motion, a)], c, CASES[case])
+            results[run_key(motion, case, c, a)] = entry
             if case == TIME_PLOT_CASE and r is not None:
-                time_runs[(motion, c)] = r
+                time_runs[(motion, c, a)] = r
             publish("running")
     except KeyboardInterrupt:
         publish("interrupted")
         folder.remove_partials()
         print(f"\nteleadapt: interrupted; {len(results)} of {len(work)} runs are kept", file=sys.stderr)
         return 130
-    folder.save_figure(figures[0], error_figure(results, controllers))
-    folder.save_figure(figures[1], time_figure(time_runs, controllers))
+    folder.save_figure(figures[0], error_figure(results, controllers, readings))
+    folder.save_figure(figures[1], time_figure(time_runs, controllers, readings))
     publish("complete")
     diverged = [k for k, e in results.items() if e["status"] != "ok"]
     if not quiet:

@@ -115,6 +115,14 @@ def add_parser(subparsers) -> None:
         help="one-way communication delay [ms], both directions, overriding each scenario's [channel]; a "
         "continuous scenario then runs as its 1 kHz sampled counterpart",
     )
+    rep.add_argument(
+        "--peer-acceleration",
+        default=None,
+        metavar="READING[,READING]",
+        help="the delay study only: the readings of the peer's acceleration in qdd_r it runs every case under, "
+        "comma-separated from filtered (a filtered difference of the late velocity) and zero (the term left "
+        "out) (default: both; docs/delay.md says which result belongs to which)",
+    )
     rep.add_argument("--jitter", type=float, default=None, metavar="MS", help="jitter [ms] (as --delay)")
     rep.add_argument("--loss", type=float, default=None, metavar="P", help="packet loss probability (as --delay)")
     rep.add_argument(
@@ -173,6 +181,11 @@ def handle(args) -> int:
         if len(args.scenario) > 1:
             return _error(f"--scenario {DELAY_STUDY} is a study of its own: give it alone")
         return _delay_study(args, controllers)
+    if getattr(args, "peer_acceleration", None) is not None:
+        return _error(
+            f"--peer-acceleration: only the delay study (--scenario {DELAY_STUDY}) takes it; a scenario sets "
+            "its own in [simulation] peer_acceleration"
+        )
     paths = [resolve(p) for p in args.scenario] if args.scenario else builtin_scenarios()
     scenarios = {}
     from .sim.build import resolve_scenario
@@ -219,12 +232,15 @@ def _announce_replaced(folder, quiet: bool) -> None:
 
 def _delay_study(args, controllers) -> int:
     """``--scenario delay_study``: the study of :mod:`teleadapt.delay_study` into ``--out``."""
-    from .delay_study import CONTROLLERS, NAME, run_study, study_scenarios
+    from .delay_study import CONTROLLERS, NAME, READINGS, run_study, study_scenarios
     from .scenarios.schema import ScenarioError
 
     for opt in ("delay", "jitter", "loss"):
         if getattr(args, opt, None) is not None:
             return _error(f"--{opt}: the delay study sets its own channels; give it without --{opt}")
+    readings = _readings(getattr(args, "peer_acceleration", None))
+    if isinstance(readings, str):
+        return _error(readings)
     try:
         scenarios = study_scenarios(args.duration)
     except ScenarioError as exc:
@@ -235,7 +251,25 @@ def _delay_study(args, controllers) -> int:
         return _error(str(exc))
     with folder:
         _announce_replaced(folder, args.quiet)
-        return run_study(folder, scenarios, controllers or CONTROLLERS, args.quiet)
+        return run_study(folder, scenarios, controllers or CONTROLLERS, args.quiet, readings or READINGS)
+
+
+def _readings(given: str | None) -> tuple[str, ...] | str | None:
+    """``--peer-acceleration filtered,zero`` as a tuple of the delay study's readings, None when absent, or the
+    message of what is wrong."""
+    from .delay_study import READINGS
+
+    if given is None:
+        return None
+    names = [a.strip() for a in given.split(",") if a.strip()]
+    if not names:
+        return f"--peer-acceleration: give at least one reading of {', '.join(READINGS)}"
+    for i, a in enumerate(names):
+        if a not in READINGS:
+            return f"--peer-acceleration: unknown reading {a!r}; choose from {', '.join(READINGS)}"
+        if a in names[:i]:
+            return f"--peer-acceleration: {a!r} is given twice; list each reading once"
+    return tuple(names)
 
 
 def _controllers(given) -> tuple[str, ...] | str | None:
