@@ -230,7 +230,8 @@ def test_delay_robust_free_motion_error_falls_below_1mm_and_stays(channel):
 
 
 def test_the_papers_law_under_200ms_delay_stops_with_a_clear_message():
-    """Measured (docs/delay.md): the printed law, fed the late peer velocity and acceleration, diverges."""
+    """Measured (docs/delay.md): the printed law, fed the late peer velocity and its filtered difference as
+    the peer acceleration (the scenario's reading), diverges."""
     from teleadapt.sim.closed_loop import SimulationError
 
     with pytest.raises(SimulationError, match="became non-finite") as exc:
@@ -351,22 +352,24 @@ def test_delay_study_writes_its_table_figures_and_verdict(tmp_path):
     ],
     ids=["unknown", "twice", "empty", "not_the_study"],
 )
-def test_delay_study_peer_acceleration_option_refuses_bad_readings(tmp_path, args, message):
-    bad = _reproduce("--out", str(tmp_path / "x"), *args)
-    assert bad.returncode == 2 and message in bad.stderr, bad.stderr
-    assert "Traceback" not in bad.stderr and not (tmp_path / "x").exists()
+def test_delay_study_peer_acceleration_option_refuses_bad_readings(tmp_path, args, message, capsys):
+    from teleadapt.cli import main
+
+    assert main(["reproduce", "--quiet", "--out", str(tmp_path / "x"), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err  # one line, no traceback
+    assert not (tmp_path / "x").exists()
 
 
 def test_delay_study_runs_the_readings_the_option_names(tmp_path):
     """``--peer-acceleration zero`` runs that reading alone, and the report names no other."""
     import json
 
+    from teleadapt.cli import main
+
     out = tmp_path / "study"
-    proc = _reproduce(
-        "--out", str(out), "--scenario", "delay_study", "--duration", "0.2", "--controllers", "proposed",
-        "--peer-acceleration", "zero",
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
+    argv = ["reproduce", "--quiet", "--out", str(out), "--scenario", "delay_study", "--duration", "0.2"]
+    assert main([*argv, "--controllers", "proposed", "--peer-acceleration", "zero"]) == 0
     doc = json.loads((out / "delay_study.json").read_text())
     assert doc["peer_acceleration"] == ["zero"] and doc["runs"]
     assert all(key.endswith("/proposed/zero") and e["peer_acceleration"] == "zero" for key, e in doc["runs"].items())
