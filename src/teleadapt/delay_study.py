@@ -176,9 +176,9 @@ def _fmt(v, scale=1.0, digits=3) -> str:
     return f"{v * scale:#.{digits}g}"
 
 
-#: What each reading is, in the report.
+#: What each reading is, in the report (``{hz}``: the scenarios' acceleration cut-offs).
 _READING_TEXT = {
-    "filtered": "a filtered difference (20 Hz) of the late peer velocity, fed forward through `M̂ Ĵ⁻¹`",
+    "filtered": "a filtered difference ({hz} Hz) of the late peer velocity, fed forward through `M̂ Ĵ⁻¹`",
     "zero": "the term `M̂ Ĵ⁻¹ ẍ_peer` left out",
 }
 #: The line style of a reading in the figures.
@@ -230,6 +230,7 @@ def _columns(controllers, readings) -> list[tuple[str, str]]:
 def render(results: dict, controllers, scenarios: dict, figures: list[str], readings=READINGS) -> str:
     columns = _columns(controllers, readings)
     agree = "delay_robust" in controllers and len(readings) > 1
+    hz = "/".join(f"{f:g}" for f in sorted({sc.timing.acceleration_cutoff_hz for sc in scenarios.values()}))
     lines = [
         "# Delay study (issue 13)",
         "",
@@ -238,7 +239,7 @@ def render(results: dict, controllers, scenarios: dict, figures: list[str], read
         "e_f: RMS force transparency error `f_h + f_e` per axis. Delays are one-way, both directions.",
         "",
         "Every case runs under each reading of the peer's acceleration `ẍ_peer` in `q̈ᵣ` named here: "
-        + "; ".join(f"`{READING_LABELS[a]}`: {_READING_TEXT[a]}" for a in readings)
+        + "; ".join(f"`{READING_LABELS[a]}`: {_READING_TEXT[a].format(hz=hz)}" for a in readings)
         + "."
         + (" `delay_robust` feeds no peer acceleration forward: its readings agree." if agree else ""),
         "",

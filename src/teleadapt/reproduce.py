@@ -115,6 +115,8 @@ def add_parser(subparsers) -> None:
         help="one-way communication delay [ms], both directions, overriding each scenario's [channel]; a "
         "continuous scenario then runs as its 1 kHz sampled counterpart",
     )
+    rep.add_argument("--jitter", type=float, default=None, metavar="MS", help="jitter [ms] (as --delay)")
+    rep.add_argument("--loss", type=float, default=None, metavar="P", help="packet loss probability (as --delay)")
     rep.add_argument(
         "--peer-acceleration",
         default=None,
@@ -123,8 +125,6 @@ def add_parser(subparsers) -> None:
         "comma-separated from filtered (a filtered difference of the late velocity) and zero (the term left "
         "out) (default: both; docs/delay.md says which result belongs to which)",
     )
-    rep.add_argument("--jitter", type=float, default=None, metavar="MS", help="jitter [ms] (as --delay)")
-    rep.add_argument("--loss", type=float, default=None, metavar="P", help="packet loss probability (as --delay)")
     rep.add_argument(
         "--plant",
         choices=("analytic", "mujoco"),
