@@ -269,3 +269,34 @@ def test_sessions_beyond_the_limit_are_told_so(client):
             assert msg["type"] == "full" and "at most 2 sessions" in msg["message"]
     with client.websocket_connect("/ws") as d:  # closed tabs free their places
         assert d.receive_json()["type"] == "hello"
+
+
+# -- built-in scenarios the playground must run ---------------------------------------------------------
+def test_the_camera_scenario_runs_with_the_hand_a_spring_in_the_arms_plane():
+    """Example 3 measures the task in pixels, 806 px per metre of the master's plane (f beta / (z - f)): the
+    hand is the same 300 N/m, 10 N s/m spring there, 300 / 806^2 N m/px^2 in image units (300 N m/px^2, a
+    spring of 2e8 N/m, made the run non-finite at t = 0.002 s); 40 px (5 cm) of pull moves the master."""
+    s = LiveSession(load_play_scenario("camera_free_motion"))
+    s.advance(500)
+    assert s.status == "running", s.failure
+    c = 0.008 * 1.0e5 / (1.0 - 0.008)  # the master's camera: f beta / (z - f) [px/m]
+    assert s.hand_k_task == pytest.approx(s.hand_k / c**2, rel=1e-12)
+    assert s.hand_b_task == pytest.approx(s.hand_b / c**2, rel=1e-12)
+    x0 = s.view(s.bm, s.sm, "x_true").copy()
+    s.set_hand(x0 + [0.0, 40.0])
+    s.advance(3000)
+    f = s.frame()
+    assert f["status"] == "running", f["failure"]
+    assert f["master"]["x"][1] - x0[1] > 20.0, f["master"]["x"]
+
+
+def test_contact_motion_keeps_its_parameterization_without_its_scripted_push():
+    """The contact study's master estimates f_h1* l1 and f_h1* l2 (10 entries): the playground leaves the
+    scripted push out of the plant (the hand is the operator) but keeps the parameters, so the file's own
+    theta_hat_d0 stands and the run goes on."""
+    sc = load_play_scenario("contact_motion")
+    s = LiveSession(sc)
+    assert s.view(s.bm, s.sm, "theta_hat_d").tolist() == list(sc.master.theta_hat_d0)
+    assert not s.view(s.bm, s.sm, "force_amplitude").any() and not s.view(s.bm, s.sm, "force_constant").any()
+    s.advance(1000)
+    assert s.status == "running", s.failure

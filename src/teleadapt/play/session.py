@@ -4,8 +4,10 @@ A :class:`LiveSession` owns the compiled buffers of a sampled scenario (:mod:`te
 and advances them with the loop's resumable ``live_advance`` (the same sample as a batch run).  The
 mouse puts the person's hand at ``x_hand``; the hand holds the master's tool through a spring-damper,
 ``f_hand = k_hand (x_hand - x_m) - b_hand xd_m`` [N], applied to the true master as ``J^T f_hand`` at
-every integration stage.  The controllers do not model it: to them it is the operator's exogenous
-force ``f_h*`` of (7) (the scenario's own operator impedance, if any, stays in the model and the plant).
+every integration stage.  It is a spring of the arm's own space (300 N/m by default): a task measured in
+another unit (a camera's pixels) gets the same spring in that unit (:func:`task_scale`).  The controllers
+do not model it: to them it is the operator's exogenous force ``f_h*`` of (7) (the scenario's own
+operator impedance, if any, stays in the model and the plant; its scripted ``f_h*(t)`` is left out).
 Reading the mouse as the intent ``f_h* = k_h x_hand`` of a *modelled* operator spring instead makes the
 master overshoot the hand: the law compensates the operator's spring it has estimated, so the hand's
 pull meets almost no restoring force (measured: a 5 cm move of the hand carried both arms 15 cm).
@@ -28,9 +30,19 @@ import numpy as np
 from ..interaction.forces import ZeroForce
 from ..scenarios.catalog import BUILTIN_SCENARIOS, builtin_path
 from ..scenarios.schema import ScenarioError, load_scenario
+from ..sim.result import force_unit
 from .geometry import ArmDrawing
 
-__all__ = ["CONTROLLERS", "LIMITS", "LiveSession", "PlayError", "default_scenario_path", "load_play_scenario"]
+__all__ = [
+    "CONTROLLERS",
+    "LIMITS",
+    "LiveSession",
+    "PlayError",
+    "Unscripted",
+    "default_scenario_path",
+    "load_play_scenario",
+    "task_scale",
+]
 
 #: The controllers a page may select.
 CONTROLLERS = ("proposed", "baseline", "delay_robust")
@@ -44,8 +56,17 @@ LIMITS = {
 #: Largest distance [task unit] between master and slave before a run is called diverged (stopped and
 #: reported; reset starts it again), for a robot drawn without a chain; with one it is the arm's reach.
 DIVERGED_ERROR = 10.0
-HAND_K, HAND_B = 300.0, 10.0  # the hand's spring [N/m] and damper [N s/m] by default
+HAND_K, HAND_B = 300.0, 10.0  # the hand's spring [N/m] and damper [N s/m] by default, in the arm's space
+#: The force [N] the page draws as an arrow 30 % of the view's half width.
+FORCE_FULL = 50.0
 _RING = 1024  # messages kept per sender: more than the largest delay in samples (500 ms at 1 kHz)
+_SHOWN = 60  # characters of a refused value quoted back to the page
+
+
+def _shown(value) -> str:
+    """``repr(value)``, cut to :data:`_SHOWN` characters: an error quotes what it refused, boundedly."""
+    text = repr(value)
+    return text if len(text) <= _SHOWN else text[: _SHOWN - 3] + "..."
 
 
 def _finite(obj):
@@ -86,6 +107,21 @@ def load_play_scenario(name_or_file: str | None):
     return load_scenario(path)
 
 
+@dataclasses.dataclass(frozen=True)
+class Unscripted(ZeroForce):
+    """The operator's exogenous force once a person is the operator: nothing scripted (the plant's hand
+    spring is the person), but along the axes ``along`` that the scenario scripted a push on.  The side
+    model keeps its ``f_h*`` parameters there (the entries ``f_h* l_j`` of ``theta_d``), so the scenario's
+    parameterization and its ``theta_hat_d0`` stand, and the law estimates the hand's steady pull as it
+    estimated the script's."""
+
+    along: tuple[int, ...] = ()
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        return self.along
+
+
 def _playable(sc):
     """``sc`` as the playground runs it: sampled at its rate, on the analytic plant, resolved; ScenarioError
     naming what the playground cannot drive."""
@@ -95,9 +131,28 @@ def _playable(sc):
     if sc.plant.kind != "analytic":  # the compiled engine integrates the analytic plant (a wall stays a wall)
         sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="analytic"))
     # the person is the operator: the file's own f_h*(t) (a push the paper's studies script) is left out
-    it = dataclasses.replace(sc.master.interaction, force=ZeroForce(sc.master.robot.m))
+    # of the plant, not of the model (its axes stay: the same parameters, the same theta_hat_d0)
+    scripted = sc.master.interaction.force
+    it = dataclasses.replace(sc.master.interaction, force=Unscripted(sc.master.robot.m, scripted.axes))
     sc = dataclasses.replace(sc, master=dataclasses.replace(sc.master, interaction=it))
     return resolve_scenario(as_sampled(sc))
+
+
+def task_scale(drawing: ArmDrawing | None) -> float:
+    """Task units per metre of the arm's space [task unit/m]: the geometric mean of the singular values of
+    the task map ``S`` (1 for a task in metres; Example 3's camera: ``f beta / (z - f)`` = 806 px/m).
+
+    The hand is a spring of the arm's space: ``k`` [N/m] there is ``k / s^2`` per task unit squared (and
+    its damper ``b / s^2``), the same spring measured in pixels, since a task force is the arm's force
+    divided by ``s`` and a task displacement the arm's times ``s`` (the camera scenario's gains are scaled
+    the same way).  That is exact for a map that scales every direction alike (a camera with
+    ``beta1 = beta2``); for another it is the spring of the mean scale.  A fixed default per unit would
+    not know the camera (its scale is a parameter of the scenario).  A robot drawn without a chain:
+    1, its task taken as metres."""
+    if drawing is None:
+        return 1.0
+    sv = np.linalg.svd(drawing.S, compute_uv=False)
+    return float(np.exp(np.mean(np.log(sv))))
 
 
 @dataclasses.dataclass
@@ -117,6 +172,8 @@ class LiveSession:
     ``advance(steps)`` runs ``steps`` samples of ``dt`` [s]; ``frame()`` is what the page draws.  After a
     failure (singular ``J_hat``, a non-finite state, or master and slave further apart than the arm's
     reach) ``status`` is ``"failed"`` and ``failure`` says when and why; :meth:`reset` starts again.
+    ``hand_k`` [N/m] and ``hand_b`` [N s/m] are the hand's spring and damper in the master's space;
+    ``hand_k_task``, ``hand_b_task`` the same in the task's unit (:func:`task_scale`).
     The scenario's own gains stay as they are (matrices, per side) until the page sets one; a gain set
     from the page is ``value * I`` on both sides.
     """
@@ -130,7 +187,7 @@ class LiveSession:
         self.substeps = sc.timing.substeps
         for name, v in (("hand_k", hand_k), ("hand_b", hand_b)):
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
-                raise PlayError(name, f"must be a finite number >= 0, got {v!r}")
+                raise PlayError(name, f"must be a finite number >= 0, got {_shown(v)}")
         self.hand_k, self.hand_b = float(hand_k), float(hand_b)
         self._prepared: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._set_by_page: set[str] = set()  # the gains the page has set (written into every reset)
@@ -146,6 +203,9 @@ class LiveSession:
             chain = spec.robot.chain
             self._drawings.append(None if chain is None else ArmDrawing(chain, spec.robot.values(spec.parameters)))
         self.reach = max([d.reach for d in self._drawings if d is not None], default=DIVERGED_ERROR)
+        self.task_scale = task_scale(self._drawings[0])  # [task unit/m] of the master, whom the hand holds
+        self.hand_k_task = self.hand_k / self.task_scale**2  # [N/m / (task unit/m)^2]
+        self.hand_b_task = self.hand_b / self.task_scale**2
         self.loop, self.sm, self.ss, _, _, bm, bs = _prepare(sc, self.settings.controller)
         self._prepared[self.settings.controller] = (bm, bs)
         self.task_labels = tuple(sc.master.robot.task_labels)
@@ -156,7 +216,7 @@ class LiveSession:
     @staticmethod
     def _check_controller(name) -> str:
         if name not in CONTROLLERS:
-            raise PlayError("controller", f"must be one of {list(CONTROLLERS)}, got {name!r}")
+            raise PlayError("controller", f"must be one of {list(CONTROLLERS)}, got {_shown(name)}")
         return name
 
     def _law_buffers(self, controller: str):
@@ -179,7 +239,8 @@ class LiveSession:
         self.loop.live_init(self.bm, self.bs, self.msg_m, self.msg_s)
         self.k = 0
         self.status: str = "running"
-        self.failure: str | None = None
+        self.failure: str | None = None  # what the page says: when, why, and to press reset
+        self.failure_cause: str | None = None  # when and why
         self.x0_m = self.view(self.bm, self.sm, "x_true").copy()
         self.hand = self.x0_m.copy()
         self._set_hand_force()
@@ -206,8 +267,8 @@ class LiveSession:
         b, mod = self.bm, self.sm
         self.view(b, mod, "hand_on")[:] = 1.0
         self.view(b, mod, "hand_x")[:] = self.hand
-        self.view(b, mod, "hand_k")[:] = self.hand_k
-        self.view(b, mod, "hand_b")[:] = self.hand_b
+        self.view(b, mod, "hand_k")[:] = self.hand_k_task
+        self.view(b, mod, "hand_b")[:] = self.hand_b_task
 
     # -- what the page may change --------------------------------------------------------------------
     def set_hand(self, x) -> None:
@@ -215,9 +276,9 @@ class LiveSession:
         try:
             v = np.asarray(x, dtype=float)
         except (TypeError, ValueError):
-            raise PlayError("hand", f"must be {self.sm.MT} numbers, got {x!r}") from None
+            raise PlayError("hand", f"must be {self.sm.MT} numbers, got {_shown(x)}") from None
         if v.shape != (self.sm.MT,) or not np.all(np.isfinite(v)):
-            raise PlayError("hand", f"must be {self.sm.MT} finite numbers, got {x!r}")
+            raise PlayError("hand", f"must be {self.sm.MT} finite numbers, got {_shown(x)}")
         if np.linalg.norm(v - self.x0_m) > 2.0 * self.reach:
             raise PlayError("hand", f"must lie within {2.0 * self.reach:g} {self.task_unit} of the start")
         self.hand = v
@@ -233,13 +294,13 @@ class LiveSession:
             raise PlayError(field, f"unknown setting; the page may set controller, {', '.join(LIMITS)}")
         low, high = LIMITS[field]
         if isinstance(value, bool) or not isinstance(value, int | float | str):
-            raise PlayError(field, f"must be a number in [{low:g}, {high:g}], got {value!r}")
+            raise PlayError(field, f"must be a number in [{low:g}, {high:g}], got {_shown(value)}")
         try:
             v = float(value)
         except ValueError:
-            raise PlayError(field, f"must be a number in [{low:g}, {high:g}], got {value!r}") from None
+            raise PlayError(field, f"must be a number in [{low:g}, {high:g}], got {_shown(value)}") from None
         if not (math.isfinite(v) and low <= v <= high):
-            raise PlayError(field, f"must be a number in [{low:g}, {high:g}], got {value!r}")
+            raise PlayError(field, f"must be a number in [{low:g}, {high:g}], got {_shown(value)}")
         setattr(self.settings, field, v)
         if field != "delay_ms":
             self._set_by_page.add(field)
@@ -289,7 +350,8 @@ class LiveSession:
 
     def _fail(self, why: str) -> None:
         self.status = "failed"
-        self.failure = f"t = {self.t:.3f} s: {why} under {self.settings.controller}; press reset"
+        self.failure_cause = f"t = {self.t:.3f} s: {why} under {self.settings.controller}"
+        self.failure = f"{self.failure_cause}; press reset"
 
     # -- what the page draws -------------------------------------------------------------------------
     def _points(self, side: int, b, mod) -> list:
@@ -308,7 +370,7 @@ class LiveSession:
         bm, bs, sm, ss = self.bm, self.bs, self.sm, self.ss
         x_m, x_s = self.view(bm, sm, "x_true"), self.view(bs, ss, "x_true")
         xd_m = self.view(bm, sm, "xd_true")
-        f_h = self.hand_k * (self.hand - x_m) - self.hand_b * xd_m  # the hand's pull on the master
+        f_h = self.hand_k_task * (self.hand - x_m) - self.hand_b_task * xd_m  # the hand's pull on the master
         f_e = self._environment_force()
         return {
             "t": self.t,
@@ -366,6 +428,8 @@ class LiveSession:
             "dof": [self.sm.N, self.ss.N],
             "rate_hz": 1.0 / self.dt,
             "hand_k": self.hand_k,
+            "force_unit": force_unit(self.task_unit),
+            "force_full": FORCE_FULL / self.task_scale,  # [force unit]: FORCE_FULL newtons in the arm's space
             "wall": self.wall,
             "theta_k_true": [
                 [float(v) for v in spec.robot.theta_k_values(spec.parameters)]
