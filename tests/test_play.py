@@ -222,8 +222,11 @@ def client(playground):
 
 
 def _next(ws, kind):
+    """The next message of type ``kind``; every frame read is acknowledged, as the page does."""
     for _ in range(400):
         msg = ws.receive_json()
+        if msg["type"] == "frame":
+            ws.send_json({"type": "ack", "seq": msg["seq"]})
         if msg["type"] == kind:
             return msg
     raise AssertionError(f"no {kind} message")
@@ -300,3 +303,17 @@ def test_contact_motion_keeps_its_parameterization_without_its_scripted_push():
     assert not s.view(s.bm, s.sm, "force_amplitude").any() and not s.view(s.bm, s.sm, "force_constant").any()
     s.advance(1000)
     assert s.status == "running", s.failure
+
+
+def test_the_pace_check_refuses_a_session_that_fails_at_once(playground):
+    """A session that fails as soon as it runs has no pace to report: the check says why it failed."""
+    from teleadapt.play.warmup import check_pace
+
+    def failing():
+        s = LiveSession(playground)
+        s.view(s.bs, s.ss, "qd")[:] = np.nan
+        return s
+
+    with pytest.raises(PlayError) as err:
+        check_pace(failing)
+    assert "non-finite" in err.value.message and "t = 0.0" in err.value.message, err.value.message

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -19,6 +18,8 @@ from pathlib import Path
 
 import playwright.sync_api as playwright_api  # the test extra installs it
 import pytest
+
+from play_live import LiveServer
 
 _ARGS = [
     "--headless",
@@ -42,40 +43,13 @@ def chromium_path() -> str:
     )
 
 
-def start_server(*extra: str) -> tuple[subprocess.Popen, str]:
-    """The real command on any free port; returns the process and the URL it printed."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "teleadapt.cli", "play", "--port", "0", *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # a background runner may ignore it
-    )
-    lines = []
-    deadline = time.monotonic() + 300  # a cold cache compiles the loop first
-    assert proc.stdout is not None
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        lines.append(line)
-        m = re.search(r"open (http://\S+/)", line)
-        if m:
-            return proc, m.group(1)
-    proc.kill()
-    raise AssertionError("teleadapt play printed no address:\n" + "".join(lines))
-
-
 @pytest.fixture(scope="module")
 def server():
-    proc, url = start_server()
-    yield url
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        raise
+    srv = LiveServer()
+    srv.wait_ready()  # a cold cache compiles the loop first: the page would say so, the tests want it running
+    yield srv.url
+    log = srv.stop()
+    assert srv.proc.returncode == 0 and "Traceback" not in log, log
 
 
 @pytest.fixture(scope="module")
@@ -259,10 +233,9 @@ def test_pause_reset_and_a_closed_tab(browser, server, tab):
 
 
 def test_ctrl_c_stops_the_server_cleanly():
-    proc, url = start_server("--max-sessions", "1")
-    proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=20)
-    assert proc.returncode == 0, out
+    srv = LiveServer("--max-sessions", "1")
+    out = srv.stop()
+    assert srv.proc.returncode == 0, out
     assert "stopped" in out and "Traceback" not in out
 
 
@@ -281,3 +254,20 @@ def test_a_port_in_use_is_named():
         )
     assert res.returncode == 2, res
     assert f"could not listen on 127.0.0.1:{port}" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_cold_start_serves_the_page_at_once_and_shows_the_compile(browser, tmp_path):
+    """With nothing compiled yet (a fresh cache folder) the page opens within seconds and says that the
+    model is being compiled, with the stage and the seconds spent."""
+    srv = LiveServer(env={"TELEADAPT_CACHE_DIR": str(tmp_path)})
+    try:
+        page = browser.new_page()
+        page.goto(srv.url)
+        page.wait_for_function("window.state.compiling && window.state.compiling.elapsed_s > 1", timeout=20_000)
+        assert page.locator("#pace").inner_text() == "compiling"
+        text = page.locator("#message").inner_text()
+        assert re.search(r"compiling the model: .+ \(step \d of 4, \d+ s\)", text), text
+        page.close()
+    finally:
+        log = srv.stop()
+    assert "Traceback" not in log, log

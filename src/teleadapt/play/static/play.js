@@ -1,6 +1,7 @@
 // teleadapt play: the page.  It draws what the server's live session sends (one frame per display
-// refresh), sends the hand's position while you drag, and the settings you type.  Everything the page
-// knows is in window.state (the browser tests read it there).
+// refresh, each acknowledged once drawn: the server sends the newest state only while few are unread),
+// sends the hand's position while you drag, and the settings you type.  Everything the page knows is in
+// window.state (the browser tests read it there).
 "use strict";
 (() => {
   const $ = (id) => document.getElementById(id);
@@ -11,6 +12,7 @@
   const state = {
     connected: false, hello: null, frame: null, frames: 0, error: null, errors: [], oks: [], full: null,
     rtt_ms: null, views: [], trace: [], // trace: the last 2000 frames' (t, x_m, x_s, contact)
+    compiling: null, // the server's progress while it compiles the model (before hello)
   };
   window.state = state;
   const history = [];
@@ -23,13 +25,16 @@
   const send = (obj) => { if (ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify(obj)); };
 
   ws.onopen = () => { state.connected = true; };
-  ws.onclose = () => {
+  ws.onclose = (ev) => {
     state.connected = false;
-    if (!state.full) showMessage("the connection to the server closed: restart teleadapt play and reload", false);
+    if (state.full || (state.error && state.error.field === "session")) return; // already said why
+    showMessage(ev.reason ? `the server closed this tab's session: ${ev.reason}; reload`
+      : "the connection to the server closed: restart teleadapt play and reload", false);
   };
   ws.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
-    if (msg.type === "hello") onHello(msg);
+    if (msg.type === "compiling") onCompiling(msg);
+    else if (msg.type === "hello") onHello(msg);
     else if (msg.type === "frame") onFrame(msg);
     else if (msg.type === "error") onError(msg);
     else if (msg.type === "ok") onOk(msg);
@@ -91,8 +96,17 @@
     return view;
   }
 
+  function onCompiling(msg) {
+    state.compiling = msg;
+    const pace = $("pace");
+    pace.textContent = "compiling";
+    pace.className = "wait";
+    showMessage(`compiling the model: ${msg.stage} (step ${msg.step} of ${msg.steps}, ${msg.elapsed_s.toFixed(0)} s)`, true);
+  }
+
   function onHello(msg) {
     state.hello = msg;
+    if (state.compiling) { state.compiling = null; showMessage("", true); }
     $("title").textContent = `teleadapt play — ${msg.title}`;
     document.title = `teleadapt play: ${msg.scenario}`;
     const sel = $("controller");
@@ -131,7 +145,9 @@
     $("load").textContent = `${(100 * f.load).toFixed(0)} %`;
     $("rtt").textContent = state.rtt_ms === null ? "—" : state.rtt_ms.toFixed(1);
     const pace = $("pace");
-    pace.textContent = f.paused ? "paused" : f.realtime ? "real time" : `cannot keep pace: ${f.rate_hz.toFixed(0)} of ${state.hello.rate_hz} Hz`;
+    const of = `${f.rate_hz.toFixed(0)} of ${state.hello.rate_hz} Hz`;
+    pace.textContent = f.paused ? "paused" : f.realtime ? "real time"
+      : f.rate_hz < state.hello.rate_hz ? `cannot keep pace: ${of}` : `faster than real time: ${of}`;
     pace.className = f.realtime ? "ok" : "bad";
     $("pause").textContent = f.paused ? "resume" : "pause";
     $("status").textContent =
@@ -142,6 +158,7 @@
     if (f.status === "failed") showMessage(f.failure, false);
     draw(f);
     plots();
+    send({ type: "ack", seq: f.seq }); // drawn: the server may send the next one
   }
 
   function onError(msg) {
@@ -195,7 +212,7 @@
 
   function draw(f) {
     const hello = state.hello;
-    const forceScale = 0.3 * hello.view.half / 50; // 50 N is 30 % of the half view
+    const forceScale = 0.3 * hello.view.half / hello.force_full; // 50 N (in the arm's space) is 30 % of the half view
     for (const view of views) {
       const ctx = view.canvas.getContext("2d");
       const W = view.canvas.width, H = view.canvas.height;
