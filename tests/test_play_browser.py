@@ -256,6 +256,31 @@ def test_a_port_in_use_is_named():
     assert f"could not listen on 127.0.0.1:{port}" in res.stderr and "Traceback" not in res.stderr
 
 
+def test_the_plot_labels_are_readable_and_carry_units(tab, shots):
+    """Axis limits in an SI prefix and the unit (the limits 0.000119 and -0.00000881 of a position error
+    read 119 µm and -8.81 µm, on one prefix per axis), scientific notation for pixels; the page's plots
+    label theirs so."""
+    si = "([v, unit, ref]) => window.playFormat.si(v, unit, ref)"
+    assert tab.page.evaluate(si, [0.000119, "m", None]) == "119 µm"
+    assert tab.page.evaluate(si, [-0.00000881, "m", 0.000119]) == "-8.81 µm"
+    assert tab.page.evaluate(si, [1520.0, "N", None]) == "1.52 kN"
+    assert tab.page.evaluate(si, [0.0, "m", None]) == "0 m"
+    assert tab.page.evaluate(si, [1.19e-4, "N m/px", None]) == "1.19e-4 N m/px"
+    assert tab.page.evaluate(si, [480.0, "px", None]) == "480 px"
+    tab.drag([0.0, 0.03])
+    tab.wait_sim(1.0)
+    labels = tab.state("window.state.plots")
+    for plot, unit in (("error", "m"), ("force", "N"), ("theta", None)):  # estimates: of mixed units, none
+        for label in labels[plot]:
+            m = re.fullmatch(r"(-?[\d.]+)(e[+-]\d+)?(?: ([pnµmk]?)(m|N))?", label)
+            assert m and m.group(4) == unit, (plot, label)
+            assert unit is None or m.group(2) is None, (plot, label)  # metres and newtons: a prefix instead
+            digits = m.group(1).lstrip("-").replace(".", "").strip("0")
+            assert len(digits) <= 3, (plot, label)  # 3 significant digits at most
+    tab.page.screenshot(path=str(shots / "plots.png"))
+    assert tab.errors == []
+
+
 def test_a_cold_start_serves_the_page_at_once_and_shows_the_compile(browser, tmp_path):
     """With nothing compiled yet (a fresh cache folder) the page opens within seconds and says that the
     model is being compiled, with the stage and the seconds spent."""

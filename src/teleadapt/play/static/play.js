@@ -1,7 +1,7 @@
 // teleadapt play: the page.  It draws what the server's live session sends (one frame per display
 // refresh, each acknowledged once drawn: the server sends the newest state only while few are unread),
 // sends the hand's position while you drag, and the settings you type.  Everything the page knows is in
-// window.state (the browser tests read it there).
+// window.state (the browser tests read it there); window.playFormat is how it writes numbers.
 "use strict";
 (() => {
   const $ = (id) => document.getElementById(id);
@@ -13,8 +13,33 @@
     connected: false, hello: null, frame: null, frames: 0, error: null, errors: [], oks: [], full: null,
     rtt_ms: null, views: [], trace: [], // trace: the last 2000 frames' (t, x_m, x_s, contact)
     compiling: null, // the server's progress while it compiles the model (before hello)
+    plots: {}, // the axis labels each plot shows: [top, bottom]
   };
   window.state = state;
+
+  // -- numbers: an SI prefix for metres and newtons, scientific notation for other units when large or small
+  const PREFIXES = [[1e9, "G"], [1e6, "M"], [1e3, "k"], [1, ""], [1e-3, "m"], [1e-6, "µ"], [1e-9, "n"], [1e-12, "p"]];
+  const PREFIXED = ["m", "N"];
+  const trim = (text) => { // 3 significant digits without trailing zeros: "1.50" -> "1.5", "1.00e-4" -> "1e-4"
+    const [mantissa, exp] = text.split("e");
+    const m = mantissa.includes(".") ? mantissa.replace(/0+$/, "").replace(/\.$/, "") : mantissa;
+    return exp === undefined ? m : `${m}e${exp}`;
+  };
+  // v in `unit`, on the scale of `ref` (the axis's largest magnitude, so that both limits share a prefix)
+  function si(v, unit = "", ref = null) {
+    if (!Number.isFinite(v)) return "—";
+    const mag = Math.abs(ref === null || ref === undefined ? v : ref);
+    const tail = unit ? ` ${unit}` : "";
+    if (mag === 0) return `0${tail}`;
+    if (PREFIXED.includes(unit)) {
+      const [f, p] = PREFIXES.find(([f]) => mag >= 0.9995 * f) || PREFIXES[PREFIXES.length - 1];
+      const x = v / f;
+      return `${Math.abs(x) < 5e-4 ? "0" : trim(x.toPrecision(3))} ${p}${unit}`;
+    }
+    if (mag >= 0.01 && mag < 1e4) return `${trim(v.toPrecision(3))}${tail}`;
+    return `${trim(v.toExponential(2))}${tail}`;
+  }
+  window.playFormat = { si };
   const history = [];
   let views = [];
   let dragging = null;
@@ -138,7 +163,7 @@
     if (history.length && f.t < history[history.length - 1].t) history.length = 0; // reset
     state.trace.push({ t: f.t, xm: f.master.x, xs: f.slave.x, contact: f.contact });
     if (state.trace.length > 2000) state.trace.shift();
-    history.push({ t: f.t, e: f.error * 1000, fh: norm(f.f_h), fe: norm(f.f_e), thm: f.master.theta_hat_k, ths: f.slave.theta_hat_k });
+    history.push({ t: f.t, e: f.error, fh: norm(f.f_h), fe: norm(f.f_e), thm: f.master.theta_hat_k, ths: f.slave.theta_hat_k });
     while (history.length && history[0].t < f.t - WINDOW_S) history.shift();
     $("sim-time").textContent = f.t.toFixed(2);
     $("rate").textContent = f.rate_hz.toFixed(0);
@@ -245,22 +270,27 @@
     }
   }
 
-  function plot(canvas, series, yUnit) {
+  function plot(name, canvas, series, unit) {
     const ctx = canvas.getContext("2d");
-    const W = canvas.width, H = canvas.height, L = 44, B = 16;
+    const W = canvas.width, H = canvas.height, B = 16;
     ctx.clearRect(0, 0, W, H);
     if (history.length < 2) return;
     const t1 = history[history.length - 1].t, t0 = Math.max(0, t1 - WINDOW_S);
     let lo = Infinity, hi = -Infinity;
     for (const s of series) for (const v of s.values) { if (Number.isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); } }
     if (!Number.isFinite(lo)) return;
-    if (hi - lo < 1e-9) { hi += 0.5; lo -= 0.5; }
+    if (hi - lo <= 1e-9 * Math.abs(hi)) { const d = 0.1 * Math.abs(hi) || 1e-3; hi += d; lo -= d; } // flat: a span around it
     const pad = 0.08 * (hi - lo); lo -= pad; hi += pad;
+    const ref = Math.max(Math.abs(lo), Math.abs(hi));
+    const labels = [si(hi, unit, ref), si(lo, unit, ref)];
+    state.plots[name] = labels;
+    ctx.font = "10px system-ui";
+    const L = 8 + Math.max(36, ...labels.map((text) => ctx.measureText(text).width));
     const X = (t) => L + ((t - t0) / Math.max(WINDOW_S, 1e-9)) * (W - L - 4);
     const Y = (v) => 4 + (1 - (v - lo) / (hi - lo)) * (H - B - 8);
     ctx.strokeStyle = "#d5dae0"; ctx.lineWidth = 1; ctx.strokeRect(L, 4, W - L - 4, H - B - 8);
-    ctx.fillStyle = "#5a6472"; ctx.font = "10px system-ui";
-    ctx.fillText(hi.toPrecision(3), 2, 12); ctx.fillText(lo.toPrecision(3), 2, H - B);
+    ctx.fillStyle = "#5a6472";
+    ctx.fillText(labels[0], 2, 12); ctx.fillText(labels[1], 2, H - B);
     ctx.fillText(`${t0.toFixed(0)} s`, L, H - 3); ctx.fillText(`${t1.toFixed(1)} s`, W - 44, H - 3);
     for (const s of series) {
       ctx.strokeStyle = s.color; ctx.lineWidth = 1.5; ctx.setLineDash(s.dash || []);
@@ -272,11 +302,12 @@
   }
 
   function plots() {
-    plot($("plot-error"), [{ values: history.map((h) => h.e), color: "#1d2530" }]);
-    plot($("plot-force"), [
+    const hello = state.hello;
+    plot("error", $("plot-error"), [{ values: history.map((h) => h.e), color: "#1d2530" }], hello.task_unit);
+    plot("force", $("plot-force"), [
       { values: history.map((h) => h.fh), color: COLORS.hand },
       { values: history.map((h) => h.fe), color: COLORS.contact },
-    ]);
+    ], hello.force_unit);
     const truth = state.hello.theta_k_true;
     const series = [];
     const palette = [COLORS.master, COLORS.slave];
@@ -287,6 +318,6 @@
         series.push({ values: history.map(() => truth[side][i]), color: palette[side], dash: [8, 4] });
       }
     });
-    plot($("plot-theta"), series);
+    plot("theta", $("plot-theta"), series, "");
   }
 })();
