@@ -23,7 +23,8 @@ others little.  A tab that acknowledges nothing for ``read_timeout`` s, whose so
 ``SEND_TIMEOUT_S``, or that keeps more than a frame's messages waiting for ``FLOOD_S`` is closed (code
 1008 and the reason, which the page shows), freeing its place.
 
-Messages from the page (JSON objects, field ``type``, at most ``MAX_MESSAGE`` characters): ``hand``
+Messages from the page (JSON objects, field ``type``, at most ``MAX_MESSAGE`` characters; the command
+has uvicorn close a socket whose frame exceeds 1 MiB, code 1009, before it is read whole): ``hand``
 (``x``: the hand's task position), ``set`` (``field``, ``value``: see :meth:`LiveSession.apply`),
 ``reset``, ``pause`` (``value``: bool), ``ping`` (``id``, ``t``: finite numbers, echoed as ``pong`` for
 the round-trip time), ``ack`` (``seq``: the frame's).  Anything malformed is answered with
