@@ -198,3 +198,30 @@ def test_a_sampled_runs_period_is_printed_in_milliseconds():
 
     line = _solver({"timing": "sampled", "dt": 0.001, "method": "RK4 x1 per sample"})
     assert line.startswith("sampled, dt = 1 ms, plants RK4")
+
+
+def _blown_up(peak: float):
+    """A run whose positions, forces, estimates and V grow geometrically to ``peak`` (finite), as a diverging
+    MuJoCo run records them before its state overflows, with a wall's contact signals."""
+    t = np.linspace(0.0, 1.0, 60)
+    grow = np.geomspace(1.0, peak, t.size)
+    x = np.column_stack([grow, -grow])
+    r = synthetic_result(t, x, -x, f_h=x, f_e=x)
+    r.signals["theta_hat_mk"][:] = x
+    r.signals["V"][:, 0] = grow
+    r.signals["contact_s"] = (t > 0.5).astype(float)[:, None]
+    r.signals["wall_x_s"] = grow[:, None]
+    return r
+
+
+@pytest.mark.parametrize("peak", [1e250, 1e285, 1.7e308])
+def test_figures_of_a_finite_blow_up_are_drawn_and_say_they_are_clipped(peak):
+    import io
+
+    r = _blown_up(peak)
+    figures = [*_figures(r), plots.contact_figure(r)]
+    for fig in figures:  # was: OverflowError (1e250, 1e285: the estimates), ValueError (1.7e308)
+        fig.savefig(io.BytesIO(), format="png", dpi=40)
+    for fig in figures:
+        assert plots.CLIPPED_NOTE in [t.get_text() for ax in fig.axes for t in ax.texts]
+        plots.plt.close(fig)

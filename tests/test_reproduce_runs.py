@@ -329,3 +329,59 @@ def test_a_duration_that_is_not_a_finite_positive_number_is_one_line(tmp_path, v
     proc = _run("reproduce", "--out", str(tmp_path / "out"), "--scenario", "free_motion", "--duration", value)
     assert proc.returncode == 2
     assert proc.stderr == f"teleadapt reproduce: --duration must be a finite number > 0 s, got {float(value)!r}\n"
+
+
+# -- a run whose numbers blow up, and figures that cannot be drawn ---------------------------------------
+def _blown_up_run(sc, controller, **kw):
+    """What a diverging MuJoCo run hands back: a SimulationError whose trajectory, 50 ms of the real run with
+    every signal scaled up geometrically, reaches 1e285 (finite)."""
+    from teleadapt.sim.result import Result
+
+    r = simulate(sc, controller, duration=0.05)
+    grow = np.geomspace(1.0, 1e285, r.t.size)[:, None]
+    r = Result(r.t, {k: v * grow for k, v in r.signals.items()}, {**r.meta, "status": "failed"})
+    raise SimulationError(f"{sc.name}/{controller}: t = 0.05 s: the state became non-finite", time=0.05, result=r)
+
+
+def _reproduce_in_process(out, scenario, monkeypatch, simulate_as):
+    from teleadapt.cli import main
+    from teleadapt.sim import run
+
+    monkeypatch.setattr(run, "simulate", simulate_as)
+    return main(["reproduce", "--quiet", "--out", str(out), "--scenario", str(scenario)])
+
+
+def test_a_run_that_blows_up_to_1e285_is_kept_with_its_figures(tmp_path, scenarios, monkeypatch, capsys):
+    out = tmp_path / "out"
+    assert _reproduce_in_process(out, scenarios["good"], monkeypatch, _blown_up_run) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "could not be drawn" not in err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) == {"good/proposed", "good/baseline"}
+    assert metrics["good/proposed"]["status"] == "failed" and metrics["good/proposed"]["samples"] == 6
+    assert metrics["good/proposed"]["max_position_error"] > 1e280
+    assert json.loads((out / MANIFEST).read_text())["status"] == "failed"
+    for name in ("good_proposed_position.png", "good_proposed_estimates.png", "good_comparison.png"):
+        assert (out / name).stat().st_size > 0, name
+
+
+def test_a_figure_that_cannot_be_drawn_keeps_the_metrics_and_marker(tmp_path, scenarios, monkeypatch, capsys):
+    from teleadapt.analysis import plots
+
+    def broken(r):
+        raise OverflowError("cannot convert float infinity to integer")
+
+    monkeypatch.setattr(plots, "estimates_figure", broken)
+    out = tmp_path / "out"
+    assert _reproduce_in_process(out, scenarios["good"], monkeypatch, simulate) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert "figure good_proposed_estimates.png could not be drawn (OverflowError: cannot convert" in err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["good/proposed"]["status"] == "ok" and metrics["good/proposed"]["rms_position_error"] > 0
+    assert metrics["good/proposed"]["figures_not_written"] == {
+        "good_proposed_estimates.png": "OverflowError: cannot convert float infinity to integer"
+    }
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["status"] == "failed" and "good_proposed_position.png" in manifest["files"]
+    assert not (out / "good_proposed_estimates.png").exists() and not list(out.glob(".*partial*"))

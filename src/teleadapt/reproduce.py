@@ -322,6 +322,7 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
     figures: dict[str, list[str]] = {}
     finished: dict[str, list] = {}  # results of a scenario until its comparison figure is drawn
     failed: list[str] = []
+    unplotted: dict[str, str] = {}  # figures that could not be drawn, and why
     done = 0.0
 
     def publish(status: str) -> None:
@@ -363,8 +364,12 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
                     finished.setdefault(sc.name, []).append(r)
                 if sum(k.startswith(f"{sc.name}/") for k in metrics) == len(sc.controllers) and finished.get(sc.name):
                     name = f"{sc.name}_comparison.png"
-                    folder.save_figure(name, plots.comparison_figure(finished.pop(sc.name)))
-                    figures[f"{sc.name} (comparison)"] = [name]
+                    why = _save_figure(folder, name, plots.comparison_figure, finished.pop(sc.name))
+                    if why is None:
+                        figures[f"{sc.name} (comparison)"] = [name]
+                    else:
+                        unplotted[name] = why
+                unplotted.update(metrics[key].get("figures_not_written", {}))
                 publish("running")
     except KeyboardInterrupt:
         publish("interrupted")
@@ -373,13 +378,23 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
             f"\nteleadapt: interrupted; {len(metrics)} of {len(runs)} runs are kept in {folder.path}", file=sys.stderr
         )
         return 130
-    publish("failed" if failed else "complete")
+    except BaseException:  # a fault of teleadapt itself: the folder must not claim to be running
+        publish("failed")
+        raise
+    publish("failed" if failed or unplotted else "complete")
+    if unplotted:
+        print(
+            f"teleadapt: {len(unplotted)} figure(s) could not be drawn ({', '.join(unplotted)}); every run's data "
+            f"and metrics are in {folder.path} (a run's figures not drawn, and why: figures_not_written)",
+            file=sys.stderr,
+        )
     if failed:
         print(
             f"teleadapt: {len(failed)} of {len(runs)} runs failed ({', '.join(failed)}); every run is in "
             f"{folder.path}, the failed ones marked in metrics.json and report.md",
             file=sys.stderr,
         )
+    if failed or unplotted:
         return 1
     if not quiet:
         print(f"teleadapt: wrote {len(runs)} runs, metrics.json and report.md to {folder.path}")
@@ -387,7 +402,10 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
 
 
 def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list[str]]:
-    """One run's CSV, figures and metrics entry (``r`` may be partial, or None if nothing was recorded)."""
+    """One run's data files, metrics entry and figures, in that order (``r`` may be partial, or None if nothing
+    was recorded); a figure that cannot be drawn is listed with why under ``figures_not_written``."""
+    import numpy as np
+
     stem = f"{sc.name}_{ctrl}"
     files: list[str] = []
     entry: dict = {"status": "ok" if failure is None else "failed"}
@@ -398,18 +416,37 @@ def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list
     for fmt in folder.formats:
         folder.write_result(f"{stem}.{fmt}", r, fmt)
         files.append(f"{stem}.{fmt}")
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run's metrics may overflow to inf
+        entry.update(summary(r))
+    entry["samples"] = int(r.t.size)
+    entry["end_time_s"] = float(r.t[-1])
     figs = [("position", plots.position_figure), ("estimates", plots.estimates_figure)]
     if any(sc.master.interaction.active) or any(sc.slave.interaction.active):
         figs.append(("force", plots.force_figure))
     if "contact_s" in r.signals:
         figs.append(("contact", plots.contact_figure))
     for tag, make in figs:
-        folder.save_figure(f"{stem}_{tag}.png", make(r))
-        files.append(f"{stem}_{tag}.png")
-    entry.update(summary(r))
-    entry["samples"] = int(r.t.size)
-    entry["end_time_s"] = float(r.t[-1])
+        why = _save_figure(folder, f"{stem}_{tag}.png", make, r)
+        if why is None:
+            files.append(f"{stem}_{tag}.png")
+        else:
+            entry.setdefault("figures_not_written", {})[f"{stem}_{tag}.png"] = why
     return entry, files
+
+
+def _save_figure(folder, name: str, make, data) -> str | None:
+    """Draw ``make(data)`` into ``name``; None when written, else why not (one line; nothing else is lost).
+
+    The figures are drawn from any data (:mod:`teleadapt.analysis.plots` clips what it cannot plot), so a
+    failure here is a fault in drawing; the run's data files and metrics are written before its figures."""
+    try:
+        folder.save_figure(name, make(data))
+    except Exception as exc:
+        folder.remove_partials()
+        why = f"{type(exc).__name__}: {exc}"
+        print(f"teleadapt: figure {name} could not be drawn ({why})", file=sys.stderr)
+        return why
+    return None
 
 
 @contextlib.contextmanager

@@ -2,7 +2,8 @@
 
 Each function takes results and returns a :class:`matplotlib.figure.Figure`; saving is the caller's.
 Values are in the run's task unit (``meta["task_unit"]``: m, or px in image space); titles are wrapped to
-the figure's width.  Every function accepts a short run (one or two samples, e.g. a run that failed).
+the figure's width.  Every function accepts a short run (one or two samples, e.g. a run that failed) and any
+finite or infinite data: values beyond :data:`PLOT_LIMIT` are drawn at it, and the panel says so.
 """
 
 from __future__ import annotations
@@ -18,10 +19,40 @@ import numpy as np
 from ..sim.result import force_unit
 from .metrics import contact_events, display_unit, environment_force, settling_threshold, transparency_error
 
-__all__ = ["position_figure", "force_figure", "estimates_figure", "comparison_figure", "fit_title"]
+__all__ = [
+    "position_figure",
+    "force_figure",
+    "estimates_figure",
+    "comparison_figure",
+    "contact_figure",
+    "fit_title",
+    "PLOT_LIMIT",
+]
 
 #: Part of the figure width a title may take.
 _TITLE_WIDTH = 0.95
+
+#: Largest magnitude drawn, in the signal's own unit; a value beyond it (or infinite) is drawn at it and the
+#: panel notes it.  Matplotlib's tick and layout arithmetic overflows on finite data far below float64's
+#: 1.8e308: a log axis from 1 to 1e250 (``OverflowError``), a linear one near 1e308 (``ValueError``).  Only a
+#: run that has diverged gets there, and its numbers stay exact in its data files.
+PLOT_LIMIT = 1e100
+#: Smallest value drawn on a log axis (``V``): zero and anything below are drawn at it.
+LOG_FLOOR = 1e-100
+#: The note on a panel with clipped values.
+CLIPPED_NOTE = f"values beyond ±{PLOT_LIMIT:g} clipped"
+
+
+def _plottable(ax, data, floor: float | None = None) -> np.ndarray:
+    """``data`` within ``[-PLOT_LIMIT, PLOT_LIMIT]`` (``[floor, PLOT_LIMIT]`` for a log axis), NaN kept; a
+    value clipped at the top gets :data:`CLIPPED_NOTE` on ``ax`` (once)."""
+    data = np.asarray(data, dtype=float)
+    low = -PLOT_LIMIT if floor is None else floor
+    with np.errstate(invalid="ignore"):
+        beyond = bool(np.any(np.abs(data) > PLOT_LIMIT))
+    if beyond and not any(t.get_text() == CLIPPED_NOTE for t in ax.texts):
+        ax.text(0.01, 0.97, CLIPPED_NOTE, transform=ax.transAxes, va="top", fontsize="small", color="C3")
+    return np.clip(data, low, PLOT_LIMIT)
 
 
 def fit_title(fig, text: str):
@@ -59,7 +90,7 @@ def _per_axis(axs, r, curves, quantity: str, unit: str) -> None:
     names = _task_names(r, curves[0][0].shape[1])
     for i, ax in enumerate(axs):
         for data, style, label in curves:
-            ax.plot(r.t, data[:, i], style, label=label)
+            ax.plot(r.t, _plottable(ax, data[:, i]), style, label=label)
         ax.set_ylabel(f"{names[i]}{quantity} [{unit}]")
         ax.grid(True, alpha=0.3)
     axs[0].legend(loc="best")
@@ -93,7 +124,7 @@ def force_figure(r):
     _per_axis(axs[:m], r, curves, " force", unit)
     e_f = transparency_error(r)
     for name, column in zip(_task_names(r, m), e_f.T, strict=False):
-        axs[m].plot(r.t, column, label=name)
+        axs[m].plot(r.t, _plottable(axs[m], column), label=name)
     axs[m].set_ylabel(f"$e_f = f_h - f_{{env}}$ [{unit}]")
     axs[m].grid(True, alpha=0.3)
     axs[m].legend(loc="best")
@@ -110,10 +141,10 @@ def contact_figure(r):
     curves = [(r["x_m"], "-", "master $x_m$"), (r["x_s"], "--", "slave $x_s$")]
     _per_axis(axs[:m], r, curves, "", _unit(r))
     for name, column in zip(_task_names(r, m), r["f_e"].T, strict=False):
-        axs[m].plot(r.t, column, label=f"$f_e$ {name}")
+        axs[m].plot(r.t, _plottable(axs[m], column), label=f"$f_e$ {name}")
     axs[m].set_ylabel("contact force [N]")
     axs[m].legend(loc="best")
-    axs[m + 1].plot(r.t, 1e3 * r["wall_x_s"][:, 0], color="k")
+    axs[m + 1].plot(r.t, _plottable(axs[m + 1], 1e3 * r["wall_x_s"][:, 0]), color="k")
     axs[m + 1].set_ylabel("wall [mm]")
     touching = r["contact_s"][:, 0] > 0.5
     for ax in axs:
@@ -131,11 +162,11 @@ def estimates_figure(r):
     fig, axs = _stacked(2)
     names = r.meta["theta_k_names"]
     for j, name in enumerate(names):
-        axs[0].plot(r.t, r["theta_hat_mk"][:, j], label=f"master $\\hat{{{name}}}$")
-        axs[0].plot(r.t, r["theta_hat_sk"][:, j], "--", label=f"slave $\\hat{{{name}}}$")
+        axs[0].plot(r.t, _plottable(axs[0], r["theta_hat_mk"][:, j]), label=f"master $\\hat{{{name}}}$")
+        axs[0].plot(r.t, _plottable(axs[0], r["theta_hat_sk"][:, j]), "--", label=f"slave $\\hat{{{name}}}$")
     axs[0].set_ylabel(f"kinematic estimate [{_unit(r)}]")
     axs[0].legend(loc="best", ncol=2)
-    axs[1].semilogy(r.t, np.maximum(r["V"][:, 0], 1e-300))
+    axs[1].semilogy(r.t, _plottable(axs[1], r["V"][:, 0], floor=LOG_FLOOR))
     axs[1].set_ylabel("V [J]")
     for ax in axs:
         ax.grid(True, alpha=0.3)
@@ -151,7 +182,9 @@ def comparison_figure(results):
     threshold = settling_threshold(unit, first.meta.get("settling_threshold"))
     fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
     for r in results:
-        ax.semilogy(r.t, np.maximum(r.position_error, 1e-12), label=r.meta["controller"])
+        with np.errstate(over="ignore"):  # ||x_m - x_s|| of a diverged run may overflow to inf
+            error = r.position_error
+        ax.semilogy(r.t, _plottable(ax, error, floor=1e-12), label=r.meta["controller"])
     scale, shown = display_unit(unit)
     ax.axhline(threshold, color="k", lw=0.8, ls=":", label=f"{threshold * scale:g} {shown}")
     ax.set_xlabel("time [s]")
