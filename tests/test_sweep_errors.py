@@ -54,6 +54,49 @@ def test_duplicate_controllers_in_the_scenario_file(tmp_path, capsys):
     )
 
 
+# -- what the batch engine cannot run ---------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "scenario, because, instead",
+    [
+        (
+            "delay_free_motion",
+            "delay_free_motion cannot be swept: its [channel] delays, jitters or drops messages (delay_ms = 200, "
+            "delay_ms_slave_to_master = 200), and the batch engine has the one-sample channel only",
+            "teleadapt reproduce --scenario delay_free_motion",
+        ),
+        (
+            "make_break_contact",
+            "make_break_contact cannot be swept: it runs on the MuJoCo plant (plant.kind = 'mujoco'), and the "
+            "batch engine integrates the analytic plant",
+            'plant = "analytic"',
+        ),
+    ],
+    ids=["channel", "mujoco"],
+)
+def test_a_scenario_the_batch_cannot_run_is_refused_before_anything_starts(
+    tmp_path, capsys, scenario, because, instead
+):
+    start = time.monotonic()
+    line = _refused(capsys, [scenario, *QUICK, "--out", str(tmp_path / "o")])
+    assert line.startswith(f"teleadapt sweep: {because}; "), line
+    assert instead in line
+    assert time.monotonic() - start < 10  # no cluster was started
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_varied_channel_the_batch_cannot_run_is_refused_naming_the_run(tmp_path, capsys):
+    path = tmp_path / "ideal_channel.toml"
+    path.write_text(builtin_path("rehab_experiment").read_text(encoding="utf-8") + "\n[channel]\ndelay_ms = 0.0\n")
+    args = [str(path), "--vary", "channel.delay_ms=list(0,20)", "--duration", "0.05", "--quiet"]
+    line = _refused(capsys, [*args, "--out", str(tmp_path / "o")])
+    assert line.startswith(
+        "teleadapt sweep: run 1 (channel.delay_ms = 20) cannot be swept: its [channel] delays, jitters or drops "
+        "messages (delay_ms = 20, delay_ms_slave_to_master = 20), and the batch engine has the one-sample channel "
+        f"only; run it with teleadapt reproduce --scenario on a copy of {path} with these values"
+    ), line
+    assert not (tmp_path / "o").exists()
+
+
 # -- the scheduler address --------------------------------------------------------------------------------
 FORM = "expected SCHEME://HOST:PORT such as tcp://10.0.0.5:8786, with SCHEME one of tcp, tls, ws, wss, ucx, inproc"
 

@@ -61,6 +61,7 @@ __all__ = [
     "run_batch",
     "side_buffer",
     "side_module",
+    "why_not_batched",
     "simulate_compiled",
 ]
 
@@ -420,6 +421,29 @@ class BatchJob:
         return metrics
 
 
+def why_not_batched(sc) -> str | None:
+    """Why the batch loop (:func:`run_batch`) cannot run scenario ``sc``, as a clause naming the scenario's
+    fields (None: it can).  The batch loop integrates the analytic plant and passes messages through the
+    one-sample channel only: each run is one thread's straight loop, with no queue of messages in flight."""
+    if sc.plant.kind != "analytic":
+        return (
+            f"it runs on the MuJoCo plant (plant.kind = {sc.plant.kind!r}), and the batch engine integrates the "
+            "analytic plant"
+        )
+    if not sc.channel.ideal:
+        given = {k: v for k, v in dataclasses.asdict(sc.channel).items() if k in _CHANNEL_TERMS and v}
+        shown = ", ".join(f"{k} = {v:g}" for k, v in given.items())
+        return (
+            f"its [channel] delays, jitters or drops messages ({shown}), and the batch engine has the one-sample "
+            "channel only"
+        )
+    return None
+
+
+#: The fields of a ``[channel]`` that make it more than the one-sample channel.
+_CHANNEL_TERMS = ("delay_ms", "delay_ms_slave_to_master", "variation_ms", "jitter_ms", "loss")
+
+
 def prepare_batch(scenarios, controller: str, *, duration: float | None = None) -> BatchJob:
     """Pack many runs of one structure for :meth:`BatchJob.run` (see :func:`run_batch`)."""
 
@@ -431,10 +455,10 @@ def prepare_batch(scenarios, controller: str, *, duration: float | None = None) 
     loop = None
     rows_m, rows_s = [], []
     for sc in scenarios:
-        if not sc.channel.ideal:
+        why = why_not_batched(sc)
+        if why is not None:
             raise ValueError(
-                f"{sc.name}: a batch has the one-sample channel only, and this scenario's [channel] delays or "
-                "drops messages; run it with simulate_compiled"
+                f"{sc.name}: a batch cannot run this scenario: {why}; run it alone with teleadapt.simulate"
             )
         if (sc.timing, sc.master.robot, sc.slave.robot, sc.gravity, sc.parameterization) != (
             first.timing,

@@ -115,7 +115,7 @@ def handle(args) -> int:
 def _sweep(args) -> int:
     import math
 
-    from .spec import SweepError, base_document, check_runs, check_scheduler_address, make_plan
+    from .spec import SweepError, base_document, check_batched, check_runs, check_scheduler_address, make_plan
 
     if args.scheduler is not None:  # its form now; whether it answers once everything else is checked
         check_scheduler_address(args.scheduler)
@@ -138,13 +138,14 @@ def _sweep(args) -> int:
         raise SweepError(f"cannot read the scenario {args.scenario!r}: {str(exc).split(': ', 1)[-1]}{hint}") from None
     requested = None if args.controllers is None else [c for a in args.controllers for c in a.split(",") if c]
     base = base_document(text, controllers=requested, duration=args.duration, base_dir=path.parent)
+    sc = parse_scenario(base)
+    check_batched(sc, sc.name, f"teleadapt reproduce --scenario {args.scenario}")
     plan = make_plan(args.vary, base, runs=args.runs, seed=args.seed)
     if args.duration is not None and "duration" in plan.names:
         raise SweepError("--duration and --vary duration=... contradict each other; give one of them")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise SweepError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
-    check_runs(plan, base)
-    sc = parse_scenario(base)
+    check_runs(plan, base, args.scenario)
     controllers = tuple(sc.controllers)
     estimate = _check_cost(sc, plan, controllers, max_hours)
     if not args.quiet:

@@ -47,6 +47,7 @@ __all__ = [
     "SCHEDULER_SCHEMES",
     "apply_values",
     "base_document",
+    "check_batched",
     "check_runs",
     "check_scheduler_address",
     "leaf_paths",
@@ -378,18 +379,39 @@ def _check_sweep_samples(sc, field: str = "duration") -> None:
         )
 
 
-def check_runs(plan: Plan, base: dict) -> None:
-    """Validate the scenario of every run with the schema, before anything runs or is written."""
+def check_batched(sc, who: str, rerun: str) -> None:
+    """A :class:`SweepError` when the batch engine cannot run ``sc``
+    (:func:`teleadapt.fast.engine.why_not_batched`), saying why and what to use instead: ``who`` names it
+    (the scenario, or one run), ``rerun`` says how ``teleadapt reproduce`` would run it."""
+    from ..fast.engine import why_not_batched
+
+    why = why_not_batched(sc)
+    if why is None:
+        return
+    copy = 'plant = "analytic" (a wall then is a penalty wall)' if sc.plant.kind != "analytic" else "no [channel]"
+    raise SweepError(
+        f"{who} cannot be swept: {why}; run it with {rerun} (one run at a time, on any plant and channel), "
+        f"or sweep a copy of the scenario with {copy}"
+    )
+
+
+def check_runs(plan: Plan, base: dict, scenario: str = "SCENARIO") -> None:
+    """Validate the scenario of every run with the schema, and check that the batch engine can run it
+    (:func:`check_batched`; ``scenario``: how the user gave the scenario, a name or a file), before anything
+    runs or is written."""
     from ..scenarios.schema import ScenarioError, parse_scenario
 
     for run_id in range(plan.n_runs):
+        values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(plan.names, plan.values[run_id], strict=True))
         try:
-            _check_sweep_samples(parse_scenario(plan.document(base, run_id)))
+            sc = parse_scenario(plan.document(base, run_id))
+            _check_sweep_samples(sc)
         except ScenarioError as exc:
-            values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(plan.names, plan.values[run_id], strict=True))
             raise SweepError(
                 f"run {run_id} ({values}) is not a valid scenario: {exc.field}: {str(exc).split(': ', 1)[-1]}"
             ) from None
+        rerun = f"teleadapt reproduce --scenario on a copy of {scenario} with these values"
+        check_batched(sc, f"run {run_id} ({values})", rerun)
 
 
 # -- the scheduler address -----------------------------------------------------------------------
