@@ -320,3 +320,57 @@ def test_a_duration_too_long_to_count_samples_is_refused(free_motion):
         r"of free_motion, got 1e\+308 s \(inf samples\)$",
     ):
         with_duration(free_motion, 1e308, field="--duration")
+
+
+# -- numbers and paths the file system or the model cannot take -------------------------------------------
+def _two_link(tmp_path, elbow=1.0, name="arm2.urdf"):
+    return _urdf(
+        tmp_path / name,
+        [("upper_arm", 1.0), ("forearm", 0.8)],
+        [("shoulder", "base", "upper_arm", 0.0), ("elbow_joint", "upper_arm", "forearm", elbow)],
+        tool=0.8,
+    )
+
+
+@pytest.mark.parametrize("command", ["check-model", "init-scenario"])
+def test_a_joint_origin_of_1e300_is_one_line_naming_it(tmp_path, command):
+    """Was: ArithmeticError (the base parameters' residual is nan) after the model was built."""
+    path = _two_link(tmp_path, elbow="1e300")
+    args = ["--out", str(tmp_path / "s.toml")] if command == "init-scenario" else []
+    line = one_line_error(_run(command, str(path), "--task-axes", "xy", *args), command)
+    assert line.endswith("joint 'elbow_joint' origin xyz: |x| must be <= 1000 m (a plausible length), got 1e+300 m"), (
+        line
+    )
+    assert not (tmp_path / "s.toml").exists()
+
+
+@pytest.mark.parametrize("out", ["/proc/teleadapt-test.toml", "/proc/no/such/teleadapt-test.toml", "long"])
+def test_init_scenario_checks_its_out_before_any_work(tmp_path, out):
+    """Was: the start poses, gains and a 46 s check, and then a traceback writing into /proc."""
+    out = str(tmp_path / ("a" * 5000 + ".toml")) if out == "long" else out
+    line = one_line_error(_run("init-scenario", "two_link_planar", "--out", out), "init-scenario")
+    assert line.startswith(f"teleadapt init-scenario: --out {out}: cannot write ")
+    assert line.endswith("; choose another --out")
+
+
+LONG = "a" * 5000
+
+
+@pytest.mark.parametrize("command", ["check-model", "init-scenario"])
+def test_a_robot_path_too_long_for_the_file_system_is_one_line(tmp_path, command):
+    path = tmp_path / f"{LONG}.urdf"
+    args = ["--out", str(tmp_path / "s.toml")] if command == "init-scenario" else []
+    line = one_line_error(_run(command, str(path), *args), command)
+    assert f"cannot use the path {path}: File name too long" in line, line[:300]
+
+
+def test_a_scenario_robot_path_too_long_is_one_line(tmp_path):
+    text = builtin_path("free_motion").read_text(encoding="utf-8")
+    assert 'robot = "two_link_planar"' in text
+    path = tmp_path / "long_robot.toml"
+    path.write_text(text.replace('robot = "two_link_planar"', f'robot = "{LONG}.urdf"', 1))
+    line = one_line_error(_run("reproduce", "--scenario", str(path), "--out", str(tmp_path / "o")), "reproduce")
+    assert f"robot: cannot use the path {tmp_path / LONG}.urdf: File name too long" in line, line[:300]
+    line = one_line_error(_run("sweep", f"{tmp_path / LONG}.toml", "--vary", "gains.alpha=list(1)"), "sweep")
+    assert line.startswith(f"teleadapt sweep: cannot read the scenario '{tmp_path / LONG}.toml': ")
+    assert line.endswith(": File name too long")

@@ -44,8 +44,8 @@ def _check_model(args) -> int:
         if note:
             print(f"teleadapt check-model: {note}", file=sys.stderr, flush=True)
         model = load_model(desc, gravity=args.gravity, parameterization=args.parameterization)
-    except (DescriptionError, URDFError, ParameterizationError, ValueError) as exc:
-        print(f"teleadapt check-model: {exc}", file=sys.stderr)
+    except (DescriptionError, URDFError, ParameterizationError, ValueError, ArithmeticError) as exc:
+        print(f"teleadapt check-model: {exc}", file=sys.stderr)  # ArithmeticError: a model the numbers break
         return 2
     except (RecursionError, MemoryError) as exc:
         print(

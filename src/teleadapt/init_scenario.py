@@ -105,13 +105,37 @@ def add_parser(sub) -> None:
     p.set_defaults(func=handle)
 
 
+def _out_problem(out: Path, force: bool) -> str | None:
+    """Why ``--out`` cannot be written, found before any work (None: it can): a file there without
+    ``--force``, a name the file system refuses (too long, ...), or a folder that cannot be made or written
+    (``/proc``, a read-only file system; probed with a temporary file, removed at once)."""
+    import os
+    import tempfile
+
+    try:
+        if out.exists() and not force:
+            return f"--out: {out} exists; choose another file or add --force"
+        where = out.parent
+        while not where.exists() and where.parent != where:  # the nearest folder that exists
+            where = where.parent
+        if not where.is_dir():
+            return f"--out {out}: cannot write in {where}, which is not a folder; choose another --out"
+        fd, probe = tempfile.mkstemp(prefix=".teleadapt-probe-", suffix=".toml", dir=where)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return f"--out {out}: cannot write there ({exc.strerror or exc}); choose another --out"
+    return None
+
+
 def handle(args) -> int:
     from .scenarios.errors import ScenarioError
 
     out = Path(args.out)
+    unwritable = _out_problem(out, args.force)
     bad = [
         (out.suffix.lower() != ".toml", f"--out must name a .toml file, got {args.out!r}"),
-        (out.exists() and not args.force, f"--out: {out} exists; choose another file or add --force"),
+        (unwritable is not None, unwritable or ""),
         (not (0.0 < args.margin < 0.9), f"--margin must lie in (0, 0.9), got {args.margin}"),
         (args.tries < 1, f"--tries must be an integer >= 1, got {args.tries}"),
         (not (math.isfinite(args.duration) and args.duration > 0), f"--duration must be > 0 s, got {args.duration}"),

@@ -44,8 +44,12 @@ def load_description(
             )
         return ROBOTS[spec]
     path = Path(spec)
-    if path.suffix.lower() == ".urdf" or path.exists():
-        if not path.exists():
+    try:
+        exists = path.exists()
+    except OSError as exc:  # a name the file system refuses (too long, ...)
+        raise DescriptionError("description", f"cannot use the path {path}: {exc.strerror or exc}") from None
+    if path.suffix.lower() == ".urdf" or exists:
+        if not exists:
             raise DescriptionError("description", f"file not found: {path}")
         return urdf_description(path, uncertain, task_axes=task_axes, tip=tip)
     raise DescriptionError("description", f"{spec!r} is neither a built-in robot ({sorted(ROBOTS)}) nor a URDF file")

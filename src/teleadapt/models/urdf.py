@@ -88,10 +88,12 @@ def _origin(el, where: str):
     o = el.find("origin")
     if o is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    return (
-        _floats(o.get("xyz"), 3, f"{where} origin xyz", (0.0, 0.0, 0.0)),
-        _floats(o.get("rpy"), 3, f"{where} origin rpy", (0.0, 0.0, 0.0)),
-    )
+    xyz = _floats(o.get("xyz"), 3, f"{where} origin xyz", (0.0, 0.0, 0.0))
+    for axis, v in zip("xyz", xyz, strict=True):  # a 1e300 m offset otherwise surfaces as a nan regressor
+        far = implausible(abs(v), "m", lower=False)
+        if far:
+            raise URDFError(f"{where} origin xyz: |{axis}| {far}")
+    return xyz, _floats(o.get("rpy"), 3, f"{where} origin rpy", (0.0, 0.0, 0.0))
 
 
 def _link(el, name: str | None) -> RigidLink:

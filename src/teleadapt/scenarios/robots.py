@@ -77,13 +77,17 @@ def robot_description(
             path = Path(value)
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
-            if path.suffix.lower() != ".urdf" and not path.is_file():
+            try:
+                is_file = path.is_file()
+            except OSError as exc:  # a name the file system refuses (too long, ...)
+                raise ScenarioError(field, f"cannot use the path {path}: {exc.strerror or exc}") from None
+            if path.suffix.lower() != ".urdf" and not is_file:
                 raise ScenarioError(
                     field,
                     f"{value!r} is neither a built-in robot ({', '.join(sorted(ROBOTS))}) nor a URDF file "
                     "(a path ending in .urdf, relative to the scenario file's folder)",
                 )
-            if not path.is_file():
+            if not is_file:
                 raise ScenarioError(
                     field, f"URDF file not found: {path} (a relative path is read from the scenario's folder)"
                 )

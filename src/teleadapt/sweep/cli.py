@@ -134,7 +134,11 @@ def _sweep(args) -> int:
     try:
         text = read_scenario_text(path)
     except ScenarioError as exc:
-        hint = f"; give a scenario file or one of {list(BUILTIN_SCENARIOS)}" if not path.exists() else ""
+        try:
+            missing = not path.exists()
+        except OSError:  # a name the file system refuses (too long, ...): the message says so
+            missing = False
+        hint = f"; give a scenario file or one of {list(BUILTIN_SCENARIOS)}" if missing else ""
         raise SweepError(f"cannot read the scenario {args.scenario!r}: {str(exc).split(': ', 1)[-1]}{hint}") from None
     requested = None if args.controllers is None else [c for a in args.controllers for c in a.split(",") if c]
     base = base_document(text, controllers=requested, duration=args.duration, base_dir=path.parent)
