@@ -123,10 +123,29 @@ def test_matlab_names_are_checked(run, tmp_path, name, rule):
     assert not list(tmp_path.iterdir())  # nothing written, no partial left
 
 
-def test_a_run_named_beyond_matlab_is_refused(run, tmp_path):
+def test_a_run_named_beyond_matlab_gets_a_short_deterministic_struct_name(run, tmp_path):
+    """Was refused: the default run rehab_experiment_frictionless/baseline_nominal is 46 characters."""
+    import hashlib
+
+    import scipy.io
+
+    from teleadapt.sim.result import mat_struct_name
+
+    full = "a_very_long_scenario_name_indeed_proposed"
+    short = f"a_very_long_scenario_nam_{hashlib.sha256(full.encode()).hexdigest()[:6]}"
+    assert mat_struct_name(full) == short and len(short) == 31
+    assert mat_struct_name("free_motion_proposed") == "free_motion_proposed"  # short names are kept
+    assert mat_struct_name("rehab_experiment_frictionless_baseline") != mat_struct_name(
+        "rehab_experiment_frictionless_baseline_nominal"
+    )
     r = Result(run.t, run.signals, {**run.meta, "scenario": "a_very_long_scenario_name_indeed"})
-    with pytest.raises(ValueError, match="'a_very_long_scenario_name_indeed_proposed'.*at most 31"):
-        r.save(tmp_path / "r.mat")
+    path = r.save(tmp_path / "r.mat")
+    doc = scipy.io.loadmat(path, simplify_cells=True)
+    assert [k for k in doc if not k.startswith("__")] == [short]
+    assert doc[short]["meta"]["scenario"] == "a_very_long_scenario_name_indeed"  # the full name is inside
+    assert Result.load(path).meta == r.meta
+    with pytest.raises(ValueError, match="at most 31"):  # a name given explicitly is the user's: checked as is
+        r.save(tmp_path / "r.mat", name=full)
 
 
 def test_unknown_extension(run, tmp_path):
@@ -188,6 +207,21 @@ def test_reproduce_bad_format(tmp_path, value, message):
     assert proc.returncode == 2
     assert proc.stderr.strip() == message
     assert not out.exists()
+
+
+def test_reproduce_mat_shortens_a_long_run_name(tmp_path):
+    """Was: exit 2, '--format mat: MATLAB struct name ... at most 31 allowed', for the default run's names."""
+    import scipy.io
+
+    from teleadapt.sim.result import mat_struct_name
+
+    out = tmp_path / "out"
+    name = "a_scenario_name_too_long_for_matlab"
+    proc = _reproduce("--out", str(out), "--scenario", str(_scenario(tmp_path, name)), "--format", "mat")
+    assert proc.returncode == 0, proc.stderr
+    for ctrl in load_scenario(_scenario(tmp_path, name)).controllers:
+        doc = scipy.io.loadmat(out / f"{name}_{ctrl}.mat", simplify_cells=True)
+        assert [k for k in doc if not k.startswith("__")] == [mat_struct_name(f"{name}_{ctrl}")]
 
 
 def test_reproduce_mat_refuses_a_run_matlab_cannot_name_before_running(tmp_path):

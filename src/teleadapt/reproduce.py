@@ -487,16 +487,17 @@ class ResultsFolder:
     def open(cls, path: Path, formats: tuple[str, ...] = ("csv",), runs: tuple[str, ...] = ()) -> ResultsFolder:
         """Lock ``path`` (created if missing) and clear an earlier reproduce's files; raises FolderError.
 
-        ``formats``: the files of each run's signals (:meth:`write_result`); with ``mat``, every run
-        ``<scenario>_<controller>`` of ``runs`` must be a MATLAB name, checked before anything is written."""
+        ``formats``: the files of each run's signals (:meth:`write_result`); with ``mat``, the struct name of
+        every run ``<scenario>_<controller>`` of ``runs`` (:func:`~teleadapt.sim.result.mat_struct_name`)
+        must be a MATLAB name, checked before anything is written."""
         import fcntl
 
         if "mat" in formats:
-            from .sim.result import check_mat_name
+            from .sim.result import check_mat_name, mat_struct_name
 
             for run in runs:
                 try:
-                    check_mat_name(run, "struct name")
+                    check_mat_name(mat_struct_name(run), "struct name")
                 except ValueError as exc:
                     raise FolderError(f"--format mat: {exc}") from None
 
@@ -593,7 +594,9 @@ class ResultsFolder:
             raise ValueError(f"{name}: a {fmt} file must end in .{fmt}")
         tmp = self._tmp(name)
         if fmt == "mat":
-            result.save(tmp, name=name.removesuffix(".mat"))
+            from .sim.result import mat_struct_name
+
+            result.save(tmp, name=mat_struct_name(name.removesuffix(".mat")))
         else:
             result.save(tmp)
         self._commit(tmp, name)

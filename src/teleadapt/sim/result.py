@@ -20,6 +20,7 @@ __all__ = [
     "signal_units",
     "jsonable",
     "check_mat_name",
+    "mat_struct_name",
 ]
 
 
@@ -120,6 +121,23 @@ def check_mat_name(name: str, what: str = "name") -> str:
     if not _MAT_NAME.fullmatch(name):
         raise ValueError(f"MATLAB {what} {name!r}: may hold only letters, digits and _")
     return name
+
+
+#: Characters of a long name that :func:`mat_struct_name` keeps before its hash.
+_MAT_PREFIX = 24
+
+
+def mat_struct_name(name: str) -> str:
+    """The MATLAB struct name of a run named ``name`` (``<scenario>_<controller>``): ``name`` itself when it
+    has at most 31 characters, else its first 24, ``_`` and the first 6 hexadecimal digits of the SHA-256
+    of the whole name (``rehab_experiment_frictionless_baseline_nominal`` ->
+    ``rehab_experiment_frictio_<6 hex>``): deterministic, within MATLAB's limit, and different for
+    different names; the full names stay in the struct's ``meta`` and in the file's name."""
+    import hashlib
+
+    if len(name) <= _MAT_NAME_MAX:
+        return name
+    return f"{name[:_MAT_PREFIX]}_{hashlib.sha256(name.encode('utf-8')).hexdigest()[:6]}"
 
 
 def jsonable(value):
@@ -283,7 +301,7 @@ class Result:
         """Write this result by the extension of ``path``: ``.csv`` (:meth:`to_csv`: the CSV signals, no
         units or meta), ``.parquet`` (every signal, a ``time`` column and one per component, units,
         parameter names and meta as JSON in the schema metadata under ``teleadapt``) or ``.mat`` (MATLAB v5:
-        one struct ``name``, default ``<scenario>_<controller>``, with ``time``, one field per signal shaped
+        one struct ``name``, default :meth:`mat_name`, with ``time``, one field per signal shaped
         ``(T, k)``, ``units``, ``parameters`` and ``meta`` sub-structs and a ``teleadapt`` JSON string that
         :meth:`load` reads). Atomic: a temporary file renamed into place."""
         path = Path(path)
@@ -303,10 +321,11 @@ class Result:
         return path
 
     def mat_name(self) -> str:
-        """The MATLAB struct name of this run, ``<scenario>_<controller>``, checked (ValueError if invalid)."""
+        """The MATLAB struct name of this run, ``<scenario>_<controller>`` shortened by :func:`mat_struct_name`
+        when longer than 31 characters, checked (ValueError if invalid)."""
         scenario, controller = self.meta.get("scenario"), self.meta.get("controller")
         name = f"{scenario}_{controller}" if scenario and controller else "result"
-        return check_mat_name(name, "struct name")
+        return check_mat_name(mat_struct_name(name), "struct name")
 
     def _write_parquet(self, path: Path) -> None:
         import pyarrow as pa
