@@ -385,3 +385,29 @@ def test_a_figure_that_cannot_be_drawn_keeps_the_metrics_and_marker(tmp_path, sc
     manifest = json.loads((out / MANIFEST).read_text())
     assert manifest["status"] == "failed" and "good_proposed_position.png" in manifest["files"]
     assert not (out / "good_proposed_estimates.png").exists() and not list(out.glob(".*partial*"))
+
+
+def test_a_folder_left_by_a_kill_during_the_first_marker_write_is_recognised(tmp_path, scenarios):
+    """SIGKILL between writing the marker's temporary file and renaming it: the folder holds only the lock and
+    that temporary, and the next reproduce into it takes it as its own (it was refused as foreign)."""
+    out = tmp_path / "out"
+    kill_in_first_write = (
+        "import os, signal, sys\n"
+        "from pathlib import Path\n"
+        "from teleadapt.reproduce import MANIFEST, ResultsFolder\n"
+        "real = os.replace\n"
+        "def replace(src, dst):\n"
+        "    if Path(dst).name == MANIFEST:\n"
+        "        os.kill(os.getpid(), signal.SIGKILL)\n"
+        "    real(src, dst)\n"
+        "os.replace = replace\n"
+        "ResultsFolder.open(Path(sys.argv[1]))\n"
+    )
+    killed = subprocess.run([sys.executable, "-c", kill_in_first_write, str(out)], capture_output=True, timeout=120)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    left = sorted(p.name for p in out.iterdir())
+    assert LOCK in left and len(left) == 2 and ".partial" in left[0] and MANIFEST not in left, left
+    proc = _run("reproduce", "--quiet", "--out", str(out), "--scenario", str(scenarios["good"]))
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((out / MANIFEST).read_text())["status"] == "complete"
+    assert not list(out.glob(".*partial*"))

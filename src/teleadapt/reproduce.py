@@ -36,6 +36,14 @@ __all__ = ["MANIFEST", "LOCK", "add_parser", "handle", "ResultsFolder", "FolderE
 MANIFEST = "teleadapt-results.json"
 #: Held (flock) by the ``reproduce`` writing the folder.
 LOCK = ".teleadapt.lock"
+#: The temporary files of :class:`ResultsFolder` (``.<stem>.<pid>.partial.<ext>``) and of ``Result.save``
+#: inside them (``...partial.<ext>.partial``): what a ``reproduce`` killed mid-write leaves behind.
+_OWN_TEMPORARY = re.compile(r"\..+\.\d+\.partial(\.[^.]+)*")
+
+
+def _own_leftover(name: str) -> bool:
+    """Whether a file named ``name`` is teleadapt's own lock or temporary file (never a user's)."""
+    return name == LOCK or _OWN_TEMPORARY.fullmatch(name) is not None
 
 
 class FolderError(RuntimeError):
@@ -533,9 +541,11 @@ class ResultsFolder:
 
     @staticmethod
     def _manifest_or_empty(path: Path) -> dict | None:
-        """The manifest of an earlier reproduce in ``path``, None if it is empty; FolderError otherwise."""
+        """The manifest of an earlier reproduce in ``path``, None if it is empty or holds nothing but
+        teleadapt's own lock and temporary files (a reproduce killed while writing its first manifest);
+        FolderError otherwise."""
         try:
-            if not any(p.name != LOCK for p in path.iterdir()):
+            if all(_own_leftover(p.name) for p in path.iterdir()):
                 return None
             listed = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
             if listed.get("tool") == "teleadapt reproduce" and isinstance(listed.get("files"), list):
@@ -553,13 +563,10 @@ class ResultsFolder:
     def _clear(cls, path: Path) -> int:
         """Remove what an earlier reproduce wrote here (checked again under the lock)."""
         listed = cls._manifest_or_empty(path)
-        if listed is None:
-            return 0
-        entries = [p for p in path.iterdir() if p.name != LOCK]
-        own = {str(f) for f in listed["files"]} | {MANIFEST, "metrics.json", "report.md"}
+        own = {MANIFEST, "metrics.json", "report.md"} | ({str(f) for f in listed["files"]} if listed else set())
         removed = 0
-        for p in entries:
-            if (p.name in own or ".partial" in p.name) and p.is_file():
+        for p in path.iterdir():
+            if p.name != LOCK and (p.name in own or _own_leftover(p.name)) and p.is_file():
                 p.unlink()
                 removed += 1
         return removed
