@@ -87,6 +87,28 @@ def test_bursty_loss_has_its_rate_and_burst_length():
     assert runs_b.mean() < 1.2
 
 
+@pytest.mark.parametrize("burst", [50.0, 1e6])
+def test_a_burst_longer_than_the_run_still_loses_the_loss_rate(burst):
+    """The chain starts in its stationary state (bad with probability loss), so every packet is lost with
+    probability loss, however short the run; it started good, and with burst 1e6 a 100-sample run lost
+    nothing."""
+    lost = np.array([NetworkChannel(DT, loss=0.2, burst=burst, seed=s).schedule(100, "m") < 0 for s in range(2000)])
+    assert lost.mean() == pytest.approx(0.2, abs=0.05)  # 2000 runs: the standard error is below 0.01
+    assert lost[:, 0].mean() == pytest.approx(0.2, abs=0.05)  # the first packet too
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"burst": 4.0}, r"burst \(4\) is the mean length of a run of lost packets: it needs loss > 0"),
+        ({"loss": 0.9, "burst": 2.0}, r"burst must be >= loss / \(1 - loss\) = 9 packets with loss = 0.9"),
+    ],
+)
+def test_a_burst_the_chain_cannot_honour_is_refused(kw, message):
+    with pytest.raises(ValueError, match=message):
+        NetworkChannel(DT, **kw)
+
+
 def test_schedules_are_seeded_and_do_not_depend_on_the_run_length():
     a = NetworkChannel(DT, delay=0.01, jitter=0.02, loss=0.1, burst=3.0, seed=7)
     b = NetworkChannel(DT, delay=0.01, jitter=0.02, loss=0.1, burst=3.0, seed=7)
@@ -146,6 +168,9 @@ def _doc(name="rehab_experiment"):
         ({"delay_ms": 2e4}, "channel.delay_ms", "<= 10000"),
         ({"loss": 1.0}, "channel.loss", r"\[0, 1\)"),
         ({"burst": 0.5, "loss": 0.1}, "channel.burst", ">= 1"),
+        ({"burst": 4}, "channel.burst", "is given without channel.loss"),
+        ({"burst": 4, "loss": 0.0}, "channel.burst", "is given without channel.loss"),
+        ({"burst": 2, "loss": 0.9}, "channel.burst", "must be >= 9 packets with channel.loss = 0.9"),
         ({"delay_ms": 10, "variation_ms": 20}, "channel.variation_ms", "cannot be negative"),
         ({"delay_ms": 500, "variation_ms": 500, "variation_period_s": 1}, "channel.variation_period_s", "rate"),
         ({"seed": -1}, "channel.seed", "integer >= 0"),
@@ -432,3 +457,14 @@ def test_a_channel_at_another_period_is_refused():
         _run(sc, NetworkChannel(2 * sc.timing.dt, delay=0.01), duration=0.01)
     with pytest.raises(ValueError, match="differs from timing.dt"):
         simulate_compiled(sc, "proposed", duration=0.01, channel=NetworkChannel(2 * sc.timing.dt))
+
+
+def test_reproduce_loss_zero_drops_the_scenarios_bursts():
+    from types import SimpleNamespace
+
+    from teleadapt.reproduce import _with_channel
+
+    sc = load_scenario(builtin_path("rehab_experiment"))
+    sc = dataclasses.replace(sc, channel=ChannelSpec(delay_ms=20.0, delay_ms_slave_to_master=20.0, loss=0.1, burst=4))
+    plain = _with_channel(sc, SimpleNamespace(delay=None, jitter=None, loss=0.0)).channel
+    assert plain.loss == 0.0 and plain.burst is None and plain.delay_ms == 20.0

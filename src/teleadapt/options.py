@@ -1,12 +1,13 @@
-"""Names of the choices a scenario offers, in a module that imports nothing.
+"""Names of the choices a scenario offers, and the ranges both its validation and the simulator apply, in a
+module that imports nothing.
 
 The scenario schema validates against these; the modules that implement them (``control.peb``,
-``sim.closed_loop``) import them from here, so validating a file needs neither.
+``sim.closed_loop``, ``sim.channel``) import them from here, so validating a file needs neither.
 """
 
 from __future__ import annotations
 
-__all__ = ["CONTROLLER_NAMES", "PARAMETERIZATIONS", "PEER_ACCELERATION"]
+__all__ = ["CONTROLLER_NAMES", "PARAMETERIZATIONS", "PEER_ACCELERATION", "burst_minimum"]
 
 #: The controllers a scenario can run: ``proposed`` (Section 3.3: adapts kinematics and dynamics),
 #: ``baseline`` ([6], dynamics only, with a task-space sensor), ``baseline_nominal`` ([6] computing
@@ -22,3 +23,11 @@ PEER_ACCELERATION = ("exact", "filtered", "zero")
 #: ``grouped``: monomials whose regressor columns are proportional merged; ``base``: a base
 #: (identifiable) parameter set, every linear dependence between columns removed.
 PARAMETERIZATIONS = ("paper", "grouped", "base")
+
+
+def burst_minimum(loss: float) -> float:
+    """The shortest mean burst [packets] of a Gilbert-Elliott loss chain with long-run loss rate ``loss``
+    (``0 <= loss < 1``; :class:`teleadapt.sim.channel.NetworkChannel`): ``max(1, loss / (1 - loss))``, since
+    its ``P(good -> bad) = loss / (burst (1 - loss))`` must not exceed 1 (a run of good packets between two
+    bursts is at least one packet long)."""
+    return max(1.0, loss / (1.0 - loss))

@@ -295,7 +295,7 @@ def _with_channel(sc, args):
     if all(v is None for v in given.values()):
         return sc
     table = dataclasses.asdict(sc.channel)
-    if table["burst"] is None:
+    if table["burst"] is None or given["loss"] == 0.0:  # --loss 0: no loss, so no bursts of it either
         del table["burst"]
     if given["delay_ms"] is not None:
         table["delay_ms"] = table["delay_ms_slave_to_master"] = given["delay_ms"]

@@ -25,7 +25,7 @@ from ..interaction.forces import (
     ZeroForce,
 )
 from ..models.description import RobotDescription
-from ..options import CONTROLLER_NAMES, PARAMETERIZATIONS, PEER_ACCELERATION
+from ..options import CONTROLLER_NAMES, PARAMETERIZATIONS, PEER_ACCELERATION, burst_minimum
 from .errors import ScenarioError
 from .robots import robot_description
 
@@ -972,6 +972,19 @@ def parse_channel(t: Any) -> ChannelSpec:
     burst = t.get("burst")
     if burst is not None:
         burst = _number(burst, "channel.burst", low=1.0)
+        if loss == 0.0:
+            raise ScenarioError(
+                "channel.burst",
+                f"is given without channel.loss: burst ({burst:g}) is the mean length of a run of lost packets, "
+                "so give channel.loss in (0, 1) too (the long-run loss rate), or leave burst out",
+            )
+        least = burst_minimum(loss)
+        if burst < least:
+            raise ScenarioError(
+                "channel.burst",
+                f"must be >= {least:g} packets with channel.loss = {loss:g} (loss / (1 - loss): the runs of good "
+                f"packets between bursts, burst (1 - loss) / loss on average, are at least one long), got {burst:g}",
+            )
     seed = t.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError("channel.seed", f"must be an integer >= 0, got {seed!r}")

@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from ..options import burst_minimum
 from .signals import PEER, Message
 
 __all__ = ["CHANNEL_FIELDS", "Channel", "IdealChannel", "NetworkChannel", "OneSampleChannel", "channel_of"]
@@ -126,10 +127,13 @@ class NetworkChannel(Channel):
     receiver holds the last message it received.
 
     Loss: ``loss`` is the probability that a packet is lost, independently (Bernoulli), or, with ``burst``
-    (the mean length of a run of lost packets, >= 1), a Gilbert-Elliott chain: a good state that loses
-    nothing and a bad state that loses everything, with ``P(bad -> good) = 1 / burst`` and ``P(good -> bad)
-    = loss / (burst (1 - loss))``, so that the long-run loss rate is still ``loss``.  The chain starts in
-    the good state.
+    (the mean length of a run of lost packets), a Gilbert-Elliott chain: a good state that loses nothing
+    and a bad state that loses everything, with ``P(bad -> good) = 1 / burst`` and ``P(good -> bad) =
+    loss / (burst (1 - loss))``, whose stationary probability of the bad state is ``loss``.  The chain
+    starts in that stationary distribution (bad with probability ``loss``), so every packet is lost with
+    probability ``loss`` however short the run is against the burst (starting good, a burst far longer
+    than the run lost nothing).  ``P(good -> bad) <= 1`` needs ``burst >= loss / (1 - loss)``: the mean
+    run of good packets, ``burst (1 - loss) / loss``, cannot be shorter than one packet.
 
     Randomness (jitter, loss) is drawn from NumPy generators seeded by ``seed`` and the direction, one
     value per sample and purpose, so a schedule does not depend on how long a run is
@@ -172,8 +176,20 @@ class NetworkChannel(Channel):
                 )
         if not (0.0 <= loss < 1.0):
             raise ValueError(f"loss must lie in [0, 1), got {loss!r}")
-        if burst is not None and not (np.isfinite(burst) and burst >= 1.0):
-            raise ValueError(f"burst must be a mean burst length >= 1 packet, got {burst!r}")
+        if burst is not None:
+            least = burst_minimum(loss)
+            if not (np.isfinite(burst) and burst >= 1.0):
+                raise ValueError(f"burst must be a mean burst length >= 1 packet, got {burst!r}")
+            if loss == 0.0:
+                raise ValueError(
+                    f"burst ({burst:g}) is the mean length of a run of lost packets: it needs loss > 0 "
+                    "(the long-run loss rate), or leave burst out"
+                )
+            if burst < least:
+                raise ValueError(
+                    f"burst must be >= loss / (1 - loss) = {least:g} packets with loss = {loss:g} (the runs of "
+                    f"good packets between bursts, burst (1 - loss) / loss, are at least one long), got {burst:g}"
+                )
         self.dt = float(dt)
         self.delay = {"m": float(delay), "s": float(back)}
         self.variation = float(variation)
@@ -194,7 +210,7 @@ class NetworkChannel(Channel):
         """Delivery offsets [samples] of the messages sent at samples ``0 .. samples - 1`` by ``sender_tag``:
         ``d_k >= 1``, or -1 where the packet is lost."""
         tag_index = 0 if sender_tag == "m" else 1
-        seeds = np.random.SeedSequence([self.seed, tag_index]).spawn(2)
+        seeds = np.random.SeedSequence([self.seed, tag_index]).spawn(3)  # jitter, loss, the chain's start
         t = np.arange(samples) * self.dt
         T = np.full(samples, self.delay[sender_tag])
         if self.variation > 0.0:
@@ -210,7 +226,7 @@ class NetworkChannel(Channel):
                 p_bg = 1.0 / self.burst
                 p_gb = self.loss * p_bg / (1.0 - self.loss)
                 lost = np.zeros(samples, bool)
-                bad = False
+                bad = bool(np.random.default_rng(seeds[2]).random() < self.loss)  # the stationary state
                 for k in range(samples):  # the state this packet is sent in, then the transition
                     lost[k] = bad
                     bad = (u[k] >= p_bg) if bad else (u[k] < p_gb)
