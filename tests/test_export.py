@@ -2,6 +2,7 @@
 ``teleadapt reproduce --format``."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -32,6 +33,27 @@ def test_csv_round_trip_is_exact(run, tmp_path):
     back = Result.load(path)
     _same_numbers(back, run, CSV_SIGNALS)
     assert back.meta == {}  # a CSV keeps numbers only
+
+
+@pytest.mark.parametrize("cut", ["in_a_number", "after_a_comma", "a_short_row"])
+def test_a_truncated_csv_is_refused_naming_the_file_and_line(run, tmp_path, cut):
+    """Was: loaded without error (the last number cut short), or a bare float or NumPy error naming neither
+    the file nor the line."""
+    text = run.save(tmp_path / "r.csv").read_text()
+    lines = text.splitlines(keepends=True)
+    last = lines[-1].rstrip("\n")
+    if cut == "in_a_number":  # every field there, the last one cut short: only the missing newline tells
+        broken = "".join(lines[:-1]) + last[:-3]
+    elif cut == "after_a_comma":
+        broken = "".join(lines[:-1]) + last[: last.index(",", len(last) // 2) + 1]
+    else:  # a row with fewer fields, then the rest of the file
+        broken = "".join(lines[:-2]) + ",".join(lines[-2].split(",")[:5]) + "\n" + lines[-1]
+    path = tmp_path / "broken.csv"
+    path.write_text(broken)
+    row = len(lines) - (1 if cut == "a_short_row" else 0)  # the damaged line, counting from 1
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(path))}: line {row}: ") as info:
+        Result.load(path)
+    assert "truncated" in str(info.value) or "fields" in str(info.value)
 
 
 def test_csv_is_still_what_to_csv_writes(run, tmp_path):

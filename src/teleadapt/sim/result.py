@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import re
@@ -394,12 +395,34 @@ class Result:
 
     @classmethod
     def _read_csv(cls, path: Path) -> Result:
+        """The CSV :meth:`to_csv` wrote; a ValueError naming ``path`` and the line for a file cut short (no
+        final newline: the last row may have lost digits or fields), a row whose field count is not the
+        header's, or a field that is not a number.  (The file records no row count to check against.)"""
         with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
+            text = fh.read()
+        if not text:
+            raise ValueError(f"{path}: empty, not a teleadapt CSV")
+        if not text.endswith("\n"):
+            raise ValueError(
+                f"{path}: line {text.count(chr(10)) + 1}: truncated (the file does not end with a newline, so its "
+                "last row was cut short)"
+            )
+        rows = list(csv.reader(io.StringIO(text)))
         header, body = rows[0], rows[1:]
         if not header or header[0] != "t":
             raise ValueError(f"{path}: not a teleadapt CSV (the first column is {header[:1]}, expected 't')")
-        data = np.array([[float(v) for v in row] for row in body], dtype=float).reshape(len(body), len(header))
+        data = np.empty((len(body), len(header)))
+        for i, row in enumerate(body):  # line i + 2: one row per line, the header on line 1
+            if len(row) != len(header):
+                raise ValueError(
+                    f"{path}: line {i + 2}: has {len(row)} fields, the header has {len(header)} (a truncated or "
+                    "damaged row)"
+                )
+            try:
+                data[i] = [float(v) for v in row]
+            except ValueError:
+                bad = next(v for v in row if not _is_float(v))
+                raise ValueError(f"{path}: line {i + 2}: {bad!r} is not a number") from None
         groups: dict[str, list[int]] = {}
         for j, col in enumerate(header[1:], start=1):
             m = re.fullmatch(r"(.+)_(\d+)", col)
@@ -408,6 +431,14 @@ class Result:
                 raise ValueError(f"{path}: column {col!r} is out of order")
             groups.setdefault(key, []).append(j)
         return cls(data[:, 0].copy(), {key: data[:, idx].copy() for key, idx in groups.items()}, {})
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _format_of(path: Path) -> str:
