@@ -374,3 +374,30 @@ def test_a_scenario_robot_path_too_long_is_one_line(tmp_path):
     line = one_line_error(_run("sweep", f"{tmp_path / LONG}.toml", "--vary", "gains.alpha=list(1)"), "sweep")
     assert line.startswith(f"teleadapt sweep: cannot read the scenario '{tmp_path / LONG}.toml': ")
     assert line.endswith(": File name too long")
+
+
+def test_the_readmes_uncertain_example_works_and_a_partial_choice_says_what_to_do(tmp_path):
+    """The README's example was ["link2.mass", "tool.x"], which fails on any URDF whose other inertial values
+    move something: "row 0 ... term that does not depend on any parameter", and no hint."""
+    import json
+    import re
+    from pathlib import Path
+
+    from checks import expect_scenario_error, raw_scenario
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    names = json.loads(re.search(r"with `uncertain = (\[[^\]]*\])`", readme)[1])
+    path = _two_link(tmp_path)
+    proc = _run("check-model", str(path), "--task-axes", "xy", "--uncertain", *names, "--no-pinocchio")
+    assert proc.returncode == 0 and proc.stdout.rstrip().endswith("all checks passed"), proc.stderr
+    partial = ["forearm.mass", "tool.x"]
+    line = one_line_error(_run("check-model", str(path), "--task-axes", "xy", "--uncertain", *partial), "check-model")
+    assert "with the uncertain values link2_mass, tool_x, row 0 of the model has a term" in line
+    assert "(not every inertial value of link 1 is uncertain)" in line and "--uncertain inertial tool.x" in line
+    doc = raw_scenario("free_motion")
+    for side in ("master", "slave"):
+        doc[side].update(robot=str(path), uncertain=partial, task_axes=[0, 1], believed={"link2_mass": 0.8})
+        for key in ("theta_hat_d0", "theta_hat_k0", "parameters"):
+            doc[side].pop(key, None)
+    doc.pop("parameterization", None)
+    expect_scenario_error(doc, "master.uncertain", '(uncertain = ["inertial", "tool.x"] in a scenario)')

@@ -78,10 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         metavar="NAME",
         default=[],
-        help="URDF values to make uncertain: LINK.mass, LINK.mx|my|mz, LINK.ixx..izz, JOINT.x|y|z, "
-        "tool.x|y|z; LINK is a moving link's URDF name or link1..linkN in chain order, JOINT a "
-        "joint's URDF name (default: every link's inertial values and the non-zero link "
-        "translations)",
+        help="URDF values to make uncertain: the groups inertial, translations, tool, or LINK.mass, "
+        "LINK.mx|my|mz, LINK.ixx..izz, JOINT.x|y|z, tool.x|y|z; LINK is a moving link's URDF name or "
+        "link1..linkN in chain order, JOINT a joint's URDF name (default: inertial tool; every value the "
+        "dynamics depend on must be uncertain, e.g. inertial tool.x)",
     )
     chk.add_argument(
         "--task-axes",

@@ -170,8 +170,9 @@ def load_model(
     spec : str, pathlib.Path or RobotDescription
         A built-in robot name (``sorted(teleadapt.models.model.ROBOTS)``), a URDF file, or a description.
     uncertain : sequence of str, optional
-        URDF only: which values are uncertain parameters (``"link2.mass"``, ``"elbow.x"``); default: every
-        link's inertial parameters and joint offsets.
+        URDF only: which values are uncertain parameters (groups ``"inertial"``, ``"translations"``,
+        ``"tool"``, or names ``"link2.mass"``, ``"elbow.x"``); default: every link's inertial parameters and
+        the tool offset.  Every value the dynamics depend on must be uncertain.
     gravity : float, default 9.81
         Gravitational acceleration [m/s^2] along the robot's gravity direction; ignored (0) for a robot
         without one (a horizontal planar arm).

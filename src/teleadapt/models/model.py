@@ -44,6 +44,7 @@ __all__ = [
     "default_parameterization",
     "initial_joints",
     "numeric_inverse_kinematics",
+    "UncertainSelectionError",
 ]
 
 
@@ -353,7 +354,46 @@ def _numeric_side(desc: RobotDescription, kind: str, gravity: float, active, for
     )
 
 
+class UncertainSelectionError(ParameterizationError):
+    """A chain's choice of uncertain values leaves a part of its model that no parameter carries (its
+    message says which choice works)."""
+
+
+def _selection_hint(desc: RobotDescription, exc: ParameterizationError) -> str:
+    """``exc`` of a chain robot's derivation, with why its uncertain values cannot work and what does."""
+    chosen = ", ".join(desc.parameter_names) or "none"
+    works = (
+        "make every inertial value uncertain, the group inertial (part of the default), e.g. --uncertain "
+        'inertial tool.x (uncertain = ["inertial", "tool.x"] in a scenario)'
+    )
+    if "not linear in the kinematic parameters" in str(exc):
+        return (
+            f"{desc.name}: with the uncertain values {chosen}, {exc.args[0].split(': ', 1)[-1]}: with the joint "
+            "translations known, J qd has a known part J_0 qd beside Y_k theta_k, which only the numeric model "
+            f"takes, and it needs every inertial value uncertain ({numeric_chain_reason(desc)}); {works}, or make "
+            "the translations uncertain too (the group translations)"
+        )
+    return (
+        f"{desc.name}: with the uncertain values {chosen}, {exc}, i.e. the values not declared uncertain leave a "
+        "known part in M qddr + C qdr + G, and the adaptive law needs all of it to be Y_d theta_d "
+        f"({numeric_chain_reason(desc) or 'a value it depends on is known'}); {works}"
+    )
+
+
 def _derive(desc: RobotDescription, kind, gravity, active, force_axes, parameterization, axes_entry=None):
+    try:
+        return _derivation(desc, kind, gravity, active, force_axes, parameterization, axes_entry)
+    except ParameterizationError as exc:
+        if desc.chain is None or not any(m in str(exc) for m in _SELECTION_MESSAGES):  # not the choice's fault
+            raise
+        raise UncertainSelectionError(_selection_hint(desc, exc)) from None
+
+
+#: What :mod:`.regressor` says when a chain's uncertain values leave a known part of ``Y_d`` or ``Y_k``.
+_SELECTION_MESSAGES = ("does not depend on any parameter", "not linear in the kinematic parameters")
+
+
+def _derivation(desc: RobotDescription, kind, gravity, active, force_axes, parameterization, axes_entry=None):
     from .base import base_parameters
 
     arm = desc.build(gravity)

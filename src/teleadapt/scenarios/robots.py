@@ -9,9 +9,10 @@ A scenario names its robot once for both sides (``robot = ...`` at the top) or p
     name = "my_arm"
     dh = [ { d = 0.1, a = 0.0, alpha = 1.5708, mass = 0.3, com = [0, 0, -0.05], inertia = [...] }, ... ]
 
-A URDF or DH robot may add ``uncertain = ["link2.mass", "joint3.x", "tool.x", ...]`` (which values the
-controllers estimate; default: every link's inertial values and every non-zero joint and tool offset,
-see :func:`teleadapt.models.description.urdf_description`) and ``task_axes = [0, 1]`` (tool coordinates
+A URDF or DH robot may add ``uncertain = ["inertial", "joint3.x", "tool.x", ...]`` (which values the
+controllers estimate, groups or names such as ``link2.mass``; default: every link's inertial values and
+the tool offset; every value the dynamics depend on must be among them, see
+:func:`teleadapt.models.description.urdf_description`) and ``task_axes = [0, 1]`` (tool coordinates
 forming the task; default x, y, z).  A URDF robot may add ``tip = "LINK"``: the link whose origin is the
 tool point, the chain running from the root to it (default: the end of the longest chain of revolute
 joints; fixed joints are merged and branches off the chain locked, see

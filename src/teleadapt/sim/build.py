@@ -18,7 +18,7 @@ from ..control.peb import PEBGains, make_controller
 from ..control.robust import BoxProjection, DampedInverse
 from ..control.sampled import SampledPEB
 from ..interaction.forces import ZeroForce
-from ..models.model import SideModel, numeric_inverse_kinematics, side_model
+from ..models.model import SideModel, UncertainSelectionError, numeric_inverse_kinematics, side_model
 from ..models.regressor import ParameterizationError
 from ..scenarios.schema import IMPEDANCE_NAMES, ScenarioError, check_bounds, gain_matrix
 from .closed_loop import ClosedLoop, Side
@@ -49,7 +49,7 @@ def side_models(sc) -> tuple[SideModel, SideModel]:
     """Compiled master/operator and slave/environment models for a scenario."""
     out = []
     wall = sc.plant.wall
-    for spec in (sc.master, sc.slave):
+    for name, spec in (("master", sc.master), ("slave", sc.slave)):
         # a wall the controllers do not model: the slave's model is the robot's alone
         unmodeled = spec.kind == "environment" and wall is not None and not wall.modeled
         try:
@@ -64,6 +64,8 @@ def side_models(sc) -> tuple[SideModel, SideModel]:
                     impedance_axes=None if unmodeled else spec.interaction.axes,
                 )
             )
+        except UncertainSelectionError as exc:
+            raise ScenarioError(f"{name}.uncertain", str(exc)) from None
         except ParameterizationError as exc:
             raise ScenarioError("parameterization", f"{exc}; 'grouped' derives a vector that fits") from None
     return out[0], out[1]
@@ -142,13 +144,23 @@ def _side_values(spec, robot: dict, interaction: dict | None = None) -> dict:
     return values
 
 
+def _robot_alone(desc, side: str) -> SideModel:
+    """The compiled model of ``desc`` alone (no operator or environment terms), as the inverse kinematics and
+    the start checks use it; a ScenarioError naming ``<side>.uncertain`` when its uncertain values leave a part
+    of the model that no parameter carries."""
+    try:
+        return side_model(desc, "environment", active=(False, False, False))
+    except UncertainSelectionError as exc:
+        raise ScenarioError(f"{side}.uncertain", str(exc)) from None
+
+
 def _resolve_start(spec, name: str):
     """The side with both ``q0`` [rad] and ``x0`` [task unit]: inverse kinematics of ``x0`` with the true
     values (the ``elbow`` branch, or from ``ik_seed``), or the task map at ``q0``."""
     desc = spec.robot
     if spec.q0 is not None and spec.x0 is not None:
         return spec
-    mdl = side_model(desc, "environment", active=(False, False, False))
+    mdl = _robot_alone(desc, name)
     p = mdl.parameter_vector(desc.values(spec.parameters))
     if spec.q0 is not None:
         x0 = tuple(float(v) for v in mdl.h(np.asarray(spec.q0, float), p))
@@ -167,7 +179,7 @@ def _check_start_jacobians(desc, tag: str, x0, q0, params: dict, theta_hat_k0) -
     """The true Jacobian at the start pose ``q0`` and the initial estimate ``J(q0, theta_hat_k0)`` must not be
     singular (condition number <= :data:`START_JACOBIAN_CONDITION`).  Uses the compiled model of the robot
     alone, the one the numeric inverse kinematics uses (cached in-process and on disk)."""
-    mdl = side_model(desc, "environment", active=(False, False, False))
+    mdl = _robot_alone(desc, tag)
     q = np.asarray(q0, dtype=float)
     p = mdl.parameter_vector(desc.values(params))
     bound = START_JACOBIAN_CONDITION
