@@ -413,3 +413,55 @@ def test_a_thousand_run_sweep_completes_on_the_embedded_cluster(tmp_path, capsys
     rms = np.array(table.column("rms_position_error").to_pylist())
     assert np.all(rms > 0) and np.unique(rms).size > 1900  # every run really computed with its own values
     assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+
+
+def test_a_killed_scheduler_is_one_line_and_keeps_the_finished_runs(tmp_path):
+    """A real external scheduler and worker; the scheduler SIGKILLed after the first part: one line saying so
+    (it printed two tracebacks of distributed's first), exit 1, the parts kept."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port)]
+        + ["--no-dashboard"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    worker = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1", "--no-dashboard"],
+        env={**os.environ, TEST_DELAY_ENV: "2"},  # every chunk takes >= 2 s on the worker
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "teleadapt.cli", "sweep", "free_motion", "--vary", "gains.alpha=grid(0.1,0.5,8)"]
+    cmd += ["--duration", "0.05", "--chunk-size", "2", "--scheduler", address, "--out", str(out), "--quiet"]
+    try:
+        deadline = time.monotonic() + 60
+        while True:  # the scheduler is up when it accepts a connection
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert time.monotonic() < deadline, "the scheduler did not start"
+            time.sleep(0.2)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        parts = out / "parts"
+        while not (parts.is_dir() and list(parts.glob("part-*.parquet"))):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline + 60, "no part appeared"
+            time.sleep(0.1)
+        scheduler.kill()
+        _, err = proc.communicate(timeout=120)
+    finally:
+        for p in (scheduler, worker):
+            p.kill()
+            p.wait()
+    kept = len(list(parts.glob("part-*.parquet")))
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err, err
+    assert err.strip() == (
+        f"teleadapt sweep: lost the Dask scheduler at {address}; the {2 * kept} finished runs of 8 are kept in "
+        f"{out}; rerun the same command, with a scheduler there, to compute the rest"
+    )
+    assert 1 <= kept < 4 and not (out / "results.parquet").exists()

@@ -127,6 +127,7 @@ def _sweep(args) -> int:
     from ..scenarios.schema import ScenarioError, parse_scenario, read_scenario_text
     from ..sim.cost import DEFAULT_MAX_HOURS
     from .evaluate import METRICS
+    from .runner import SchedulerLost
     from .store import PARTS, Store, chunk_ranges, identity_of
 
     max_hours = DEFAULT_MAX_HOURS if args.max_hours is None else args.max_hours
@@ -217,6 +218,14 @@ def _sweep(args) -> int:
             return 130
         except SweepError:
             raise
+        except SchedulerLost as exc:
+            kept = sum(len(chunks[k]) for k in store.finished_chunks(chunks))
+            print(
+                f"\nteleadapt sweep: {exc}; the {kept} finished runs of {plan.n_runs} are kept in {out}; rerun the "
+                "same command, with a scheduler there, to compute the rest",
+                file=sys.stderr,
+            )
+            return 1
         except Exception as exc:  # a run, the cluster or the disk failed
             print(f"\nteleadapt sweep: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
             print(

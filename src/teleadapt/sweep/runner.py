@@ -28,11 +28,36 @@ import numpy as np
 from .evaluate import METRICS, evaluate
 from .spec import SweepError, Vary, apply_values, check_scheduler_address
 
-__all__ = ["CONNECT_TIMEOUT_S", "TEST_DELAY_ENV", "dask_client", "evaluate_chunk", "run_chunks"]
+__all__ = ["CONNECT_TIMEOUT_S", "TEST_DELAY_ENV", "SchedulerLost", "dask_client", "evaluate_chunk", "run_chunks"]
 
 #: How long to try to reach a ``--scheduler`` [s].
 CONNECT_TIMEOUT_S = 5
 TEST_DELAY_ENV = "TELEADAPT_SWEEP_TEST_DELAY_S"
+
+
+class SchedulerLost(RuntimeError):
+    """The client lost its connection to the Dask scheduler at ``address`` while chunks were running."""
+
+    def __init__(self, address: str):
+        super().__init__(f"lost the Dask scheduler at {address}")
+        self.address = address
+
+
+@contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """``distributed``'s loggers at CRITICAL for the duration: every failure reaches the sweep as an exception,
+    which it reports in one line (:class:`SchedulerLost` for a lost scheduler); without this a scheduler killed
+    midway also printed the client's reconnection attempts as two tracebacks logged at ERROR."""
+    names = [n for n in logging.root.manager.loggerDict if n == "distributed" or n.startswith("distributed.")]
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
 
 
 @contextmanager
@@ -60,15 +85,16 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None) -> I
             ) from None
         except (ValueError, TypeError) as exc:  # e.g. tls:// without a TLS configuration, ucx:// without UCX
             raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
-        try:
-            if not client.scheduler_info().get("workers"):
-                print(
-                    f"teleadapt sweep: the scheduler at {scheduler} has no workers yet; the runs wait for some",
-                    file=sys.stderr,
-                )
-            yield client
-        finally:
-            client.close()
+        with _quiet_distributed():  # up to the client's close: a lost scheduler's reconnection logs there too
+            try:
+                if not client.scheduler_info().get("workers"):
+                    print(
+                        f"teleadapt sweep: the scheduler at {scheduler} has no workers yet; the runs wait for some",
+                        file=sys.stderr,
+                    )
+                yield client
+            finally:
+                client.close()
         return
     n = n_workers or min(2, os.cpu_count() or 1)
     # Ctrl-C is for this process, which stops the workers itself: they start with SIGINT ignored.
@@ -83,10 +109,11 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None) -> I
             signal.signal(signal.SIGINT, previous)
     try:
         client = Client(cluster, set_as_default=False)
-        try:
-            yield client
-        finally:
-            client.close()
+        with _quiet_distributed():
+            try:
+                yield client
+            finally:
+                client.close()
     finally:
         cluster.close()
 
@@ -173,7 +200,11 @@ def run_chunks(
     try:
         for fut in as_completed(futures, loop=client.loop):
             on_chunk(futures[fut], fut.result())
+    except Exception:
+        if client.status != "running":  # not a run's failure: the connection to the scheduler is gone
+            raise SchedulerLost(str(getattr(client.scheduler, "address", None) or "(unknown address)")) from None
+        raise
     finally:
         pending = [f for f in futures if not f.done()]
-        if pending:
+        if pending and client.status == "running":
             client.cancel(pending)
