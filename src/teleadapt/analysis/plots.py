@@ -27,6 +27,7 @@ __all__ = [
     "contact_figure",
     "fit_title",
     "PLOT_LIMIT",
+    "CLIPPED_NOTE",
 ]
 
 #: Part of the figure width a title may take.
