@@ -36,6 +36,14 @@ __all__ = ["MANIFEST", "LOCK", "add_parser", "handle", "ResultsFolder", "FolderE
 MANIFEST = "teleadapt-results.json"
 #: Held (flock) by the ``reproduce`` writing the folder.
 LOCK = ".teleadapt.lock"
+#: The temporary files of :class:`ResultsFolder` (``.<stem>.<pid>.partial.<ext>``) and of ``Result.save``
+#: inside them (``...partial.<ext>.partial``): what a ``reproduce`` killed mid-write leaves behind.
+_OWN_TEMPORARY = re.compile(r"\..+\.\d+\.partial(\.[^.]+)*")
+
+
+def _own_leftover(name: str) -> bool:
+    """Whether a file named ``name`` is teleadapt's own lock or temporary file (never a user's)."""
+    return name == LOCK or _OWN_TEMPORARY.fullmatch(name) is not None
 
 
 class FolderError(RuntimeError):
@@ -321,7 +329,7 @@ def _with_channel(sc, args):
     if all(v is None for v in given.values()):
         return sc
     table = dataclasses.asdict(sc.channel)
-    if table["burst"] is None:
+    if table["burst"] is None or given["loss"] == 0.0:  # --loss 0: no loss, so no bursts of it either
         del table["burst"]
     if given["delay_ms"] is not None:
         table["delay_ms"] = table["delay_ms_slave_to_master"] = given["delay_ms"]
@@ -356,6 +364,7 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
     figures: dict[str, list[str]] = {}
     finished: dict[str, list] = {}  # results of a scenario until its comparison figure is drawn
     failed: list[str] = []
+    unplotted: dict[str, str] = {}  # figures that could not be drawn, and why
     done = 0.0
 
     def publish(status: str) -> None:
@@ -397,8 +406,12 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
                     finished.setdefault(sc.name, []).append(r)
                 if sum(k.startswith(f"{sc.name}/") for k in metrics) == len(sc.controllers) and finished.get(sc.name):
                     name = f"{sc.name}_comparison.png"
-                    folder.save_figure(name, plots.comparison_figure(finished.pop(sc.name)))
-                    figures[f"{sc.name} (comparison)"] = [name]
+                    why = _save_figure(folder, name, plots.comparison_figure, finished.pop(sc.name))
+                    if why is None:
+                        figures[f"{sc.name} (comparison)"] = [name]
+                    else:
+                        unplotted[name] = why
+                unplotted.update(metrics[key].get("figures_not_written", {}))
                 publish("running")
     except KeyboardInterrupt:
         publish("interrupted")
@@ -407,13 +420,23 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
             f"\nteleadapt: interrupted; {len(metrics)} of {len(runs)} runs are kept in {folder.path}", file=sys.stderr
         )
         return 130
-    publish("failed" if failed else "complete")
+    except BaseException:  # a fault of teleadapt itself: the folder must not claim to be running
+        publish("failed")
+        raise
+    publish("failed" if failed or unplotted else "complete")
+    if unplotted:
+        print(
+            f"teleadapt: {len(unplotted)} figure(s) could not be drawn ({', '.join(unplotted)}); every run's data "
+            f"and metrics are in {folder.path} (a run's figures not drawn, and why: figures_not_written)",
+            file=sys.stderr,
+        )
     if failed:
         print(
             f"teleadapt: {len(failed)} of {len(runs)} runs failed ({', '.join(failed)}); every run is in "
             f"{folder.path}, the failed ones marked in metrics.json and report.md",
             file=sys.stderr,
         )
+    if failed or unplotted:
         return 1
     if not quiet:
         print(f"teleadapt: wrote {len(runs)} runs, metrics.json and report.md to {folder.path}")
@@ -421,7 +444,10 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
 
 
 def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list[str]]:
-    """One run's CSV, figures and metrics entry (``r`` may be partial, or None if nothing was recorded)."""
+    """One run's data files, metrics entry and figures, in that order (``r`` may be partial, or None if nothing
+    was recorded); a figure that cannot be drawn is listed with why under ``figures_not_written``."""
+    import numpy as np
+
     stem = f"{sc.name}_{ctrl}"
     files: list[str] = []
     entry: dict = {"status": "ok" if failure is None else "failed"}
@@ -432,18 +458,37 @@ def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list
     for fmt in folder.formats:
         folder.write_result(f"{stem}.{fmt}", r, fmt)
         files.append(f"{stem}.{fmt}")
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run's metrics may overflow to inf
+        entry.update(summary(r))
+    entry["samples"] = int(r.t.size)
+    entry["end_time_s"] = float(r.t[-1])
     figs = [("position", plots.position_figure), ("estimates", plots.estimates_figure)]
     if any(sc.master.interaction.active) or any(sc.slave.interaction.active):
         figs.append(("force", plots.force_figure))
     if "contact_s" in r.signals:
         figs.append(("contact", plots.contact_figure))
     for tag, make in figs:
-        folder.save_figure(f"{stem}_{tag}.png", make(r))
-        files.append(f"{stem}_{tag}.png")
-    entry.update(summary(r))
-    entry["samples"] = int(r.t.size)
-    entry["end_time_s"] = float(r.t[-1])
+        why = _save_figure(folder, f"{stem}_{tag}.png", make, r)
+        if why is None:
+            files.append(f"{stem}_{tag}.png")
+        else:
+            entry.setdefault("figures_not_written", {})[f"{stem}_{tag}.png"] = why
     return entry, files
+
+
+def _save_figure(folder, name: str, make, data) -> str | None:
+    """Draw ``make(data)`` into ``name``; None when written, else why not (one line; nothing else is lost).
+
+    The figures are drawn from any data (:mod:`teleadapt.analysis.plots` clips what it cannot plot), so a
+    failure here is a fault in drawing; the run's data files and metrics are written before its figures."""
+    try:
+        folder.save_figure(name, make(data))
+    except Exception as exc:
+        folder.remove_partials()
+        why = f"{type(exc).__name__}: {exc}"
+        print(f"teleadapt: figure {name} could not be drawn ({why})", file=sys.stderr)
+        return why
+    return None
 
 
 @contextlib.contextmanager
@@ -484,16 +529,17 @@ class ResultsFolder:
     def open(cls, path: Path, formats: tuple[str, ...] = ("csv",), runs: tuple[str, ...] = ()) -> ResultsFolder:
         """Lock ``path`` (created if missing) and clear an earlier reproduce's files; raises FolderError.
 
-        ``formats``: the files of each run's signals (:meth:`write_result`); with ``mat``, every run
-        ``<scenario>_<controller>`` of ``runs`` must be a MATLAB name, checked before anything is written."""
+        ``formats``: the files of each run's signals (:meth:`write_result`); with ``mat``, the struct name of
+        every run ``<scenario>_<controller>`` of ``runs`` (:func:`~teleadapt.sim.result.mat_struct_name`)
+        must be a MATLAB name, checked before anything is written."""
         import fcntl
 
         if "mat" in formats:
-            from .sim.result import check_mat_name
+            from .sim.result import check_mat_name, mat_struct_name
 
             for run in runs:
                 try:
-                    check_mat_name(run, "struct name")
+                    check_mat_name(mat_struct_name(run), "struct name")
                 except ValueError as exc:
                     raise FolderError(f"--format mat: {exc}") from None
 
@@ -529,9 +575,11 @@ class ResultsFolder:
 
     @staticmethod
     def _manifest_or_empty(path: Path) -> dict | None:
-        """The manifest of an earlier reproduce in ``path``, None if it is empty; FolderError otherwise."""
+        """The manifest of an earlier reproduce in ``path``, None if it is empty or holds nothing but
+        teleadapt's own lock and temporary files (a reproduce killed while writing its first manifest);
+        FolderError otherwise."""
         try:
-            if not any(p.name != LOCK for p in path.iterdir()):
+            if all(_own_leftover(p.name) for p in path.iterdir()):
                 return None
             listed = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
             if listed.get("tool") == "teleadapt reproduce" and isinstance(listed.get("files"), list):
@@ -549,13 +597,10 @@ class ResultsFolder:
     def _clear(cls, path: Path) -> int:
         """Remove what an earlier reproduce wrote here (checked again under the lock)."""
         listed = cls._manifest_or_empty(path)
-        if listed is None:
-            return 0
-        entries = [p for p in path.iterdir() if p.name != LOCK]
-        own = {str(f) for f in listed["files"]} | {MANIFEST, "metrics.json", "report.md"}
+        own = {MANIFEST, "metrics.json", "report.md"} | ({str(f) for f in listed["files"]} if listed else set())
         removed = 0
-        for p in entries:
-            if (p.name in own or ".partial" in p.name) and p.is_file():
+        for p in path.iterdir():
+            if p.name != LOCK and (p.name in own or _own_leftover(p.name)) and p.is_file():
                 p.unlink()
                 removed += 1
         return removed
@@ -590,7 +635,9 @@ class ResultsFolder:
             raise ValueError(f"{name}: a {fmt} file must end in .{fmt}")
         tmp = self._tmp(name)
         if fmt == "mat":
-            result.save(tmp, name=name.removesuffix(".mat"))
+            from .sim.result import mat_struct_name
+
+            result.save(tmp, name=mat_struct_name(name.removesuffix(".mat")))
         else:
             result.save(tmp)
         self._commit(tmp, name)

@@ -44,8 +44,12 @@ def load_description(
             )
         return ROBOTS[spec]
     path = Path(spec)
-    if path.suffix.lower() == ".urdf" or path.exists():
-        if not path.exists():
+    try:
+        exists = path.exists()
+    except OSError as exc:  # a name the file system refuses (too long, ...)
+        raise DescriptionError("description", f"cannot use the path {path}: {exc.strerror or exc}") from None
+    if path.suffix.lower() == ".urdf" or exists:
+        if not exists:
             raise DescriptionError("description", f"file not found: {path}")
         return urdf_description(path, uncertain, task_axes=task_axes, tip=tip)
     raise DescriptionError("description", f"{spec!r} is neither a built-in robot ({sorted(ROBOTS)}) nor a URDF file")
@@ -166,8 +170,9 @@ def load_model(
     spec : str, pathlib.Path or RobotDescription
         A built-in robot name (``sorted(teleadapt.models.model.ROBOTS)``), a URDF file, or a description.
     uncertain : sequence of str, optional
-        URDF only: which values are uncertain parameters (``"link2.mass"``, ``"elbow.x"``); default: every
-        link's inertial parameters and joint offsets.
+        URDF only: which values are uncertain parameters (groups ``"inertial"``, ``"translations"``,
+        ``"tool"``, or names ``"link2.mass"``, ``"elbow.x"``); default: every link's inertial parameters and
+        the tool offset.  Every value the dynamics depend on must be uncertain.
     gravity : float, default 9.81
         Gravitational acceleration [m/s^2] along the robot's gravity direction; ignored (0) for a robot
         without one (a horizontal planar arm).

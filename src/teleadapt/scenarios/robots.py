@@ -9,9 +9,10 @@ A scenario names its robot once for both sides (``robot = ...`` at the top) or p
     name = "my_arm"
     dh = [ { d = 0.1, a = 0.0, alpha = 1.5708, mass = 0.3, com = [0, 0, -0.05], inertia = [...] }, ... ]
 
-A URDF or DH robot may add ``uncertain = ["link2.mass", "joint3.x", "tool.x", ...]`` (which values the
-controllers estimate; default: every link's inertial values and every non-zero joint and tool offset,
-see :func:`teleadapt.models.description.urdf_description`) and ``task_axes = [0, 1]`` (tool coordinates
+A URDF or DH robot may add ``uncertain = ["inertial", "joint3.x", "tool.x", ...]`` (which values the
+controllers estimate, groups or names such as ``link2.mass``; default: every link's inertial values and
+the tool offset; every value the dynamics depend on must be among them, see
+:func:`teleadapt.models.description.urdf_description`) and ``task_axes = [0, 1]`` (tool coordinates
 forming the task; default x, y, z).  A URDF robot may add ``tip = "LINK"``: the link whose origin is the
 tool point, the chain running from the root to it (default: the end of the longest chain of revolute
 joints; fixed joints are merged and branches off the chain locked, see
@@ -77,13 +78,17 @@ def robot_description(
             path = Path(value)
             if not path.is_absolute() and base_dir is not None:
                 path = base_dir / path
-            if path.suffix.lower() != ".urdf" and not path.is_file():
+            try:
+                is_file = path.is_file()
+            except OSError as exc:  # a name the file system refuses (too long, ...)
+                raise ScenarioError(field, f"cannot use the path {path}: {exc.strerror or exc}") from None
+            if path.suffix.lower() != ".urdf" and not is_file:
                 raise ScenarioError(
                     field,
                     f"{value!r} is neither a built-in robot ({', '.join(sorted(ROBOTS))}) nor a URDF file "
                     "(a path ending in .urdf, relative to the scenario file's folder)",
                 )
-            if not path.is_file():
+            if not is_file:
                 raise ScenarioError(
                     field, f"URDF file not found: {path} (a relative path is read from the scenario's folder)"
                 )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import re
@@ -20,6 +21,7 @@ __all__ = [
     "signal_units",
     "jsonable",
     "check_mat_name",
+    "mat_struct_name",
 ]
 
 
@@ -120,6 +122,23 @@ def check_mat_name(name: str, what: str = "name") -> str:
     if not _MAT_NAME.fullmatch(name):
         raise ValueError(f"MATLAB {what} {name!r}: may hold only letters, digits and _")
     return name
+
+
+#: Characters of a long name that :func:`mat_struct_name` keeps before its hash.
+_MAT_PREFIX = 24
+
+
+def mat_struct_name(name: str) -> str:
+    """The MATLAB struct name of a run named ``name`` (``<scenario>_<controller>``): ``name`` itself when it
+    has at most 31 characters, else its first 24, ``_`` and the first 6 hexadecimal digits of the SHA-256
+    of the whole name (``rehab_experiment_frictionless_baseline_nominal`` ->
+    ``rehab_experiment_frictio_<6 hex>``): deterministic, within MATLAB's limit, and different for
+    different names; the full names stay in the struct's ``meta`` and in the file's name."""
+    import hashlib
+
+    if len(name) <= _MAT_NAME_MAX:
+        return name
+    return f"{name[:_MAT_PREFIX]}_{hashlib.sha256(name.encode('utf-8')).hexdigest()[:6]}"
 
 
 def jsonable(value):
@@ -283,7 +302,7 @@ class Result:
         """Write this result by the extension of ``path``: ``.csv`` (:meth:`to_csv`: the CSV signals, no
         units or meta), ``.parquet`` (every signal, a ``time`` column and one per component, units,
         parameter names and meta as JSON in the schema metadata under ``teleadapt``) or ``.mat`` (MATLAB v5:
-        one struct ``name``, default ``<scenario>_<controller>``, with ``time``, one field per signal shaped
+        one struct ``name``, default :meth:`mat_name`, with ``time``, one field per signal shaped
         ``(T, k)``, ``units``, ``parameters`` and ``meta`` sub-structs and a ``teleadapt`` JSON string that
         :meth:`load` reads). Atomic: a temporary file renamed into place."""
         path = Path(path)
@@ -303,10 +322,11 @@ class Result:
         return path
 
     def mat_name(self) -> str:
-        """The MATLAB struct name of this run, ``<scenario>_<controller>``, checked (ValueError if invalid)."""
+        """The MATLAB struct name of this run, ``<scenario>_<controller>`` shortened by :func:`mat_struct_name`
+        when longer than 31 characters, checked (ValueError if invalid)."""
         scenario, controller = self.meta.get("scenario"), self.meta.get("controller")
         name = f"{scenario}_{controller}" if scenario and controller else "result"
-        return check_mat_name(name, "struct name")
+        return check_mat_name(mat_struct_name(name), "struct name")
 
     def _write_parquet(self, path: Path) -> None:
         import pyarrow as pa
@@ -375,12 +395,34 @@ class Result:
 
     @classmethod
     def _read_csv(cls, path: Path) -> Result:
+        """The CSV :meth:`to_csv` wrote; a ValueError naming ``path`` and the line for a file cut short (no
+        final newline: the last row may have lost digits or fields), a row whose field count is not the
+        header's, or a field that is not a number.  (The file records no row count to check against.)"""
         with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
+            text = fh.read()
+        if not text:
+            raise ValueError(f"{path}: empty, not a teleadapt CSV")
+        if not text.endswith("\n"):
+            raise ValueError(
+                f"{path}: line {text.count(chr(10)) + 1}: truncated (the file does not end with a newline, so its "
+                "last row was cut short)"
+            )
+        rows = list(csv.reader(io.StringIO(text)))
         header, body = rows[0], rows[1:]
         if not header or header[0] != "t":
             raise ValueError(f"{path}: not a teleadapt CSV (the first column is {header[:1]}, expected 't')")
-        data = np.array([[float(v) for v in row] for row in body], dtype=float).reshape(len(body), len(header))
+        data = np.empty((len(body), len(header)))
+        for i, row in enumerate(body):  # line i + 2: one row per line, the header on line 1
+            if len(row) != len(header):
+                raise ValueError(
+                    f"{path}: line {i + 2}: has {len(row)} fields, the header has {len(header)} (a truncated or "
+                    "damaged row)"
+                )
+            try:
+                data[i] = [float(v) for v in row]
+            except ValueError:
+                bad = next(v for v in row if not _is_float(v))
+                raise ValueError(f"{path}: line {i + 2}: {bad!r} is not a number") from None
         groups: dict[str, list[int]] = {}
         for j, col in enumerate(header[1:], start=1):
             m = re.fullmatch(r"(.+)_(\d+)", col)
@@ -389,6 +431,14 @@ class Result:
                 raise ValueError(f"{path}: column {col!r} is out of order")
             groups.setdefault(key, []).append(j)
         return cls(data[:, 0].copy(), {key: data[:, idx].copy() for key, idx in groups.items()}, {})
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _format_of(path: Path) -> str:

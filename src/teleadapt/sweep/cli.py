@@ -115,7 +115,7 @@ def handle(args) -> int:
 def _sweep(args) -> int:
     import math
 
-    from .spec import SweepError, base_document, check_runs, check_scheduler_address, make_plan
+    from .spec import SweepError, base_document, check_batched, check_runs, check_scheduler_address, make_plan
 
     if args.scheduler is not None:  # its form now; whether it answers once everything else is checked
         check_scheduler_address(args.scheduler)
@@ -127,6 +127,7 @@ def _sweep(args) -> int:
     from ..scenarios.schema import ScenarioError, parse_scenario, read_scenario_text
     from ..sim.cost import DEFAULT_MAX_HOURS
     from .evaluate import METRICS
+    from .runner import SchedulerLost
     from .store import PARTS, Store, chunk_ranges, identity_of
 
     max_hours = DEFAULT_MAX_HOURS if args.max_hours is None else args.max_hours
@@ -134,17 +135,22 @@ def _sweep(args) -> int:
     try:
         text = read_scenario_text(path)
     except ScenarioError as exc:
-        hint = f"; give a scenario file or one of {list(BUILTIN_SCENARIOS)}" if not path.exists() else ""
+        try:
+            missing = not path.exists()
+        except OSError:  # a name the file system refuses (too long, ...): the message says so
+            missing = False
+        hint = f"; give a scenario file or one of {list(BUILTIN_SCENARIOS)}" if missing else ""
         raise SweepError(f"cannot read the scenario {args.scenario!r}: {str(exc).split(': ', 1)[-1]}{hint}") from None
     requested = None if args.controllers is None else [c for a in args.controllers for c in a.split(",") if c]
     base = base_document(text, controllers=requested, duration=args.duration, base_dir=path.parent)
+    sc = parse_scenario(base)
+    check_batched(sc, sc.name, f"teleadapt reproduce --scenario {args.scenario}")
     plan = make_plan(args.vary, base, runs=args.runs, seed=args.seed)
     if args.duration is not None and "duration" in plan.names:
         raise SweepError("--duration and --vary duration=... contradict each other; give one of them")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise SweepError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
-    check_runs(plan, base)
-    sc = parse_scenario(base)
+    check_runs(plan, base, args.scenario)
     controllers = tuple(sc.controllers)
     estimate = _check_cost(sc, plan, controllers, max_hours)
     if not args.quiet:
@@ -212,6 +218,14 @@ def _sweep(args) -> int:
             return 130
         except SweepError:
             raise
+        except SchedulerLost as exc:
+            kept = sum(len(chunks[k]) for k in store.finished_chunks(chunks))
+            print(
+                f"\nteleadapt sweep: {exc}; the {kept} finished runs of {plan.n_runs} are kept in {out}; rerun the "
+                "same command, with a scheduler there, to compute the rest",
+                file=sys.stderr,
+            )
+            return 1
         except Exception as exc:  # a run, the cluster or the disk failed
             print(f"\nteleadapt sweep: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
             print(
