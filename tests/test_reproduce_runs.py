@@ -195,7 +195,14 @@ def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(tmp_path, scenarios):
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 300
-    while not (out / "good_baseline.csv").exists():
+
+    def kept() -> set[str]:  # the runs metrics.json holds (written after a run's data and figures)
+        try:
+            return set(json.loads((out / "metrics.json").read_text()))
+        except (OSError, ValueError):
+            return set()
+
+    while "good/baseline" not in kept():  # the good scenario's both runs are done; the slow one has started
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.2)
