@@ -243,6 +243,7 @@ def handle(args) -> int:
         failures.append(
             f"start pose of seed {seed}, kinematic adaptation {response:g} alpha:\n    " + "\n    ".join(lines)
         )
+        print(f"teleadapt init-scenario:   did not converge: {_first_failure(lines)}", file=sys.stderr)
     else:
         print(
             "teleadapt init-scenario: the scenario chosen for this robot does not converge, so it was not "
@@ -254,6 +255,12 @@ def handle(args) -> int:
     out.write_text(text.replace(_CHECK_MARK + "\n", ""), encoding="utf-8")
     print(f"wrote {out}: run it with  teleadapt reproduce --scenario {out}")
     return 0
+
+
+def _first_failure(lines: list[str], width: int = 160) -> str:
+    """The first line of a check that did not converge, cut to ``width`` characters."""
+    line = next((x for x in lines if "failed at" in x or ", not below" in x), lines[0] if lines else "")
+    return line if len(line) <= width else line[: width - 3] + "..."
 
 
 #: Integrator steps the continuous check may take (the catalog's scenarios need 2,000-10,000).
@@ -300,6 +307,9 @@ def check_scenario_text(text: str, folder: Path) -> tuple[bool, list[str]]:
     own = "continuous time" if sc.timing.policy == "continuous" else "1 kHz, 2^20-count encoders"
     ok, lines, runs = True, [], {}
     for what, case in cases.items():
+        if not ok:  # one timing that does not converge settles it: the other is not run (it costs as much)
+            lines.append(f"{what}: not run")
+            continue
         runs[what], line = _checked_run(case, "proposed", what, threshold, sc.task_unit)
         lines.append(line)
         ok &= runs[what] is not None and bool(runs[what].position_error[-1] < threshold)
