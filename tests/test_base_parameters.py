@@ -230,6 +230,8 @@ def test_wrong_coefficient_is_caught(contact_master, monkeypatch, error, fragmen
     import teleadapt.models.base as base_module
 
     exact = base_module._coefficient
-    monkeypatch.setattr(base_module, "_coefficient", lambda x: exact(x) + error if x == 1.0 else exact(x))
+    # the coefficients that are 1 to round-off (the least-squares solve gives 1 +- a few ulp, as LAPACK builds
+    # differ: exactly 1.0 with some, never with NumPy 2.4's) are made wrong by `error`
+    monkeypatch.setattr(base_module, "_coefficient", lambda x: exact(x) + error if abs(x - 1.0) < 1e-12 else exact(x))
     with pytest.raises(ParameterizationError, match=fragment):
         base_parameters(contact_master.symbolic)
