@@ -63,12 +63,22 @@ PAPER_RUNS = [
 
 @pytest.mark.parametrize("name,controller", PAPER_RUNS)
 def test_compiled_loop_agrees_with_numpy_reference(name, controller):
+    """The engines agree to rounding: within 1e-10, or, where the closed loop itself amplifies rounding beyond
+    that over the 2 s, within 4x of what the NumPy engine gives when its initial kinematic estimates move by
+    4e-16 (two ulp).  The frictionless rehabilitation run amplifies that to 1.4e-10 (NumPy 2.4, where the
+    engines' first-sample ulp differences end 2.2e-10 apart; with earlier BLAS builds both stayed below 1e-10)."""
     sc = _scenario(name)
     ref = simulate(sc, controller, duration=2.0)
     fast = simulate_compiled(sc, controller, duration=2.0)
     np.testing.assert_array_equal(ref.t, fast.t)
     worst = _worst_relative(ref, fast)
-    assert max(worst.values()) < 1e-10, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    ulps = dataclasses.replace(
+        sc, master=dataclasses.replace(sc.master, theta_hat_k0=tuple(v * (1 + 4e-16) for v in sc.master.theta_hat_k0))
+    )
+    rounding = max(_worst_relative(ref, simulate(ulps, controller, duration=2.0)).values())
+    assert rounding < 1e-9  # the run is not chaotic: two ulp stay two ulp's worth, so the bound stays sharp
+    bound = max(1e-10, 4 * rounding)
+    assert max(worst.values()) < bound, (bound, sorted(worst.items(), key=lambda kv: -kv[1])[:3])
     assert fast.meta["engine"] == "numba" and ref.meta["engine"] == "numpy"
 
 

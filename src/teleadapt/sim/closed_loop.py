@@ -36,6 +36,7 @@ How each controller gets the peer's task acceleration ``xdd_peer`` (it enters ``
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -291,6 +292,22 @@ class ClosedLoop:
             if self.peer_acceleration != "exact":
                 e.qdd = np.linalg.solve(e.M, e.tau - e.bias)
         return sides, loop_cond
+
+    def diagnose(self, t: float, X: np.ndarray) -> str | None:
+        """Why the loop cannot be integrated on at ``(t, X)``, for an integrator that gave up there (its step
+        collapsed below the spacing of floating-point numbers) before any evaluation failed: with the exact
+        ``q̈ᵣ`` loop, its condition number and the cause :func:`diagnose_loop` finds; the reason of an
+        evaluation that fails; else None (nothing to add)."""
+        try:
+            sides, loop_cond = self._evaluate(t, X)
+        except SimulationError as exc:
+            return re.sub(r"^t = [^:]* s: ", "", str(exc))
+        if self.peer_acceleration != "exact":
+            return None
+        return (
+            f"the master-slave algebraic loop has condition number {loop_cond:.3g} there: "
+            f"{diagnose_loop(sides[0], sides[1], self.max_loop_condition)}"
+        )
 
     def rhs(self, t: float, X: np.ndarray) -> np.ndarray:
         sides, _ = self._evaluate(t, X)

@@ -195,7 +195,11 @@ def _integrate(rhs, loop, X0, T: float, timing: ContinuousTiming, t_eval: np.nda
             break
         steps += 1
         if solver.status == "failed":
-            failure = (float(solver.t), f"the integrator stopped at t = {solver.t:.6g} s: {message}")
+            why = loop.diagnose(solver.t, solver.y)
+            failure = (
+                float(solver.t),
+                f"the integrator stopped at t = {solver.t:.6g} s: {str(message).rstrip('.')}" + (f"; {why}" if why else ""),
+            )
             break
         if not np.all(np.isfinite(solver.y)):
             failure = (float(solver.t), f"t = {solver.t:.6g} s: the state became non-finite")
