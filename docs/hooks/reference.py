@@ -41,7 +41,8 @@ def api_reference() -> str:
     for name in teleadapt.__all__:
         if name in teleadapt._API:
             module, attr = teleadapt._API[name]
-            parts += [f"## `ta.{name}`", "", f"::: {module}.{attr}", "    options:", "      show_root_heading: false", ""]
+            parts += [f"## `ta.{name}`", "", f"::: {module}.{attr}", "    options:"]
+            parts += ["      show_root_heading: false", ""]
     return "\n".join(parts)
 
 

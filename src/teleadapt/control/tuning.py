@@ -22,26 +22,12 @@ be scaled to meet it; :func:`sample_rate_check` applies the rule to a scenario.
 
 from __future__ import annotations
 
-import numpy as np
+from .loop_rate import velocity_loop_rate
 
 __all__ = ["RATE_DT_LIMIT", "max_stable_gain_scale", "sample_rate_check", "velocity_loop_rate"]
 
 #: Largest ``r_max * dt`` the rule accepts (see the module docstring and docs/architecture.md).
 RATE_DT_LIMIT = 0.35
-
-
-def velocity_loop_rate(M, J_hat, K, joint_damping: float = 0.0) -> float:
-    """Fastest rate ``max eig(M^-1 (J_hat^T K J_hat + k_D I))`` [1/s] of one side's sliding variable.
-
-    ``M`` (n, n) joint-space inertia [kg m^2], ``J_hat`` (m, n) estimated Jacobian, ``K`` (m, m) or a scalar,
-    ``joint_damping = k_D`` [N m s/rad].
-    """
-    M = np.asarray(M, float)
-    J = np.atleast_2d(np.asarray(J_hat, float))
-    K = np.asarray(K, float)
-    K = K * np.eye(J.shape[0]) if K.ndim == 0 else K
-    D = J.T @ K @ J + float(joint_damping) * np.eye(M.shape[0])
-    return float(np.max(np.linalg.eigvals(np.linalg.solve(M, D)).real))
 
 
 def max_stable_gain_scale(rate: float, dt: float, limit: float = RATE_DT_LIMIT) -> float:

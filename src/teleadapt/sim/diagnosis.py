@@ -339,7 +339,7 @@ def _friction_share(plant, q) -> float:
 
 def _loop_rate(e: LastSample) -> float:
     """The side's velocity-loop rate ``max eig(M^-1 (J_hat^T K J_hat + k_D I))`` [1/s] at the sample."""
-    from ..control.tuning import velocity_loop_rate
+    from ..control.loop_rate import velocity_loop_rate
 
     law = e.law
     J_hat = law.model.J_k(e.q, e.theta_hat_k)

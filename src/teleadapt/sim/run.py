@@ -198,7 +198,8 @@ def _integrate(rhs, loop, X0, T: float, timing: ContinuousTiming, t_eval: np.nda
             why = loop.diagnose(solver.t, solver.y)
             failure = (
                 float(solver.t),
-                f"the integrator stopped at t = {solver.t:.6g} s: {str(message).rstrip('.')}" + (f"; {why}" if why else ""),
+                f"the integrator stopped at t = {solver.t:.6g} s: {str(message).rstrip('.')}"
+                + (f"; {why}" if why else ""),
             )
             break
         if not np.all(np.isfinite(solver.y)):
