@@ -269,15 +269,8 @@ def _readings(given: str | None) -> tuple[str, ...] | str | None:
 
     if given is None:
         return None
-    names = [a.strip() for a in given.split(",") if a.strip()]
-    if not names:
-        return f"--peer-acceleration: give at least one reading of {', '.join(READINGS)}"
-    for i, a in enumerate(names):
-        if a not in READINGS:
-            return f"--peer-acceleration: unknown reading {a!r}; choose from {', '.join(READINGS)}"
-        if a in names[:i]:
-            return f"--peer-acceleration: {a!r} is given twice; list each reading once"
-    return tuple(names)
+    empty = f"give at least one reading of {', '.join(READINGS)}"
+    return _known_names("--peer-acceleration", [given], READINGS, "reading", empty)
 
 
 def _controllers(given) -> tuple[str, ...] | str | None:
@@ -286,14 +279,20 @@ def _controllers(given) -> tuple[str, ...] | str | None:
 
     if given is None:
         return None
-    names = [c.strip() for arg in given for c in arg.split(",") if c.strip()]
+    return _known_names("--controllers", given, CONTROLLER_NAMES, "controller", "give at least one controller")
+
+
+def _known_names(option: str, given, known, noun: str, empty: str) -> tuple[str, ...] | str:
+    """The comma-separated names of the arguments ``given`` as a tuple, each one of ``known`` and given once,
+    or the message (naming ``option``) of what is wrong."""
+    names = [a.strip() for arg in given for a in arg.split(",") if a.strip()]
     if not names:
-        return "--controllers: give at least one controller"
-    for i, c in enumerate(names):
-        if c not in CONTROLLER_NAMES:
-            return f"--controllers: unknown controller {c!r}; choose from {', '.join(CONTROLLER_NAMES)}"
-        if c in names[:i]:
-            return f"--controllers: {c!r} is given twice; list each controller once"
+        return f"{option}: {empty}"
+    for i, a in enumerate(names):
+        if a not in known:
+            return f"{option}: unknown {noun} {a!r}; choose from {', '.join(known)}"
+        if a in names[:i]:
+            return f"{option}: {a!r} is given twice; list each {noun} once"
     return tuple(names)
 
 
