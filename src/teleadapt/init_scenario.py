@@ -73,8 +73,8 @@ NULL_RATE = 20.0
 KINEMATIC_RESPONSE = 1.0
 #: The kinematic responses init-scenario tries at each start pose, the first whose check converges written.
 KINEMATIC_RESPONSES = (KINEMATIC_RESPONSE, 0.1)
-#: ``lambda h`` below which classical RK4 integrates a decaying mode ``-lambda`` stably (the real-axis
-#: boundary of its stability region is 2.785), with a margin.
+#: ``lambda h`` up to which init-scenario lets classical RK4 integrate a decaying mode ``-lambda``: a
+#: margin below the real-axis boundary of its stability region, :data:`teleadapt.sim.diagnosis.RK4_LIMIT`.
 RK4_STABLE = 2.0
 #: At most this many RK4 substeps per sample for a stiff plant (``--friction urdf``).
 MAX_SUBSTEPS = 64
