@@ -13,6 +13,7 @@ nav:
   - Guide:
       - The paper's studies: guide/studies.md
       - Your own robot: guide/own-robot.md
+      - Your own controller: guide/own-controller.md
       - Published arms: published-arms.md
       - Over a network: guide/network.md
       - MuJoCo and contact: guide/mujoco.md
@@ -46,5 +47,8 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: [.]
+      check_paths: true
 exclude_docs: |
   hooks/

@@ -46,6 +46,12 @@ PUBLIC = {
     "Measurement": "teleadapt.sim.signals:Measurement",
     "Message": "teleadapt.sim.signals:Message",
     "SampledPEB": "teleadapt.control.sampled:SampledPEB",
+    "SampledController": "teleadapt.control.protocol:SampledController",
+    "SideContext": "teleadapt.control.protocol:SideContext",
+    "Diagnosable": "teleadapt.control.protocol:Diagnosable",
+    "Diagnostics": "teleadapt.control.protocol:Diagnostics",
+    "TrueSample": "teleadapt.control.protocol:TrueSample",
+    "TruePlant": "teleadapt.sim.plant:TruePlant",
 }
 
 

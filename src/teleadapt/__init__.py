@@ -33,6 +33,12 @@ name                   what it is (where it lives)
 ``Measurement``,       a side's own sensor readings; what it sends its peer (:mod:`teleadapt.sim.signals`)
 ``Message``
 ``SampledPEB``         the real-time controller: ``init`` / ``step`` / ``message`` (:mod:`teleadapt.control.sampled`)
+``SampledController``  what a controller offers an engine; yours too (:mod:`teleadapt.control.protocol`)
+``SideContext``        what ``simulate`` tells a factory of your own controller about its side (same)
+``Diagnosable``,       a controller that reports ``s``, ``V`` and estimates on the true state (same)
+``Diagnostics``,
+``TrueSample``
+``TruePlant``          what an engine needs of a true robot (:mod:`teleadapt.sim.plant`)
 ``__version__``        the installed distribution's version
 =====================  ====================================================================
 
@@ -64,6 +70,12 @@ _API = {
     "Measurement": ("teleadapt.sim.signals", "Measurement"),
     "Message": ("teleadapt.sim.signals", "Message"),
     "SampledPEB": ("teleadapt.control.sampled", "SampledPEB"),
+    "SampledController": ("teleadapt.control.protocol", "SampledController"),
+    "SideContext": ("teleadapt.control.protocol", "SideContext"),
+    "Diagnosable": ("teleadapt.control.protocol", "Diagnosable"),
+    "Diagnostics": ("teleadapt.control.protocol", "Diagnostics"),
+    "TrueSample": ("teleadapt.control.protocol", "TrueSample"),
+    "TruePlant": ("teleadapt.sim.plant", "TruePlant"),
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -113,7 +113,10 @@ def add_parser(subparsers) -> None:
         nargs="+",
         default=None,
         metavar="NAME",
-        help="the controllers every scenario runs (space- or comma-separated; default: each scenario's own)",
+        help="the controllers every scenario runs (space- or comma-separated; default: each scenario's own): "
+        "built-in names, or FILE.py:NAME for a controller of your own (a factory(side) -> controller in that "
+        "file, as examples/own_controller.py; it runs on the numpy engine, a continuous scenario as its 1 kHz "
+        "sampled counterpart)",
     )
     rep.add_argument(
         "--delay",
@@ -183,11 +186,18 @@ def handle(args) -> int:
     controllers = _controllers(getattr(args, "controllers", None))
     if isinstance(controllers, str):
         return _error(controllers)
+    own = _own_factories(controllers or ())
+    if isinstance(own, str):
+        return _error(own)
+    if own and args.engine != "numpy":
+        return _error(f"--engine {args.engine} runs the built-in controllers only; {', '.join(own)} run with numpy")
     from .delay_study import NAME as DELAY_STUDY
 
     if DELAY_STUDY in args.scenario:
         if len(args.scenario) > 1:
             return _error(f"--scenario {DELAY_STUDY} is a study of its own: give it alone")
+        if own:
+            return _error(f"--scenario {DELAY_STUDY} runs the built-in controllers only, not {', '.join(own)}")
         return _delay_study(args, controllers)
     if getattr(args, "peer_acceleration", None) is not None:
         return _error(
@@ -204,10 +214,10 @@ def handle(args) -> int:
             if args.duration is not None:
                 sc = with_duration(sc, args.duration, field="--duration")
             if controllers:
-                sc = dataclasses.replace(sc, controllers=controllers)
+                sc = dataclasses.replace(sc, controllers=tuple(_run_name(c) for c in controllers))
             sc = _with_channel(sc, args)
             sc = _with_plant(sc, getattr(args, "plant", None), args.engine)
-            if args.engine == "compiled" and sc.timing.policy == "continuous":
+            if (args.engine == "compiled" or own) and sc.timing.policy == "continuous":
                 from .fast.engine import as_sampled
 
                 sc = dataclasses.replace(as_sampled(sc), title=f"{sc.title} (its 1 kHz sampled counterpart)")
@@ -230,7 +240,7 @@ def handle(args) -> int:
         return _error(str(exc))
     with folder:
         _announce_replaced(folder, args.quiet)
-        return _run_all(runs, scenarios, folder, args.quiet, args.engine)
+        return _run_all(runs, scenarios, folder, args.quiet, args.engine, own)
 
 
 def _announce_replaced(folder, quiet: bool) -> None:
@@ -274,12 +284,50 @@ def _readings(given: str | None) -> tuple[str, ...] | str | None:
 
 
 def _controllers(given) -> tuple[str, ...] | str | None:
-    """``--controllers`` as a tuple of known names, None when absent, or the message of what is wrong."""
+    """``--controllers`` as a tuple of known names and ``FILE.py:NAME`` entries (controllers of the user's
+    own), None when absent, or the message of what is wrong."""
     from .options import CONTROLLER_NAMES
 
     if given is None:
         return None
-    return _known_names("--controllers", given, CONTROLLER_NAMES, "controller", "give at least one controller")
+    entries = [a.strip() for arg in given for a in arg.split(",") if a.strip()]
+    own = tuple(a for a in entries if ":" in a)
+    return _known_names(
+        "--controllers", [",".join(entries)], CONTROLLER_NAMES + own, "controller", "give at least one controller"
+    )
+
+
+def _run_name(entry: str) -> str:
+    """The name a run of ``--controllers`` entry ``entry`` is filed under: ``FILE.py:NAME`` -> ``NAME``."""
+    return entry.rpartition(":")[2]
+
+
+def _own_factories(entries) -> dict[str, object] | str:
+    """The factories of the ``FILE.py:NAME`` entries of ``--controllers`` by run name, loaded from their
+    files, or the message of what is wrong (a missing file, a missing or non-callable name, a clash)."""
+    import runpy
+
+    from .options import CONTROLLER_NAMES
+
+    out: dict[str, object] = {}
+    for entry in entries:
+        if ":" not in entry:
+            continue
+        path, _, name = entry.rpartition(":")
+        if not path.endswith(".py") or not name.isidentifier():
+            return f"--controllers: {entry!r}: a controller of your own is given as FILE.py:NAME"
+        if not Path(path).is_file():
+            return f"--controllers: {entry!r}: no file {path}"
+        if name in CONTROLLER_NAMES or name in out:
+            return f"--controllers: {entry!r}: the name {name!r} is taken; give the factory another name"
+        try:
+            namespace = runpy.run_path(path, run_name="teleadapt_own_controller")
+        except Exception as exc:  # the user's file: any error in it is theirs, reported with its type
+            return f"--controllers: {entry!r}: {path} failed to load: {type(exc).__name__}: {exc}"
+        if not callable(namespace.get(name)):
+            return f"--controllers: {entry!r}: {path} defines no callable {name!r}"
+        out[name] = namespace[name]
+    return out
 
 
 def _known_names(option: str, given, known, noun: str, empty: str) -> tuple[str, ...] | str:
@@ -349,7 +397,9 @@ def _with_channel(sc, args):
     return dataclasses.replace(sc, channel=channel)
 
 
-def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = "numpy") -> int:
+def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = "numpy", own=None) -> int:
+    """Run ``runs`` (``(scenario, controller name)``) into ``folder``; ``own`` maps the names of controllers of
+    the user's own to their factories."""
     from tqdm import tqdm
 
     from .analysis import plots
@@ -392,7 +442,7 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
 
                 failure = None
                 try:
-                    r = simulate(sc, ctrl, engine=engine, progress=progress)
+                    r = simulate(sc, (own or {}).get(ctrl, ctrl), engine=engine, progress=progress)
                 except SimulationError as exc:
                     reason = re.sub(r"^t = [^:]* s: ", "", str(exc).removeprefix(f"{key}: "))
                     r, failure = exc.result, {"time_s": exc.time, "reason": reason}
@@ -461,7 +511,9 @@ def _write_run(folder, sc, ctrl, r, failure, plots, summary) -> tuple[dict, list
         entry.update(summary(r))
     entry["samples"] = int(r.t.size)
     entry["end_time_s"] = float(r.t[-1])
-    figs = [("position", plots.position_figure), ("estimates", plots.estimates_figure)]
+    figs = [("position", plots.position_figure)]
+    if r["theta_hat_mk"].shape[1] or r["theta_hat_md"].shape[1]:  # a controller of one's own may estimate nothing
+        figs.append(("estimates", plots.estimates_figure))
     if any(sc.master.interaction.active) or any(sc.slave.interaction.active):
         figs.append(("force", plots.force_figure))
     if "contact_s" in r.signals:

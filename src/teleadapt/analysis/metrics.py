@@ -138,9 +138,13 @@ def lyapunov_check(r, rel_tol: float = 1e-6) -> dict:
     """Is ``V`` of (32)-(34) non-increasing between samples, up to ``rel_tol * V(0)``?
 
     ``V`` is a Lyapunov function only for the proposed scheme with constant true parameters; the check
-    is reported for every run so that its failure elsewhere is visible.  A single sample passes.
+    is reported for every run so that its failure elsewhere is visible.  A single sample passes.  A
+    controller that records no ``V`` (NaN: one of the user's own, without diagnostics) gets
+    ``non_increasing = None`` and no figures (None): nothing was checked.
     """
     V = r["V"][:, 0]
+    if V.size and np.all(np.isnan(V)):
+        return {"non_increasing": None, "max_increase": None, "V_0": None, "V_end": None, "rel_tol": rel_tol}
     inc = np.diff(V)
     worst = float(inc.max()) if inc.size else 0.0
     return {

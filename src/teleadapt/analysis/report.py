@@ -141,9 +141,16 @@ def _run_row(key: str, m: dict) -> str:
         f"| {key} | ok | {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
         f"| {_fmt(m['final_position_error'], ' ' + shown, scale)} "
         f"| {_fmt(m['settling_time_s'], ' s')} (< {_threshold_text(m)}) | {_fmt(m['peak_torque_Nm'], ' N m')} "
-        f"| {_transparency_cell(m)} | {'yes' if lv['non_increasing'] else 'no'} | {lv['max_increase']:.2e} J "
+        f"| {_transparency_cell(m)} | {_lyapunov_cells(lv)} "
         f"| {_solver(m['solver'])} |"
     )
+
+
+def _lyapunov_cells(lv: dict) -> str:
+    """The two Lyapunov cells of a run's row: non-increasing or not, and the largest increase [J]."""
+    if lv["non_increasing"] is None:  # a controller that records no V
+        return "not recorded | —"
+    return f"{'yes' if lv['non_increasing'] else 'no'} | {lv['max_increase']:.2e} J"
 
 
 def _controller_row(c: str, m: dict | None, scale: float, shown: str) -> str:
@@ -157,8 +164,17 @@ def _controller_row(c: str, m: dict | None, scale: float, shown: str) -> str:
         f"| {', '.join(f'{v * scale:+.3g} {shown}' for v in m['final_error_axes'])} "
         f"| {_fmt(m['rms_position_error'], ' ' + shown, scale)} "
         f"| {'n/a' if rate is None else f'{rate:.3g} 1/s'} | {_transparency_cell(m)} "
-        f"| {', '.join(f'{v:.4g}' for v in m['final_theta_hat_mk'])}; "
-        f"{', '.join(f'{v:.4g}' for v in m['final_theta_hat_sk'])} |"
+        f"| {_estimates_cell(m)} |"
+    )
+
+
+def _estimates_cell(m: dict) -> str:
+    """The final kinematic estimates, master's then slave's; a dash for a controller that estimates none."""
+    if not m["final_theta_hat_mk"] and not m["final_theta_hat_sk"]:
+        return "— (estimates none)"
+    return (
+        f"{', '.join(f'{v:.4g}' for v in m['final_theta_hat_mk'])}; "
+        f"{', '.join(f'{v:.4g}' for v in m['final_theta_hat_sk'])}"
     )
 
 

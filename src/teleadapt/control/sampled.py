@@ -45,8 +45,9 @@ import numpy as np
 
 from ..sim.signals import Measurement, Message
 from .peb import AdaptivePEB, Workspace
+from .protocol import Diagnostics, TrueSample
 
-__all__ = ["Measurement", "Message", "SampledState", "SampledPEB"]
+__all__ = ["Measurement", "Message", "SampledState", "SampledPEB", "law_diagnostics"]
 
 #: A filtered velocity or acceleration below this magnitude is set to zero.  A sensor at rest repeats its
 #: reading exactly (an encoder's quantized value), so the filter state decays geometrically into the
@@ -89,6 +90,15 @@ def _check_cutoff(name: str, f_c: float, dt: float) -> float:
             f"for dt = {dt:g} s), got {f_c!r}"
         )
     return math.exp(-2.0 * math.pi * f_c * dt)
+
+
+def law_diagnostics(law: AdaptivePEB, true: TrueSample, theta_hat_d, theta_hat_k) -> Diagnostics:
+    """The law's ``s`` and ``V`` (its side's term of (32)) on the true state ``true`` at the estimates
+    ``theta_hat_d``, ``theta_hat_k``: ``s = qd - J_hat^-1 (xd_peer - alpha dx)`` from exact task signals.
+    Raises ``numpy.linalg.LinAlgError`` when the estimated Jacobian is singular there."""
+    prep = law.prepare(true.q, true.qd, true.x, true.xd, true.x_peer, true.xd_peer, theta_hat_d, theta_hat_k)
+    V = law.lyapunov(prep, true.M, true.theta_d, true.theta_k, theta_hat_d, theta_hat_k)
+    return Diagnostics(s=prep.s, V=float(V), theta_hat_d=theta_hat_d.copy(), theta_hat_k=theta_hat_k.copy())
 
 
 class SampledPEB:
@@ -150,6 +160,10 @@ class SampledPEB:
             q0, state.qd_est, state.x_prev, state.xd_sensor, th_k, out=(state.x_est, state.xd_est, state.J_nom)
         )
         return state
+
+    def diagnostics(self, true: TrueSample, state: SampledState) -> Diagnostics:
+        """The recorded ``s``, ``V`` and estimates (:class:`~teleadapt.control.protocol.Diagnosable`)."""
+        return law_diagnostics(self.law, true, state.theta_hat_d, state.theta_hat_k)
 
     @staticmethod
     def message(state: SampledState) -> Message:

@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.peb import AdaptivePEB
-from ..control.sampled import SampledPEB
+from ..control.protocol import Diagnostics, TrueSample
+from ..control.sampled import SampledPEB, law_diagnostics
 from ..sim.signals import Measurement, Message
 from .engine import _law_slots, _put, side_module
 from .layout import slot
@@ -83,6 +84,10 @@ class CompiledSampledPEB:
     def _bind(self, reference: SampledPEB) -> None:
         self.reference, self.law, self.dt = reference, reference.law, reference.dt
         self.module = side_module(reference.law.model)
+
+    def diagnostics(self, true: TrueSample, state: CompiledState) -> Diagnostics:
+        """The recorded ``s``, ``V`` and estimates, by the NumPy law (an analysis quantity, not compiled)."""
+        return law_diagnostics(self.law, true, state.theta_hat_d, state.theta_hat_k)
 
     def init(self, q0, x0, theta_hat_d0, theta_hat_k0) -> CompiledState:
         """State at rest at ``q0`` / ``x0``; raises ``ValueError`` if an estimate is outside its box."""

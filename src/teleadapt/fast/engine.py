@@ -260,8 +260,10 @@ def _prepare(sc, controller: str):
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
     loop, sm, ss = loop_module(master.model, slave.model)
     x0 = initial_state(sc)
-    bm = side_buffer(sm, master.plant, ctrl_m, x0["q_m"], x0["theta_hat_md"], x0["theta_hat_mk"])
-    bs = side_buffer(ss, slave.plant, ctrl_s, x0["q_s"], x0["theta_hat_sd"], x0["theta_hat_sk"])
+    plant_m, plant_s = master.plant, slave.plant
+    assert isinstance(plant_m, Plant) and isinstance(plant_s, Plant)  # the MuJoCo plant is refused above
+    bm = side_buffer(sm, plant_m, ctrl_m, x0["q_m"], x0["theta_hat_md"], x0["theta_hat_mk"])
+    bs = side_buffer(ss, plant_s, ctrl_s, x0["q_s"], x0["theta_hat_sd"], x0["theta_hat_sk"])
     return loop, sm, ss, master, slave, bm, bs
 
 

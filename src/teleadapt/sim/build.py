@@ -273,15 +273,17 @@ def _mujoco_sides(sc, master: Side, slave: Side) -> tuple[Side, Side]:
     for spec, side in ((sc.master, master), (sc.slave, slave)):
         kw = dict(gravity=sc.gravity, dt=sc.timing.dt, substeps=sc.timing.substeps, integrator=sc.plant.integrator)
         values = spec.robot.values(spec.parameters)
+        base = side.plant
+        assert isinstance(base, Plant)  # build_sides makes the analytic plant the MuJoCo one stands in for
         try:
             if spec.kind == "environment" and sc.plant.wall is not None:
-                plant = MujocoPlant.with_wall(side.plant, spec.robot, values, sc.plant.wall, spec.q0, **kw)
+                plant = MujocoPlant.with_wall(base, spec.robot, values, sc.plant.wall, spec.q0, **kw)
             else:
-                plant = MujocoPlant(side.plant, spec.robot, values, **kw)
+                plant = MujocoPlant(base, spec.robot, values, **kw)
         except ValueError as exc:
             field, _, message = str(exc).partition(": ")
             raise ScenarioError(field, message) from None
-        out.append(Side(plant, side.controller))  # type: ignore[arg-type]  # the Plant interface, duck-typed
+        out.append(Side(plant, side.controller))
     return out[0], out[1]
 
 

@@ -47,7 +47,7 @@ from ..models.model import SideModel
 from ..options import PEER_ACCELERATION  # the names, shared with the scenario schema
 from .diagnosis import condition_number, diagnose_jacobian, diagnose_loop
 from .friction import Friction
-from .plant import Plant
+from .plant import TruePlant
 from .signals import SideRecord, record_signals
 
 __all__ = ["Side", "ClosedLoop", "StateLayout", "SideSlices", "SideEval", "SimulationError", "PEER_ACCELERATION"]
@@ -68,12 +68,12 @@ class SimulationError(RuntimeError):
 
 @dataclass(frozen=True)
 class Side:
-    """One side of the loop: the true :class:`~teleadapt.sim.plant.Plant` and its control law.
+    """One side of the loop: the true plant (a :class:`~teleadapt.sim.plant.TruePlant`) and its control law.
 
     The plant's fields are readable here too (``side.model``, ``side.p``, ``side.force``, ...).
     """
 
-    plant: Plant
+    plant: TruePlant
     controller: AdaptivePEB
 
     @property

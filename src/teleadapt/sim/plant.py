@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -20,7 +21,71 @@ from .contact import PenaltyWall
 from .friction import Friction
 from .signals import Measurement
 
-__all__ = ["SensorModel", "Plant"]
+__all__ = ["SensorModel", "Plant", "TruePlant"]
+
+
+@runtime_checkable
+class TruePlant(Protocol):
+    """What an engine asks of one side's true robot with its operator or environment: the analytic
+    :class:`Plant` and :class:`~teleadapt.sim.mujoco_plant.MujocoPlant` both are one.
+
+    ``model`` is the side model the plant's true values ``p`` [SI] belong to; times ``t`` [s], joint
+    angles ``q`` [rad], rates ``qd`` [rad/s], torques ``tau`` [N m], task positions ``x`` [task unit].
+    One sampled step returns the new state and changes nothing the caller holds (``step``).
+    """
+
+    @property
+    def model(self) -> SideModel: ...
+
+    @property
+    def p(self) -> np.ndarray: ...
+
+    @property
+    def force(self) -> ForceProfile:
+        """The exogenous force ``f*(t)`` [N]: the operator's intent or the environment's."""
+        ...
+
+    @property
+    def impedance(self) -> tuple[float, float, float]:
+        """``(m, b, k)`` of the operator or environment [kg, N s/m, N/m]."""
+        ...
+
+    @property
+    def friction(self) -> Friction:
+        """The joint friction the controllers do not know of."""
+        ...
+
+    def p_at(self, t: float) -> np.ndarray:
+        """True parameter values at ``t``, with the exogenous force ``f*(t)`` in its slots."""
+        ...
+
+    def acceleration(self, t: float, q, qd, tau) -> np.ndarray:
+        """``qdd`` [rad/s^2] under ``tau`` held at ``(q, qd)``."""
+        ...
+
+    def step(self, t: float, q, qd, tau, dt: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, qd)`` at ``t + dt`` with ``tau`` held over ``[t, t + dt)`` (zero-order hold)."""
+        ...
+
+    def task(self, t: float, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """True ``x``, ``xd`` and Jacobian ``J``."""
+        ...
+
+    def task_acceleration(self, t: float, q, qd, qdd, J) -> np.ndarray:
+        """True ``xdd`` [task unit/s^2]."""
+        ...
+
+    def sense(self, rng: np.random.Generator, q, qd, x, xd) -> Measurement:
+        """What the side's sensors read of the true state."""
+        ...
+
+    def interaction_force(self, t: float, x, xd, xdd) -> np.ndarray:
+        """The operator's force on the master, or the slave's on its environment [N]."""
+        ...
+
+    def extra_signals(self) -> dict[str, np.ndarray]:
+        """Signals only some plants have (a MuJoCo wall's contact state), keyed without the side tag."""
+        ...
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
+from ..control.protocol import ControllerFactory, SampledController, SideContext
 from .build import build_loop, build_sampled, initial_state
 from .channel import channel_of
 from .closed_loop import SimulationError
@@ -37,7 +38,7 @@ def output_times(duration: float, every: float) -> np.ndarray:
 
 def simulate(
     sc,
-    controller: str,
+    controller: str | ControllerFactory,
     *,
     engine: str = "numpy",
     duration: float | None = None,
@@ -61,9 +62,13 @@ def simulate(
     ----------
     sc : teleadapt.Scenario
         From ``teleadapt.load_scenario`` or ``teleadapt.parse_scenario``.
-    controller : str
-        ``"proposed"`` (adapts kinematics), ``"baseline"`` (keeps its kinematic estimates) or
-        ``"baseline_nominal"`` (also computes ``x`` from its nominal kinematics).
+    controller : str or callable
+        ``"proposed"`` (adapts kinematics), ``"baseline"`` (keeps its kinematic estimates),
+        ``"baseline_nominal"`` (also computes ``x`` from its nominal kinematics) or ``"delay_robust"``; or
+        a controller of your own: a callable ``factory(side)`` that is given each side's
+        :class:`~teleadapt.control.protocol.SideContext` and returns that side's
+        :class:`~teleadapt.control.protocol.SampledController` (sampled-time scenarios, NumPy engine; a
+        continuous one runs as ``teleadapt.as_sampled(sc)``).
     engine : {"numpy", "compiled"}
         The NumPy reference or the compiled sampled loop (sampled-time scenarios only).
     duration : float, optional
@@ -86,6 +91,8 @@ def simulate(
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if not isinstance(controller, str):
+        return _simulate_own(sc, controller, engine, duration, progress)
     if sc.plant.kind == "mujoco" and engine == "numpy":  # the compiled engine refuses it (fast.engine)
         sc = mujoco_sampled(sc)
     timing = timing_of(sc)
@@ -240,12 +247,76 @@ def _stiffness_message(loop, solver, steps: int, projected: float, max_steps: in
     )
 
 
-def _simulate_sampled(sc, controller: str, T: float, timing: SampledTiming, progress) -> Result:
-    """Fixed-rate controllers with ZOH torques; plants by RK4 between samples (see sim.sampled)."""
-    master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)
+def _simulate_own(sc, factory, engine: str, duration, progress) -> Result:
+    """:func:`simulate` under a controller of the user's own, made by ``factory`` for each side."""
+    name = getattr(factory, "__name__", type(factory).__name__)
+    if not callable(factory):
+        raise TypeError(
+            f"controller must be the name of a built-in controller or a callable factory(side) -> controller, "
+            f"got {type(factory).__name__}"
+        )
+    if engine != "numpy":
+        raise ValueError(
+            f"engine={engine!r} runs the built-in controllers only; a controller of your own ({name}) runs on "
+            "engine='numpy'"
+        )
+    if sc.plant.kind == "mujoco":
+        sc = mujoco_sampled(sc)
+    timing = timing_of(sc)
+    if not isinstance(timing, SampledTiming):
+        raise ValueError(
+            f"a controller of your own ({name}) is a sampled-time controller and {sc.name} is continuous: "
+            "run teleadapt.as_sampled(scenario)"
+        )
+    T = sc.duration if duration is None else float(duration)
+    if not (np.isfinite(T) and T > 0.0):
+        raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
+    return _simulate_sampled(sc, factory, T, timing, progress)
+
+
+def _own_controllers(sc, factory, sides, x0: dict, dt: float) -> list:
+    """Each side's controller from ``factory(SideContext)``, checked against the protocol."""
+    name = getattr(factory, "__name__", type(factory).__name__)
+    out = []
+    for tag, side, lim in (("m", sides[0], sc.protection.tau_max_m), ("s", sides[1], sc.protection.tau_max_s)):
+        law_model = side.controller.model
+        ctx = SideContext(
+            tag=tag,
+            kind=law_model.kind,
+            dt=dt,
+            n=law_model.n,
+            m=law_model.m,
+            model=law_model,
+            theta_hat_d0=np.array(x0[f"theta_hat_{tag}d"], float),
+            theta_hat_k0=np.array(x0[f"theta_hat_{tag}k"], float),
+            tau_max=None if lim is None else np.array(lim, float),
+        )
+        ctrl = factory(ctx)
+        if not isinstance(ctrl, SampledController):
+            raise TypeError(
+                f"{name} returned a {type(ctrl).__name__} for side '{tag}', which is not a SampledController: "
+                "it needs dt [s], init(q0, x0, theta_hat_d0, theta_hat_k0), "
+                "step(t, measurement, received, state) -> (tau, state) and message(state) -> Message"
+            )
+        if not abs(float(ctrl.dt) - dt) <= 1e-12 * dt:
+            raise ValueError(f"{name}: side '{tag}' has dt = {ctrl.dt!r} s; the scenario samples at dt = {dt:g} s")
+        out.append(ctrl)
+    return out
+
+
+def _simulate_sampled(sc, controller, T: float, timing: SampledTiming, progress) -> Result:
+    """Fixed-rate controllers with ZOH torques; plants by RK4 between samples (see sim.sampled).
+    ``controller``: a built-in controller's name, or a factory of the user's own (:func:`simulate`)."""
+    own = not isinstance(controller, str)
+    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed" if own else controller)
     x0 = initial_state(sc)
+    if own:
+        ctrl_m, ctrl_s = _own_controllers(sc, controller, (master, slave), x0, timing.dt)
+        controller = getattr(controller, "__name__", type(controller).__name__)
     wall = time.perf_counter()
     meta = sampled_meta(sc, controller, T, master, slave)
+    if own:
+        meta["adapt_kinematics"] = None  # not known of a controller of the user's own
     try:
         r = simulate_sampled(
             (master.plant, slave.plant),

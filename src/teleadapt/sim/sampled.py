@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.protocol import SampledController
+from ..control.protocol import Diagnosable, SampledController, TrueSample
 from .channel import Channel, OneSampleChannel
 from .closed_loop import SimulationError
-from .plant import Plant, SensorModel
+from .plant import Plant, SensorModel, TruePlant
 from .result import Result
 from .signals import PEER, SideRecord, record_signals
 from .timing import SampledTiming
@@ -36,7 +36,7 @@ _TAGS = ("m", "s")
 
 
 def simulate_sampled(
-    plants: tuple[Plant, Plant],
+    plants: tuple[TruePlant, TruePlant],
     controllers: tuple[SampledController, SampledController],
     q0: tuple[np.ndarray, np.ndarray],
     theta_hat0: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
@@ -52,8 +52,9 @@ def simulate_sampled(
 
     ``plants``, ``controllers``: master's and slave's; ``q0`` [rad]: the plants' initial joint angles (at
     rest); ``theta_hat0``: ``(theta_hat_d0, theta_hat_k0)`` per side; ``channel`` (default: a
-    :class:`OneSampleChannel`) carries the messages; ``seed`` seeds the sensor noise.  Each controller's
-    ``law`` (an :class:`~teleadapt.control.peb.AdaptivePEB`) gives the recorded ``s`` and ``V``.
+    :class:`OneSampleChannel`) carries the messages; ``seed`` seeds the sensor noise.  A controller that is
+    :class:`~teleadapt.control.protocol.Diagnosable` gives the recorded ``s``, ``V`` and estimates; for one
+    that is not they are NaN and empty.
     """
     steps = timing.steps(duration)
     dt, substeps = timing.dt, timing.substeps
@@ -105,7 +106,7 @@ def simulate_sampled(
         if k == steps:
             break
         before = [(q[i], qd[i]) for i in range(2)]
-        estimates = [(st.theta_hat_d.copy(), st.theta_hat_k.copy()) for st in states] if k == 0 else []
+        estimates = [_estimates(st) for st in states] if k == 0 else []
         if k == 0:
             first = (before, taus, estimates)
         bad: list[str] = []
@@ -117,7 +118,7 @@ def simulate_sampled(
                 q[i] = np.full_like(q[i], np.nan)
             bad += [f"{name}_{tag}" for name, v in (("q", q[i]), ("qd", qd[i])) if not np.all(np.isfinite(v))]
         if bad:
-            last = (before, taus, [(st.theta_hat_d, st.theta_hat_k) for st in states])
+            last = (before, taus, [_estimates(st) for st in states])
             why = _divergence(plants, controllers, last, first, bad, t, timing)
             failure = (t + dt, f"t = {t + dt:.6g} s: {why}")
             break
@@ -136,6 +137,9 @@ def _divergence(plants, controllers, last, first, bad, t: float, timing) -> str:
     first; ``last`` and ``first`` are ``([(q, qd)], [tau], [(theta_hat_d, theta_hat_k)])``, one entry per side."""
     from .diagnosis import LastSample, diagnose_divergence
 
+    if not all(hasattr(c, "law") for c in controllers):  # the diagnosis reads the adaptive law's gains
+        return f"{', '.join(bad)} became non-finite after the sample at t = {t:.6g} s"
+
     def at(sample, when: float) -> list[LastSample]:
         qs, taus, estimates = sample
         return [
@@ -143,7 +147,7 @@ def _divergence(plants, controllers, last, first, bad, t: float, timing) -> str:
                 tag=tag,
                 t=when,
                 plant=plants[i],
-                law=controllers[i].law,
+                law=controllers[i].law,  # type: ignore[attr-defined]  # checked above
                 q=qs[i][0],
                 qd=qs[i][1],
                 theta_hat_d=estimates[i][0],
@@ -163,21 +167,30 @@ def stack_records(records: list[dict]) -> dict[str, np.ndarray]:
     return {key: np.array([r[key] for r in records]) for key in records[0]} if records else {}
 
 
+def _estimates(state) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of a controller state's ``theta_hat_d``, ``theta_hat_k`` (empty where it has none)."""
+    return tuple(np.array(getattr(state, name, ()), float) for name in ("theta_hat_d", "theta_hat_k"))  # type: ignore[return-value]
+
+
 def _record(plants, controllers, states, q, qd, true, taus, t: float, ages) -> dict:
-    """The signals of sample ``t``: true plant values, torques, estimates, ``V`` of the true state, and the
-    age ``t - t_sent`` [s] of the peer message each side stepped with (``received_age_m``, ``_s``)."""
+    """The signals of sample ``t``: true plant values, torques, the controllers' diagnostics on the true
+    state (``s``, ``V``, estimates; NaN and empty for a controller that has none), and the age
+    ``t - t_sent`` [s] of the peer message each side stepped with (``received_age_m``, ``_s``)."""
     sides = []
     for i, tag in enumerate(_TAGS):
-        plant, st, law = plants[i], states[i], controllers[i].law
+        plant, st, ctrl = plants[i], states[i], controllers[i]
         mdl = plant.model
         p = plant.p_at(t)
         x, xd, J = true[i]
         qdd = plant.acceleration(t, q[i], qd[i], taus[i])
         xdd = plant.task_acceleration(t, q[i], qd[i], qdd, J)
-        # V with the true state: s = qd - J_hat^-1 (xd_peer - alpha dx) from exact task signals
-        x_peer, xd_peer = true[_TAGS.index(PEER[tag])][:2]
-        prep = law.prepare(q[i], qd[i], x, xd, x_peer, xd_peer, st.theta_hat_d, st.theta_hat_k)
-        Vi = law.lyapunov(prep, mdl.M(q[i], p), mdl.theta_d(p), mdl.theta_k(p), st.theta_hat_d, st.theta_hat_k)
+        if isinstance(ctrl, Diagnosable):
+            x_peer, xd_peer = true[_TAGS.index(PEER[tag])][:2]
+            sample = TrueSample(q[i], qd[i], x, xd, x_peer, xd_peer, mdl.M(q[i], p), mdl.theta_d(p), mdl.theta_k(p))
+            d = ctrl.diagnostics(sample, st)
+            s, V, th_d, th_k = d.s, d.V, d.theta_hat_d, d.theta_hat_k
+        else:
+            s, V, (th_d, th_k) = np.full(q[i].size, np.nan), np.nan, _estimates(st)
         record = SideRecord(
             f=plant.interaction_force(t, x, xd, xdd),
             q=q[i].copy(),
@@ -187,10 +200,10 @@ def _record(plants, controllers, states, q, qd, true, taus, t: float, ages) -> d
             xd=xd,
             xdd=xdd,
             tau=taus[i],
-            s=prep.s,
-            V=np.array([Vi]),
-            theta_hat_d=st.theta_hat_d.copy(),
-            theta_hat_k=st.theta_hat_k.copy(),
+            s=s,
+            V=np.array([V]),
+            theta_hat_d=th_d,
+            theta_hat_k=th_k,
             theta_d=mdl.theta_d(p),
         )
         sides.append((tag, mdl.kind, record))
