@@ -7,7 +7,7 @@ Each arm runs in its own process, exactly as a user types it (``--timing sampled
 pick where the file leaves it ambiguous); a row says the chain init-scenario modelled (joints, tip and
 the rule that chose it), whether the check converged or the one-line reason it refused, the final
 ``|x_m - x_s|`` in continuous time and at 1 kHz, and how far the proposed scheme and [6] differ.
-``tests/test_published_arms.py`` runs the same over a shorter duration.
+``tests/cli/test_published_arms.py`` runs the same over a shorter duration.
 """
 
 from __future__ import annotations

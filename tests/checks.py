@@ -163,3 +163,27 @@ def compiled_step_peak_rises(sc, windows: int = 3, steps: int = 1000) -> list[in
             gc.enable()
     assert np.all(np.isfinite(state.tau))
     return rises
+
+
+def kernel_records():
+    """Kernels from compile_function: a vector, a matrix, a stack, a sum split into partial sums (``_xs``),
+    and every kernel of the paper's 2-DOF environment side."""
+    import sympy as sp
+
+    from teleadapt.models.codegen import compile_function
+    from teleadapt.models.model import _KERNELS as KERNELS
+    from teleadapt.models.model import side_model
+
+    q1, q2, a = sp.symbols("q1 q2 a")
+    x = sp.symbols("x0:130")
+    long_sum = sum((xi * sp.sin(q1) ** (i % 3 + 1) for i, xi in enumerate(x)), sp.Integer(0))
+    fns = [
+        compile_function("v", [("q", (q1, q2)), ("p", (a,))], sp.Matrix([a * sp.cos(q1 + q2), sp.Integer(2)])),
+        compile_function("m", [("q", (q1, q2))], sp.Matrix([[sp.cos(q1) ** 2, q2], [q1 * q2, sp.exp(q1)]])),
+        compile_function("s", [("q", (q1, q2)), ("p", (a,))], [sp.Matrix([[q1, a]]), sp.Matrix([[a * q2, 1]])]),
+        compile_function("long", [("q", (q1,)), ("x", x)], sp.Matrix([long_sum, long_sum * q1])),
+    ]
+    assert any(t.startswith("_xs") for t, _ in fns[-1].kernel.assignments)
+    side = side_model("two_link_planar", "environment")
+    fns += [getattr(side, k) for k in KERNELS]
+    return fns

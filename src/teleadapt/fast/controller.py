@@ -13,7 +13,7 @@ and, where every microsecond counts, one packed measurement vector and no Python
     y = np.empty(state.packed_size)                  # (q, x, x_peer, xd_peer[, qd, xd])
     ...fill y...; tau = state.step_packed(y)         # state.tau, updated in place
 
-The compiled step is checked against :class:`SampledPEB` to rounding (tests/test_fast.py).  Differences:
+The compiled step is checked against :class:`SampledPEB` to rounding (tests/fast/test_fast.py).  Differences:
 ``step`` raises :class:`numpy.linalg.LinAlgError` when ``J_hat`` is singular, as the reference does; the
 damped inverse's ``sigma_min`` comes from the eigenvalues of ``J_hat J_hat^T`` instead of an SVD.
 """

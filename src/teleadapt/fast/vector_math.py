@@ -5,7 +5,7 @@ vector math library (Intel's SVML), and the llvmlite wheels have none (``llvmlit
 is False), so a loop over runs that calls ``math.cos`` keeps one scalar call per run.  These are the C
 library's algorithm in straight-line form — Cody–Waite reduction by ``pi/2`` in three parts, fdlibm's
 minimax polynomials on ``[-pi/4, pi/4]``, the quadrant by selects — so a loop of them becomes vector
-code.  Accuracy (tests/test_vector_math.py): within 2**-52 (2.2e-16) of ``math.sin``/``math.cos``, and 2 units
+code.  Accuracy (tests/fast/test_vector_math.py): within 2**-52 (2.2e-16) of ``math.sin``/``math.cos``, and 2 units
 in the last place where the value exceeds 1e-3, for ``|x| <= 1e6`` rad; beyond ``2**20 pi/2`` the
 three-part reduction loses digits (libm switches to Payne–Hanek), so these are for angles, not for
 arbitrary arguments: there the values stay within [-1, 1] but are not those of libm (a diverging

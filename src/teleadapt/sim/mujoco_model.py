@@ -2,7 +2,7 @@
 
 Written from the same values teleadapt's own model uses (:class:`~teleadapt.models.description.ChainData`
 evaluated at the side's true parameters), so that MuJoCo's ``M(q)`` and bias forces equal the analytic
-plant's to round-off (tests/test_mujoco.py):
+plant's to round-off (tests/sim/test_mujoco.py):
 
 * one body per joint, at the joint origin (``pos`` and ``quat`` from the URDF-style ``xyz``, ``rpy``), a
   ``hinge`` about its axis, and an explicit ``<inertial>`` (mass, centre of mass, full inertia about it).

@@ -258,7 +258,7 @@ def test_redundant_compiled_step_allocates_nothing():
     import sys
     from pathlib import Path
 
-    here = Path(__file__).parent
+    here = Path(__file__).parents[1]  # tests/, where checks.py is
     code = (
         f"import sys; sys.path.insert(0, {str(here)!r}); from checks import compiled_step_peak_rises; "
         "from teleadapt.fast import as_sampled; from teleadapt.scenarios.catalog import builtin_path; "

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from numba import njit
 
+from checks import kernel_records
 from teleadapt.bench.simd import run_probe
 from teleadapt.fast import vector_math
 from teleadapt.models.kernel import Kernel
-from test_fast import _records
 
 
 @njit
@@ -67,7 +67,7 @@ def test_lanes_form_with_the_run_index_innermost_computes_each_runs_kernel():
     each output's magnitude over the runs)."""
     rng = np.random.default_rng(3)
     runs = 37
-    for fn in _records():
+    for fn in kernel_records():
         kernel = fn.kernel
         namespace = {"math": math, "np": np, "vector_math": vector_math}
         exec(kernel.numba_source(), namespace)

@@ -22,7 +22,7 @@ import pytest
 
 import teleadapt as ta
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 PUBLIC = {
     "load_scenario": "teleadapt.scenarios.schema:load_scenario",

@@ -220,7 +220,7 @@ def test_realtime_example_reproduces_the_sampled_engine():
     import runpy
     from pathlib import Path
 
-    example = Path(__file__).resolve().parents[1] / "examples" / "realtime_loop.py"
+    example = Path(__file__).resolve().parents[2] / "examples" / "realtime_loop.py"
     err = runpy.run_path(str(example))["main"](0.5)
     r = simulate(load_scenario(builtin_path("rehab_experiment")), "proposed", duration=0.5)
     assert err == float(np.linalg.norm(r["x_m"][-1] - r["x_s"][-1]))
@@ -230,6 +230,6 @@ def test_realtime_example_runs_a_three_joint_robot():
     import runpy
     from pathlib import Path
 
-    example = Path(__file__).resolve().parents[1] / "examples" / "realtime_loop.py"
+    example = Path(__file__).resolve().parents[2] / "examples" / "realtime_loop.py"
     err = runpy.run_path(str(example))["main"](0.1, "spatial3_free_motion")
     assert np.isfinite(err)

@@ -249,7 +249,7 @@ def test_reproduce_with_the_compiled_engine_and_a_sweep_run_the_written_scenario
     assert m["status"] == "ok" and m["final_position_error"] < 1e-3
     sweep = root / "sweep"
     # in a process of its own, as a user runs it: the Dask client's threads must not outlive the test in
-    # this one (tests/test_redundant_control.py measures allocations with tracemalloc, which sees every thread)
+    # this one (tests/control/test_redundant_control.py measures allocations with tracemalloc, which sees every thread)
     done = subprocess.run(
         [
             sys.executable,

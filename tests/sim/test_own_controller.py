@@ -14,7 +14,7 @@ import pytest
 
 import teleadapt as ta
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "own_controller.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "own_controller.py"
 TaskPD = runpy.run_path(str(EXAMPLE))["TaskPD"]
 
 

@@ -189,7 +189,7 @@ def test_documented_realtime_example_runs():
     import runpy
     from pathlib import Path
 
-    example = Path(__file__).resolve().parents[1] / "examples" / "realtime_loop.py"
+    example = Path(__file__).resolve().parents[2] / "examples" / "realtime_loop.py"
     err = runpy.run_path(str(example))["main"](1.5)
     assert err < 0.02  # from 92 mm at t = 0
 
@@ -200,7 +200,7 @@ def test_realtime_compiled_step_allocates_no_arrays(rehab):
 
     This promise moved from ``SampledPEB.step``: the NumPy law (``AdaptivePEB.prepare`` / ``finish``) is
     now the readable reference, one line per equation of the paper, and computes its terms as fresh
-    arrays at every step; the compiled controller is checked against it to rounding (tests/test_fast.py).
+    arrays at every step; the compiled controller is checked against it to rounding (tests/fast/test_fast.py).
     Calibration on this machine (smallest of three windows after a traced warm-up, garbage collector off,
     see ``checks.compiled_step_peak_rises``): the compiled step 0.25 kB; ``SampledPEB.step`` 5.7 kB with
     the readable law and 1.2 kB with the former in-place one, which wrote into preallocated buffers.

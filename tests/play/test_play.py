@@ -1,4 +1,4 @@
-"""The playground's live session and server, without a browser (tests/test_play_browser.py drives one).
+"""The playground's live session and server, without a browser (tests/play/test_play_browser.py drives one).
 
 The live loop is the compiled loop's resumable form, so it is checked against the batch loop itself
 (same samples, same numbers), then for what the page relies on: the hand moves the master and the slave

@@ -385,7 +385,7 @@ def test_the_readmes_uncertain_example_works_and_a_partial_choice_says_what_to_d
 
     from checks import expect_scenario_error, raw_scenario
 
-    readme = (Path(__file__).parents[1] / "docs" / "guide" / "own-robot.md").read_text(encoding="utf-8")
+    readme = (Path(__file__).parents[2] / "docs" / "guide" / "own-robot.md").read_text(encoding="utf-8")
     names = json.loads(re.search(r"with `uncertain = (\[[^\]]*\])`", readme)[1])
     path = _two_link(tmp_path)
     proc = _run("check-model", str(path), "--task-axes", "xy", "--uncertain", *names, "--no-pinocchio")

@@ -24,7 +24,7 @@ import pytest
 from teleadapt.models.urdf import load_urdf
 
 _spec = importlib.util.spec_from_file_location(
-    "published_arms", Path(__file__).resolve().parents[1] / "examples" / "published_arms.py"
+    "published_arms", Path(__file__).resolve().parents[2] / "examples" / "published_arms.py"
 )
 arms = importlib.util.module_from_spec(_spec)
 sys.modules["published_arms"] = arms
@@ -47,20 +47,10 @@ SAME_CHAIN = {
 DURATION = 5.0
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """init-scenario on each arm, two at a time (one process each)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    folder = tmp_path_factory.mktemp("arms")
-    todo = [f for f in arms.ARMS if f not in SAME_CHAIN]
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return dict(zip(todo, pool.map(lambda f: arms.run_arm(f, DURATION, folder), todo), strict=True))
-
-
 @pytest.mark.parametrize("file", sorted(set(arms.ARMS) - set(SAME_CHAIN)))
-def test_init_scenario_converges_or_refuses_in_one_line(runs, file):
-    r = runs[file]
+def test_init_scenario_converges_or_refuses_in_one_line(tmp_path, file):
+    # one arm per test, in its own process: the suite's workers (pytest-xdist) share the arms out
+    r = arms.run_arm(file, DURATION, tmp_path)
     assert "Traceback" not in r.stderr, r.stderr
     if file in REFUSED:
         assert r.code == 2 and REFUSED[file] in r.stderr and "\n" not in r.stderr.strip(), r.stderr

@@ -11,15 +11,14 @@ import textwrap
 
 import numpy as np
 import pytest
-import sympy as sp
 
+from checks import kernel_records
 from teleadapt.analysis import metrics
 from teleadapt.fast import BATCH_METRICS, as_sampled, run_batch, simulate_compiled
 from teleadapt.fast.codegen import KERNELS, side_module_source
 from teleadapt.fast.controller import CompiledSampledPEB
-from teleadapt.models.codegen import compile_function
 from teleadapt.models.kernel import Kernel
-from teleadapt.models.model import _KERNELS, side_model
+from teleadapt.models.model import side_model
 from teleadapt.scenarios.catalog import builtin_path
 from teleadapt.scenarios.schema import load_scenario
 from teleadapt.sim.build import build_sampled, initial_state
@@ -305,29 +304,11 @@ def test_kernel_record_refuses_what_it_cannot_print(field, value, match):
         Kernel(**{**good, field: value})
 
 
-def _records():
-    """Kernels from compile_function: a vector, a matrix, a stack, a sum split into partial sums (``_xs``),
-    and every kernel of the paper's 2-DOF environment side."""
-    q1, q2, a = sp.symbols("q1 q2 a")
-    x = sp.symbols("x0:130")
-    long_sum = sum((xi * sp.sin(q1) ** (i % 3 + 1) for i, xi in enumerate(x)), sp.Integer(0))
-    fns = [
-        compile_function("v", [("q", (q1, q2)), ("p", (a,))], sp.Matrix([a * sp.cos(q1 + q2), sp.Integer(2)])),
-        compile_function("m", [("q", (q1, q2))], sp.Matrix([[sp.cos(q1) ** 2, q2], [q1 * q2, sp.exp(q1)]])),
-        compile_function("s", [("q", (q1, q2)), ("p", (a,))], [sp.Matrix([[q1, a]]), sp.Matrix([[a * q2, 1]])]),
-        compile_function("long", [("q", (q1,)), ("x", x)], sp.Matrix([long_sum, long_sum * q1])),
-    ]
-    assert any(t.startswith("_xs") for t, _ in fns[-1].kernel.assignments)
-    side = side_model("two_link_planar", "environment")
-    fns += [getattr(side, k) for k in _KERNELS]
-    return fns
-
-
 def test_kernel_record_round_trips_through_json_and_both_forms_agree():
     """A record read back from JSON is equal and prints the same texts; its Numba text, executed as
     plain Python on a flat buffer, computes what the Python kernel returns, and writes nothing else."""
     rng = np.random.default_rng(7)
-    for fn in _records():
+    for fn in kernel_records():
         kernel = fn.kernel
         assert fn.source == kernel.python_source()
         back = Kernel.from_json(json.loads(json.dumps(kernel.to_json())))
@@ -356,7 +337,7 @@ def test_kernel_record_round_trips_through_json_and_both_forms_agree():
 
 
 def test_kernel_record_from_json_refuses_malformed_records():
-    kernel = _records()[0].kernel
+    kernel = kernel_records()[0].kernel
     good = kernel.to_json()
     for bad, error in [
         ({**good, "stores": None}, TypeError),
@@ -371,7 +352,7 @@ def test_kernel_record_from_json_refuses_malformed_records():
             Kernel.from_json(bad)
 
 
-def test_side_module_needs_kernel_records():
+def test_side_module_needs_kernelkernel_records():
     """A symbolic side's module is printed from its records; a kernel without one is named, not rewritten."""
     side = side_model("two_link_planar", "environment")
     text = side_module_source(side)

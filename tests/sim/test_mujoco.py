@@ -145,7 +145,7 @@ def test_the_mujoco_wall_needs_a_plate_mass():
     def parse(t):
         return parse_scenario(tomllib.loads(t))
 
-    # (on the analytic plant the wall is a penalty wall with no plate: tests/test_contact_analytic.py)
+    # (on the analytic plant the wall is a penalty wall with no plate: tests/sim/test_contact_analytic.py)
     with pytest.raises(ScenarioError, match=r"slave\.environment\.m"):
         parse(text.replace("m = 0.1                              # kg", "m = 0.0"))
     with pytest.raises(ScenarioError, match=r"plant\.integrator"):
