@@ -347,7 +347,6 @@ def _known_names(option: str, given, known, noun: str, empty: str) -> tuple[str,
 def _with_plant(sc, plant: str | None, engine: str):
     """``sc`` on the plant ``--plant`` names (None: its own); on MuJoCo, sampled (see
     :func:`teleadapt.sim.run.mujoco_sampled`)."""
-    from .scenarios.schema import ScenarioError
 
     if plant == "analytic":  # a wall stays, as the analytic plant's penalty wall
         sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="analytic"))
@@ -355,9 +354,7 @@ def _with_plant(sc, plant: str | None, engine: str):
         sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="mujoco"))
     if sc.plant.kind != "mujoco":
         return sc
-    if engine == "compiled":
-        raise ScenarioError("--engine", "compiled integrates the analytic plant; the MuJoCo plant runs with numpy")
-    from .sim.run import mujoco_sampled
+    from .sim.run import mujoco_sampled  # with --engine compiled, compiled controllers step against MuJoCo
 
     return mujoco_sampled(sc)
 

@@ -85,8 +85,8 @@ def test_mass_matrix_and_bias_forces_equal_teleadapts(robot):
 
 def test_free_motion_matches_the_analytic_plant_over_20_s():
     sc = as_sampled(_scenario("free_motion"))
-    ref = ta.simulate(sc, "proposed", duration=20.0)
-    mj = ta.simulate(_on(sc, "mujoco"), "proposed", duration=20.0)
+    ref = ta.simulate(sc, "proposed", engine="compiled", duration=20.0)
+    mj = ta.simulate(_on(sc, "mujoco"), "proposed", engine="compiled", duration=20.0)
     for key in ("x_m", "x_s"):
         assert np.abs(mj[key] - ref[key]).max() < 1e-4  # < 0.1 mm
     assert mj.meta["plant"]["kind"] == "mujoco" and mj.meta["plant"]["timestep"] == pytest.approx(1e-3)
@@ -95,8 +95,8 @@ def test_free_motion_matches_the_analytic_plant_over_20_s():
 def test_free_motion_of_a_3_dof_urdf_robot_matches(tmp_path):
     """A 3-DOF spatial arm written as a URDF and read back (the URDF path), with gravity, 20 s."""
     sc = as_sampled(_scenario("spatial3_free_motion"))
-    ref = ta.simulate(sc, "proposed", duration=20.0)
-    mj = ta.simulate(_on(sc, "mujoco"), "proposed", duration=20.0)
+    ref = ta.simulate(sc, "proposed", engine="compiled", duration=20.0)
+    mj = ta.simulate(_on(sc, "mujoco"), "proposed", engine="compiled", duration=20.0)
     assert np.abs(mj["x_s"] - ref["x_s"]).max() < 1e-4
     assert np.abs(mj["x_m"] - ref["x_m"]).max() < 1e-4
 
@@ -110,8 +110,8 @@ def test_a_continuous_scenario_runs_as_its_sampled_counterpart():
 @pytest.mark.parametrize("controller", ["proposed", "delay_robust"])
 def test_an_always_touched_wall_matches_the_spring_environment(controller):
     sc = _scenario("contact_wall")
-    mj = ta.simulate(sc, controller)
-    ref = ta.simulate(_on(sc, "analytic"), controller)
+    mj = ta.simulate(sc, controller, engine="compiled")  # compiled controllers (agreement: below)
+    ref = ta.simulate(_on(sc, "analytic"), controller, engine="compiled")
     assert np.all(mj["contact_s"][1:, 0] == 1.0)  # touching from the first push on
     for key in ("x_m", "x_s"):
         assert np.abs(mj[key] - ref[key]).max() < 1e-3  # < 1 mm
@@ -122,7 +122,7 @@ def test_an_always_touched_wall_matches_the_spring_environment(controller):
 
 @pytest.mark.parametrize("controller", ["proposed", "baseline", "delay_robust"])
 def test_make_break_contact_opens_and_closes_when_the_operator_says(controller):
-    r = ta.simulate(_scenario("make_break_contact"), controller)
+    r = ta.simulate(_scenario("make_break_contact"), controller, engine="compiled")
     finite = all(np.all(np.isfinite(r[k])) for k in ("x_m", "x_s", "q_m", "q_s", "tau_m", "tau_s", "f_h", "f_e"))
     assert finite and r.t[-1] == pytest.approx(20.0)
     ev = contact_events(r)
@@ -158,12 +158,26 @@ def test_a_robot_without_a_chain_is_refused_with_the_reason():
         build_sampled(resolve_scenario(sc), "proposed")
 
 
-def test_the_compiled_engine_refuses_the_mujoco_plant():
+@pytest.mark.parametrize("controller", ["proposed", "delay_robust"])
+def test_compiled_controllers_on_the_mujoco_plant_agree_with_the_numpy_ones(controller):
+    """engine="compiled" on MuJoCo: the compiled controllers step in the NumPy engine's loop, MuJoCo
+    stepping the plants; through the contact closing (1-3.5 s) they agree with the NumPy controllers to
+    rounding, so the long MuJoCo runs of this file take that engine."""
+    sc = _scenario("make_break_contact")
+    ref = ta.simulate(sc, controller, duration=3.5)
+    fast = ta.simulate(sc, controller, engine="compiled", duration=3.5)
+    assert fast.meta["engine"] == "compiled" and ref.meta["engine"] == "numpy"
+    assert np.any(ref["contact_s"][:, 0] == 1.0)  # the window holds a contact
+    for key in ("x_m", "x_s", "q_s", "theta_hat_mk", "theta_hat_sd", "tau_m", "tau_s", "V"):
+        scale = max(1.0, float(np.abs(ref[key]).max()))
+        assert np.abs(fast[key] - ref[key]).max() <= 1e-10 * scale, key
+    assert np.abs(fast["f_e"] - ref["f_e"]).max() <= 1e-8 * float(np.abs(ref["f_e"]).max())
+
+
+def test_the_compiled_loop_refuses_the_mujoco_plant():
     from teleadapt.fast import simulate_compiled
 
     sc = _scenario("make_break_contact")
-    with pytest.raises(ValueError, match="integrates the analytic plant"):
-        ta.simulate(sc, "proposed", engine="compiled", duration=0.1)
     with pytest.raises(ValueError, match="integrates the analytic plant"):
         simulate_compiled(sc, "proposed", duration=0.1)  # not silently on the analytic plant
 

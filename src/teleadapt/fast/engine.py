@@ -254,7 +254,8 @@ def _prepare(sc, controller: str):
     if sc.plant.kind != "analytic":
         raise ValueError(
             f"{sc.name}: the compiled engine integrates the analytic plant; this scenario runs on the "
-            f"{sc.plant.kind} plant (plant.kind = {sc.plant.kind!r}): use engine='numpy'"
+            f"{sc.plant.kind} plant (plant.kind = {sc.plant.kind!r}): teleadapt.simulate(sc, controller, "
+            "engine='compiled') steps the compiled controllers against it"
         )
     sc = resolve_scenario(sc)  # once: build_sampled and initial_state take it as it is
     master, slave, ctrl_m, ctrl_s = build_sampled(sc, controller)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -66,10 +66,16 @@ class PiecewiseLinearForce(ForceProfile):
 
     times: tuple[float, ...]  # [s], increasing
     values: tuple[tuple[float, ...], ...]  # [N], one row per time
+    _times: np.ndarray = field(init=False, repr=False, compare=False)
+    _columns: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):  # the arrays np.interp reads, made once (it is called at every plant stage)
+        v = np.asarray(self.values, dtype=float)
+        object.__setattr__(self, "_times", np.asarray(self.times, dtype=float))
+        object.__setattr__(self, "_columns", tuple(v[:, a].copy() for a in range(v.shape[1])))
 
     def __call__(self, t: float) -> np.ndarray:
-        v = np.asarray(self.values, dtype=float)
-        return np.array([np.interp(t, self.times, v[:, a]) for a in range(v.shape[1])])
+        return np.array([np.interp(t, self._times, col) for col in self._columns])
 
     @property
     def axes(self) -> tuple[int, ...]:

@@ -70,7 +70,9 @@ def simulate(
         :class:`~teleadapt.control.protocol.SampledController` (sampled-time scenarios, NumPy engine; a
         continuous one runs as ``teleadapt.as_sampled(sc)``).
     engine : {"numpy", "compiled"}
-        The NumPy reference or the compiled sampled loop (sampled-time scenarios only).
+        The NumPy reference or the compiled sampled loop (sampled-time scenarios only).  On the MuJoCo
+        plant, ``"compiled"`` steps the compiled controllers in the NumPy engine's loop, MuJoCo stepping
+        the plants (the compiled loop integrates the analytic plant only).
     duration : float, optional
         Simulated time [s]; default the scenario's ``duration``.
     progress : callable, optional
@@ -93,7 +95,7 @@ def simulate(
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if not isinstance(controller, str):
         return _simulate_own(sc, controller, engine, duration, progress)
-    if sc.plant.kind == "mujoco" and engine == "numpy":  # the compiled engine refuses it (fast.engine)
+    if sc.plant.kind == "mujoco":  # sampled; "compiled": its controllers compiled, MuJoCo stepping the plants
         sc = mujoco_sampled(sc)
     timing = timing_of(sc)
     if engine == "compiled" and not isinstance(timing, SampledTiming):
@@ -104,6 +106,9 @@ def simulate(
     T = sc.duration if duration is None else float(duration)
     if not (np.isfinite(T) and T > 0.0):
         raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
+    if engine == "compiled" and sc.plant.kind == "mujoco":
+        assert isinstance(timing, SampledTiming)  # mujoco_sampled made it sampled
+        return _simulate_sampled(sc, controller, T, timing, progress, compiled=True)
     if engine == "compiled":
         result = _compiled_engine()(sc, controller, duration=T)
         if progress is not None:
@@ -274,7 +279,7 @@ def _simulate_own(sc, factory, engine: str, duration, progress) -> Result:
     return _simulate_sampled(sc, factory, T, timing, progress)
 
 
-def _own_controllers(sc, factory, sides, x0: dict, dt: float) -> list:
+def _own_controllers(sc, factory, sides, x0: dict, dt: float) -> tuple[SampledController, SampledController]:
     """Each side's controller from ``factory(SideContext)``, checked against the protocol."""
     name = getattr(factory, "__name__", type(factory).__name__)
     out = []
@@ -301,26 +306,33 @@ def _own_controllers(sc, factory, sides, x0: dict, dt: float) -> list:
         if not abs(float(ctrl.dt) - dt) <= 1e-12 * dt:
             raise ValueError(f"{name}: side '{tag}' has dt = {ctrl.dt!r} s; the scenario samples at dt = {dt:g} s")
         out.append(ctrl)
-    return out
+    return out[0], out[1]
 
 
-def _simulate_sampled(sc, controller, T: float, timing: SampledTiming, progress) -> Result:
+def _simulate_sampled(sc, controller, T: float, timing: SampledTiming, progress, compiled: bool = False) -> Result:
     """Fixed-rate controllers with ZOH torques; plants by RK4 between samples (see sim.sampled).
-    ``controller``: a built-in controller's name, or a factory of the user's own (:func:`simulate`)."""
+    ``controller``: a built-in controller's name, or a factory of the user's own (:func:`simulate`);
+    ``compiled``: the built-in controllers' compiled twins (:class:`~teleadapt.fast.controller.CompiledSampledPEB`)
+    step in this loop, for a plant the compiled loop cannot integrate (MuJoCo)."""
     own = not isinstance(controller, str)
-    master, slave, ctrl_m, ctrl_s = build_sampled(sc, "proposed" if own else controller)
+    master, slave, peb_m, peb_s = build_sampled(sc, "proposed" if own else controller)
     x0 = initial_state(sc)
+    ctrls: tuple[SampledController, SampledController] = (peb_m, peb_s)
     if own:
-        ctrl_m, ctrl_s = _own_controllers(sc, controller, (master, slave), x0, timing.dt)
+        ctrls = _own_controllers(sc, controller, (master, slave), x0, timing.dt)
         controller = getattr(controller, "__name__", type(controller).__name__)
+    elif compiled:
+        from ..fast.controller import CompiledSampledPEB
+
+        ctrls = (CompiledSampledPEB.from_sampled(peb_m), CompiledSampledPEB.from_sampled(peb_s))
     wall = time.perf_counter()
-    meta = sampled_meta(sc, controller, T, master, slave)
+    meta = sampled_meta(sc, controller, T, master, slave, engine="compiled" if compiled else "numpy")
     if own:
         meta["adapt_kinematics"] = None  # not known of a controller of the user's own
     try:
         r = simulate_sampled(
             (master.plant, slave.plant),
-            (ctrl_m, ctrl_s),
+            ctrls,
             (x0["q_m"], x0["q_s"]),
             ((x0["theta_hat_md"], x0["theta_hat_mk"]), (x0["theta_hat_sd"], x0["theta_hat_sk"])),
             T,
