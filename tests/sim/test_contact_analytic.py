@@ -135,8 +135,9 @@ def test_plant_analytic_keeps_the_wall_and_an_always_touched_one_is_the_spring()
     sc = ta.load_scenario(ta.builtin_scenario("contact_wall"))
     on = _with_plant(sc, "analytic", "numpy")
     assert on.plant.kind == "analytic" and on.plant.wall == sc.plant.wall
-    wall = ta.simulate(on, "proposed", duration=2.0)
-    spring = ta.simulate(dataclasses.replace(sc, plant=PlantSpec()), "proposed", duration=2.0)
+    # on the compiled engine (the engines agree through a penalty wall's contact: the test above)
+    wall = ta.simulate(on, "proposed", duration=2.0, engine="compiled")
+    spring = ta.simulate(dataclasses.replace(sc, plant=PlantSpec()), "proposed", duration=2.0, engine="compiled")
     assert np.all(wall["f_e"][1:, 0] > 0.0)  # never leaves the wall
     assert np.abs(wall["x_s"] - spring["x_s"]).max() < 1e-3
     assert np.abs(wall["f_e"] - spring["f_e"]).max() < 0.05 * np.abs(spring["f_e"]).max()

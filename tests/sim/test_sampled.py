@@ -50,7 +50,7 @@ def test_estimated_velocities_also_approach_continuous(free_motion):
 def test_rehab_replica_with_quantized_noisy_sensors_converges(rehab):
     """Section 5.2 replica (20000 counts/rev, 10 um task noise, 1 kHz): the proposed scheme converges."""
     assert rehab.sensors.encoder_counts and rehab.sensors.task_noise_std > 0
-    r = simulate(rehab, "proposed")
+    r = simulate(rehab, "proposed", engine="compiled")  # the engines agree on it, noise and all (tests/fast)
     e = r["x_m"] - r["x_s"]
     assert np.all(np.isfinite(e)) and np.abs(e[0]).max() > 0.05
     assert np.abs(e[-1]).max() < 1e-3  # both x and y errors below 1 mm at 10 s
@@ -59,7 +59,7 @@ def test_rehab_replica_with_quantized_noisy_sensors_converges(rehab):
 
 def test_baseline_with_nominal_kinematics_never_converges(rehab):
     """[6] computing x from its wrong link lengths keeps a true position error (Fig 11)."""
-    r = simulate(rehab, "baseline_nominal", duration=5.0)
+    r = simulate(rehab, "baseline_nominal", duration=5.0, engine="compiled")  # agreement: tests/fast
     e = r["x_m"] - r["x_s"]
     assert np.linalg.norm(e[-1]) > 0.03
     assert np.abs(e[-1] - e[-200]).max() < 1e-3  # stationary: it has stopped converging

@@ -221,10 +221,12 @@ def test_reproduce_delay_options_override_the_channel(tmp_path):
 
 # -- the delay-robust law on runs (issue 13, item 3) ------------------------------------------------------
 def _delay_run(controller, duration=None, **channel):
+    """A 20 s run of delay_free_motion over ``channel``, on the compiled engine (it agrees with the NumPy
+    one under delay: test_both_engines_agree_under_delay, on the same scenario)."""
     sc = load_scenario(builtin_path("delay_free_motion"))
     if channel:
         sc = dataclasses.replace(sc, channel=ChannelSpec(**channel))
-    return simulate(sc, controller, duration=duration)
+    return simulate(sc, controller, duration=duration, engine="compiled")
 
 
 def _settles_below_1mm(r):
@@ -274,7 +276,7 @@ def test_krasovskii_functional_decreases_along_delay_robust_runs(T_ms, T_sm):
 
     sc = load_scenario(builtin_path("delay_free_motion"))
     sc = dataclasses.replace(sc, channel=ChannelSpec(delay_ms=T_ms, delay_ms_slave_to_master=T_sm))
-    r = simulate(sc, "delay_robust", duration=10.0)
+    r = simulate(sc, "delay_robust", duration=10.0, engine="compiled")  # the engines agree under delay (below)
     k = krasovskii(sc, r, T_ms / 1000.0, T_sm / 1000.0)
     L, bound = k["L"], k["bound"]
     assert np.all(bound <= 0.0)  # alpha (T_ms + T_sm) = 0.1 < 1
