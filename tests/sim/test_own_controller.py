@@ -97,6 +97,8 @@ class _NoStep:
         (lambda side: _NoStep(), "numpy", TypeError, "which is not a SampledController: it needs dt"),
         (lambda side: _with_dt(side, 2e-3), "numpy", ValueError, "side 'm' has dt = 0.002 s"),
         (TaskPD, "compiled", ValueError, "runs the built-in controllers only"),
+        (lambda side: _Twisted(side, "tau"), "numpy", TypeError, r"torque of shape \(3,\); it must be \(2,\)"),
+        (lambda side: _Twisted(side, "message"), "numpy", TypeError, "must be a Message with x and xd of shape"),
         ("not a callable", "numpy", None, None),
     ],
 )
@@ -107,6 +109,21 @@ def test_a_bad_controller_of_ones_own_is_refused_by_name(free_sampled, factory, 
         return
     with pytest.raises(error, match=says):
         ta.simulate(free_sampled, factory, engine=engine, duration=0.01)
+
+
+class _Twisted(TaskPD):
+    """The PD with one thing wrong: a torque of three joints for two, or a tuple for a message."""
+
+    def __init__(self, side, wrong):
+        super().__init__(side)
+        self.wrong = wrong
+
+    def step(self, t, meas, received, st):
+        tau, st = super().step(t, meas, received, st)
+        return (np.zeros(3), st) if self.wrong == "tau" else (tau, st)
+
+    def message(self, st):
+        return (st["x"], st["xd"]) if self.wrong == "message" else super().message(st)
 
 
 def _with_dt(side, dt):

@@ -27,7 +27,7 @@ from .channel import Channel, OneSampleChannel
 from .closed_loop import SimulationError
 from .plant import Plant, SensorModel, TruePlant
 from .result import Result
-from .signals import PEER, SideRecord, record_signals
+from .signals import PEER, Message, SideRecord, record_signals
 from .timing import SampledTiming
 
 __all__ = ["SensorModel", "simulate_sampled", "stack_records"]
@@ -73,7 +73,9 @@ def simulate_sampled(
     for i, tag in enumerate(_TAGS):
         x0 = plants[i].task(0.0, q[i], qd[i])[0]
         states.append(controllers[i].init(q[i], x0, theta_hat0[i][0], theta_hat0[i][1]))
-        channel.prime(tag, controllers[i].message(states[i]))
+        primed = controllers[i].message(states[i])
+        _check_message(tag, primed, x0.size)
+        channel.prime(tag, primed)
     records: list[dict] = []
     times: list[float] = []
     failure = None
@@ -90,7 +92,9 @@ def simulate_sampled(
                         raise ValueError(f"side '{tag}' has received no message from its peer by t = {t:g} s")
                     ages.append(t - received.t_sent)
                     tau, states[i] = controllers[i].step(t, meas, received, states[i])
-                    taus.append(tau.copy())
+                    if k == 0:
+                        _check_torque(tag, tau, q[i].size)
+                    taus.append(np.array(tau, float))
                     channel.send(t, tag, controllers[i].message(states[i]))
                 if k % timing.output_every == 0 or k == steps:
                     times.append(t)
@@ -129,6 +133,25 @@ def simulate_sampled(
         result.meta.update(status="failed", failure={"time_s": float(failure[0]), "reason": failure[1]})
         raise SimulationError(failure[1], time=float(failure[0]), result=result if records else None)
     return result
+
+
+def _check_torque(tag: str, tau, n: int) -> None:
+    """A controller's first torque has the side's ``n`` joints: a controller of the user's own that gets
+    it wrong is told so here, not deep inside the plant."""
+    if np.shape(tau) != (n,):
+        raise TypeError(
+            f"side '{tag}': the controller's step returned a torque of shape {np.shape(tau)}; it must be ({n},)"
+        )
+
+
+def _check_message(tag: str, message, m: int) -> None:
+    """A controller's first message is a :class:`Message` with ``x``, ``xd`` of the ``m`` task axes."""
+    x, xd = (np.shape(getattr(message, name, ())) for name in ("x", "xd"))
+    if not isinstance(message, Message) or (x, xd) != ((m,), (m,)):
+        raise TypeError(
+            f"side '{tag}': the controller's message must be a Message with x and xd of shape ({m},), "
+            f"got {type(message).__name__} with x {x}, xd {xd}"
+        )
 
 
 def _divergence(plants, controllers, last, first, bad, t: float, timing) -> str:
