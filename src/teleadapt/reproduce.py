@@ -103,10 +103,11 @@ def add_parser(subparsers) -> None:
     )
     rep.add_argument(
         "--engine",
-        choices=("numpy", "compiled"),
-        default="numpy",
-        help="numpy (default: the reference engines) or compiled (Numba; sampled time: a continuous scenario "
-        "runs as its 1 kHz sampled counterpart, and the report says so)",
+        choices=("auto", "numpy", "compiled"),
+        default="auto",
+        help="auto (default: a sampled-time scenario on the compiled engine, a continuous one on the NumPy "
+        "reference, as its time calls for), numpy (the reference engines for every run) or compiled (Numba; "
+        "sampled time: a continuous scenario runs as its 1 kHz sampled counterpart, and the report says so)",
     )
     rep.add_argument(
         "--controllers",
@@ -189,7 +190,7 @@ def handle(args) -> int:
     own = _own_factories(controllers or ())
     if isinstance(own, str):
         return _error(own)
-    if own and args.engine != "numpy":
+    if own and args.engine == "compiled":
         return _error(f"--engine {args.engine} runs the built-in controllers only; {', '.join(own)} run with numpy")
     from .delay_study import NAME as DELAY_STUDY
 
@@ -394,6 +395,15 @@ def _with_channel(sc, args):
     return dataclasses.replace(sc, channel=channel)
 
 
+def _engine_of(sc, ctrl: str, engine: str, own) -> str:
+    """The engine ``--engine`` gives the run of ``ctrl`` on ``sc``: ``auto`` is the compiled one for a
+    built-in controller in sampled time (it agrees with the NumPy one to 1e-10: tests/fast) and the NumPy
+    reference in continuous time (the compiled loop is sampled) and for a controller of one's own."""
+    if engine != "auto":
+        return engine
+    return "compiled" if sc.timing.policy == "sampled" and ctrl not in (own or {}) else "numpy"
+
+
 def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = "numpy", own=None) -> int:
     """Run ``runs`` (``(scenario, controller name)``) into ``folder``; ``own`` maps the names of controllers of
     the user's own to their factories."""
@@ -439,7 +449,9 @@ def _run_all(runs, scenarios, folder: ResultsFolder, quiet: bool, engine: str = 
 
                 failure = None
                 try:
-                    r = simulate(sc, (own or {}).get(ctrl, ctrl), engine=engine, progress=progress)
+                    r = simulate(
+                        sc, (own or {}).get(ctrl, ctrl), engine=_engine_of(sc, ctrl, engine, own), progress=progress
+                    )
                 except SimulationError as exc:
                     reason = re.sub(r"^t = [^:]* s: ", "", str(exc).removeprefix(f"{key}: "))
                     r, failure = exc.result, {"time_s": exc.time, "reason": reason}

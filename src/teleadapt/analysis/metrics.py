@@ -215,7 +215,8 @@ def summary(r) -> dict:
         "final_theta_hat_sk": [float(v) for v in r["theta_hat_sk"][-1]],
         "max_loop_condition": float(np.nanmax(r["loop_cond"])) if np.isfinite(r["loop_cond"]).any() else None,
         "solver": {
-            k: r.meta.get(k) for k in ("timing", "method", "rtol", "atol", "nfev", "wall_s", "peer_acceleration", "dt")
+            k: r.meta.get(k)
+            for k in ("timing", "method", "rtol", "atol", "nfev", "wall_s", "peer_acceleration", "dt", "engine")
         },
         **({"contact_events": contact_events(r)} if "contact_s" in r.signals else {}),
     }

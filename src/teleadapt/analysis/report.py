@@ -29,6 +29,10 @@ def _fmt(v, unit="", scale=1.0, digits=3):
     return f"{v * scale:.{digits}g}{unit}"
 
 
+#: How the report names the engine a run's ``meta["engine"]`` records.
+_ENGINE_NAMES = {"numpy": "NumPy", "numba": "compiled", "compiled": "compiled"}
+
+
 def _solver(sv) -> str:
     """The integrator of a run; entries the run did not record are left out."""
 
@@ -39,6 +43,7 @@ def _solver(sv) -> str:
         dt_ms = [f"dt = {sv['dt'] * 1e3:g} ms"] if sv.get("dt") is not None else []  # the run records dt in s
         parts = ["sampled"] + dt_ms + given("plants {}", "method")
         parts += given("peer acceleration: {}", "peer_acceleration")
+        parts += [f"{_ENGINE_NAMES.get(sv['engine'], sv['engine'])} engine"] if sv.get("engine") else []
     else:
         parts = given("{}", "method") + given("rtol={:g} atol={:g}", "rtol", "atol")
         parts += given("q̈ᵣ: {}", "peer_acceleration") + given("{} RHS evaluations", "nfev")
