@@ -93,11 +93,17 @@ def simulate(
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-    if not isinstance(controller, str):
-        return _simulate_own(sc, controller, engine, duration, progress)
+    own = not isinstance(controller, str)
+    if own:
+        _check_own(controller, engine)
     if sc.plant.kind == "mujoco":  # sampled; "compiled": its controllers compiled, MuJoCo stepping the plants
         sc = mujoco_sampled(sc)
     timing = timing_of(sc)
+    if own and not isinstance(timing, SampledTiming):
+        raise ValueError(
+            f"a controller of your own ({_name(controller)}) is a sampled-time controller and {sc.name} is "
+            "continuous: run teleadapt.as_sampled(scenario)"
+        )
     if engine == "compiled" and not isinstance(timing, SampledTiming):
         raise ValueError(
             f"engine='compiled' runs sampled-time scenarios only ({sc.name} is continuous; allowed for it: "
@@ -106,9 +112,10 @@ def simulate(
     T = sc.duration if duration is None else float(duration)
     if not (np.isfinite(T) and T > 0.0):
         raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
-    if engine == "compiled" and sc.plant.kind == "mujoco":
-        assert isinstance(timing, SampledTiming)  # mujoco_sampled made it sampled
-        return _simulate_sampled(sc, controller, T, timing, progress, compiled=True)
+    if own or (engine == "compiled" and sc.plant.kind == "mujoco"):
+        assert isinstance(timing, SampledTiming)  # checked above, or mujoco_sampled made it sampled
+        return _simulate_sampled(sc, controller, T, timing, progress, compiled=engine == "compiled")
+    assert isinstance(controller, str)  # a controller of one's own returned above
     if engine == "compiled":
         result = _compiled_engine()(sc, controller, duration=T)
         if progress is not None:
@@ -252,9 +259,13 @@ def _stiffness_message(loop, solver, steps: int, projected: float, max_steps: in
     )
 
 
-def _simulate_own(sc, factory, engine: str, duration, progress) -> Result:
-    """:func:`simulate` under a controller of the user's own, made by ``factory`` for each side."""
-    name = getattr(factory, "__name__", type(factory).__name__)
+def _name(factory) -> str:
+    """How a run under a controller of the user's own is named: its factory's ``__name__``."""
+    return getattr(factory, "__name__", type(factory).__name__)
+
+
+def _check_own(factory, engine: str) -> None:
+    """A controller of the user's own is a callable factory and runs on the NumPy engine."""
     if not callable(factory):
         raise TypeError(
             f"controller must be the name of a built-in controller or a callable factory(side) -> controller, "
@@ -262,26 +273,14 @@ def _simulate_own(sc, factory, engine: str, duration, progress) -> Result:
         )
     if engine != "numpy":
         raise ValueError(
-            f"engine={engine!r} runs the built-in controllers only; a controller of your own ({name}) runs on "
-            "engine='numpy'"
+            f"engine={engine!r} runs the built-in controllers only; a controller of your own ({_name(factory)}) "
+            "runs on engine='numpy'"
         )
-    if sc.plant.kind == "mujoco":
-        sc = mujoco_sampled(sc)
-    timing = timing_of(sc)
-    if not isinstance(timing, SampledTiming):
-        raise ValueError(
-            f"a controller of your own ({name}) is a sampled-time controller and {sc.name} is continuous: "
-            "run teleadapt.as_sampled(scenario)"
-        )
-    T = sc.duration if duration is None else float(duration)
-    if not (np.isfinite(T) and T > 0.0):
-        raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
-    return _simulate_sampled(sc, factory, T, timing, progress)
 
 
 def _own_controllers(sc, factory, sides, x0: dict, dt: float) -> tuple[SampledController, SampledController]:
     """Each side's controller from ``factory(SideContext)``, checked against the protocol."""
-    name = getattr(factory, "__name__", type(factory).__name__)
+    name = _name(factory)
     out = []
     for tag, side, lim in (("m", sides[0], sc.protection.tau_max_m), ("s", sides[1], sc.protection.tau_max_s)):
         law_model = side.controller.model
@@ -320,7 +319,7 @@ def _simulate_sampled(sc, controller, T: float, timing: SampledTiming, progress,
     ctrls: tuple[SampledController, SampledController] = (peb_m, peb_s)
     if own:
         ctrls = _own_controllers(sc, controller, (master, slave), x0, timing.dt)
-        controller = getattr(controller, "__name__", type(controller).__name__)
+        controller = _name(controller)
     elif compiled:
         from ..fast.controller import CompiledSampledPEB
 
