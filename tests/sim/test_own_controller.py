@@ -149,6 +149,9 @@ def test_reproduce_runs_a_controller_of_ones_own_beside_a_built_in(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics) == {"rehab_experiment/proposed", "rehab_experiment/TaskPD"}
     assert metrics["rehab_experiment/TaskPD"]["lyapunov"]["non_increasing"] is None
+    # --engine auto: the built-in controller of a sampled study compiled, the user's own on NumPy
+    assert metrics["rehab_experiment/proposed"]["solver"]["engine"] == "numba"
+    assert metrics["rehab_experiment/TaskPD"]["solver"]["engine"] == "numpy"
     report = (out / "report.md").read_text()
     assert "| rehab_experiment/TaskPD | ok |" in report and "not recorded" in report
     assert not (out / "rehab_experiment_TaskPD_estimates.png").exists()  # it estimates nothing
